@@ -66,7 +66,9 @@ def _evaluate_kernel(
     ``noise_std = (attitude, rate)``: the measured attitude is ``R exp(b_R + s_R n_R)``, the measured rate
     ``Omega + b_W + s_W n_W``. ``max_error_angle = inf`` disables that termination.
     """
-    big = np.max(high)
+    big = 0.0
+    for k in range(high.shape[0]):
+        big = max(big, high[k])
     blocks = min(idx.shape[0], 64)
     for block in nb.prange(blocks):
         z, zd, zdd, Wd, Wdd = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
@@ -88,14 +90,18 @@ def _evaluate_kernel(
                 for k in range(3):
                     row[3 + k] = W[i, k] + bias[i, 3 + k] + noise_std[1] * noise[i, 3 + k]
             else:
-                Rm[:] = R[i]
-                row[3:6] = W[i]
+                for a in range(3):
+                    row[3 + a] = W[i, a]
+                    for b in range(3):
+                        Rm[a, b] = R[i, a, b]
             _log(Rm, z, True, zeta)
-            row[0:3] = zeta
-            row[6:9], row[9:12], row[12:15] = z, Wd, Wdd
+            for k in range(3):
+                row[k], row[6 + k], row[9 + k], row[12 + k] = zeta[k], z[k], Wd[k], Wdd[k]
             if privileged:
                 _liquid_inertia(time[i], liquid[i], J, J_dot)
-                J += J_static[i]
+                for a in range(3):
+                    for b in range(3):
+                        J[a, b] += J_static[i, a, b]
                 for k in range(6):
                     a, b = _SYM_ROWS[k], _SYM_COLS[k]
                     row[15 + k], row[21 + k] = J[a, b], J_dot[a, b]

@@ -70,56 +70,69 @@ def _inv3(J: np.ndarray, out: np.ndarray) -> None:
     out[2, 0], out[2, 1], out[2, 2] = C * s, (b * g - a * h) * s, (a * e - b * d) * s
 
 
+_fast = nb.njit(cache=True, error_model="numpy", fastmath={"contract"})  # fused multiply-adds allowed
+
+
 @nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _accel(J, J_inv, J_dot, s, j, x0, x1, x2, t0, t1, t2) -> tuple[float, float, float]:
+    """dOmega/dt = J^-1 (tau - Omega x J Omega - Jdot Omega) at Omega = x, with stage s's inertia of body j (see
+    :func:`_rkmk4_body` for the layout)."""
+    h0 = J[s, 0, j] * x0 + J[s, 1, j] * x1 + J[s, 2, j] * x2
+    h1 = J[s, 3, j] * x0 + J[s, 4, j] * x1 + J[s, 5, j] * x2
+    h2 = J[s, 6, j] * x0 + J[s, 7, j] * x1 + J[s, 8, j] * x2
+    d0 = J_dot[s, 0, j] * x0 + J_dot[s, 1, j] * x1 + J_dot[s, 2, j] * x2
+    d1 = J_dot[s, 3, j] * x0 + J_dot[s, 4, j] * x1 + J_dot[s, 5, j] * x2
+    d2 = J_dot[s, 6, j] * x0 + J_dot[s, 7, j] * x1 + J_dot[s, 8, j] * x2
+    r0, r1, r2 = t0 - (x1 * h2 - x2 * h1) - d0, t1 - (x2 * h0 - x0 * h2) - d1, t2 - (x0 * h1 - x1 * h0) - d2
+    a0 = J_inv[s, 0, j] * r0 + J_inv[s, 1, j] * r1 + J_inv[s, 2, j] * r2
+    a1 = J_inv[s, 3, j] * r0 + J_inv[s, 4, j] * r1 + J_inv[s, 5, j] * r2
+    a2 = J_inv[s, 6, j] * r0 + J_inv[s, 7, j] * r1 + J_inv[s, 8, j] * r2
+    return a0, a1, a2
+
+
+@_fast
+def _chart_rate(c, k0, k1, k2, x0, x1, x2, series_only) -> tuple[float, float, float, float]:
+    """du/ds = Jr^-1(u) x at the chart coordinate u = c k; also returns |u|^2."""
+    u0, u1, u2 = c * k0, c * k1, c * k2
+    uu = u0 * u0 + u1 * u1 + u2 * u2
+    D = _series(uu, _D_SERIES) if series_only else _jr_inv_coefficient(uu)
+    p0, p1, p2 = u1 * x2 - u2 * x1, u2 * x0 - u0 * x2, u0 * x1 - u1 * x0
+    q0, q1, q2 = u1 * p2 - u2 * p1, u2 * p0 - u0 * p2, u0 * p1 - u1 * p0
+    return x0 + 0.5 * p0 + D * q0, x1 + 0.5 * p1 + D * q1, x2 + 0.5 * p2 + D * q2, uu
+
+
 def _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, series_only) -> float:
     """One RKMK4 step of body j of a block, in place; structure of arrays with the body index last: R (9, B)
     row-major, W and tau (3, B); J, J_inv, J_dot (3, 9, B) at the step's start, midpoint and end.
 
-    With ``series_only`` the coefficients of Jr^-1 and exp are their Taylor series (so the loop over bodies has
-    no branch and vectorizes); otherwise :mod:`quad_env.so3`'s coefficient functions, which are the same series
-    below their thresholds. Returns the largest ``|u|^2 / threshold^2`` met by the chart coordinate ``u``: below 1
-    both ways give the same step.
+    With ``series_only`` the coefficients of Jr^-1 and exp are their Taylor series (no branch, no call);
+    otherwise :mod:`quad_env.so3`'s coefficient functions, which are the same series below their thresholds.
+    Returns the largest ``|u|^2 / threshold^2`` met by the chart coordinate ``u``: below 1 both ways give the
+    same step.
     """
-    jr_lim, exp_lim = 1.0 / _JR_INV_THRESHOLD**2, 1.0 / SERIES_THRESHOLD**2
     w0, w1, w2 = W[0, j], W[1, j], W[2, j]
     t0, t1, t2 = tau[0, j], tau[1, j], tau[2, j]
-    worst = 0.0
-    # Stage 1 at u = 0, where Jr^-1(0) = I; then stages 2, 3 at the midpoint and 4 at the end.
+    half = 0.5 * h
+    # Stage 1 at u = 0, where Jr^-1(0) = I; stages 2 and 3 at the midpoint, 4 at the end. Sums: k1 + 2 k2 + ...
+    a0, a1, a2 = _accel(J, J_inv, J_dot, 0, j, w0, w1, w2, t0, t1, t2)
     k0, k1, k2 = w0, w1, w2
-    x0, x1, x2 = w0, w1, w2
-    su0, su1, su2 = 0.0, 0.0, 0.0
-    sw0, sw1, sw2 = 0.0, 0.0, 0.0
-    a0, a1, a2 = 0.0, 0.0, 0.0
-    for stage in range(4):
-        at = 0 if stage == 0 else (1 if stage < 3 else 2)
-        if stage > 0:
-            c = h if stage == 3 else 0.5 * h
-            x0, x1, x2 = w0 + c * a0, w1 + c * a1, w2 + c * a2
-            u0, u1, u2 = c * k0, c * k1, c * k2
-            uu = u0 * u0 + u1 * u1 + u2 * u2
-            worst = max(worst, uu * jr_lim)
-            D = _series(uu, _D_SERIES) if series_only else _jr_inv_coefficient(uu)
-            p0, p1, p2 = u1 * x2 - u2 * x1, u2 * x0 - u0 * x2, u0 * x1 - u1 * x0
-            q0, q1, q2 = u1 * p2 - u2 * p1, u2 * p0 - u0 * p2, u0 * p1 - u1 * p0
-            k0, k1, k2 = x0 + 0.5 * p0 + D * q0, x1 + 0.5 * p1 + D * q1, x2 + 0.5 * p2 + D * q2
-        # dOmega/dt = J^-1 (tau - Omega x J Omega - Jdot Omega) at x
-        h0 = J[at, 0, j] * x0 + J[at, 1, j] * x1 + J[at, 2, j] * x2
-        h1 = J[at, 3, j] * x0 + J[at, 4, j] * x1 + J[at, 5, j] * x2
-        h2 = J[at, 6, j] * x0 + J[at, 7, j] * x1 + J[at, 8, j] * x2
-        d0 = J_dot[at, 0, j] * x0 + J_dot[at, 1, j] * x1 + J_dot[at, 2, j] * x2
-        d1 = J_dot[at, 3, j] * x0 + J_dot[at, 4, j] * x1 + J_dot[at, 5, j] * x2
-        d2 = J_dot[at, 6, j] * x0 + J_dot[at, 7, j] * x1 + J_dot[at, 8, j] * x2
-        r0, r1, r2 = t0 - (x1 * h2 - x2 * h1) - d0, t1 - (x2 * h0 - x0 * h2) - d1, t2 - (x0 * h1 - x1 * h0) - d2
-        a0 = J_inv[at, 0, j] * r0 + J_inv[at, 1, j] * r1 + J_inv[at, 2, j] * r2
-        a1 = J_inv[at, 3, j] * r0 + J_inv[at, 4, j] * r1 + J_inv[at, 5, j] * r2
-        a2 = J_inv[at, 6, j] * r0 + J_inv[at, 7, j] * r1 + J_inv[at, 8, j] * r2
-        weight = 2.0 if (stage == 1 or stage == 2) else 1.0
-        su0, su1, su2 = su0 + weight * k0, su1 + weight * k1, su2 + weight * k2
-        sw0, sw1, sw2 = sw0 + weight * a0, sw1 + weight * a1, sw2 + weight * a2
+    su0, su1, su2, sw0, sw1, sw2 = k0, k1, k2, a0, a1, a2
+    x0, x1, x2 = w0 + half * a0, w1 + half * a1, w2 + half * a2
+    k0, k1, k2, uu2 = _chart_rate(half, k0, k1, k2, x0, x1, x2, series_only)
+    a0, a1, a2 = _accel(J, J_inv, J_dot, 1, j, x0, x1, x2, t0, t1, t2)
+    su0, su1, su2, sw0, sw1, sw2 = su0 + 2 * k0, su1 + 2 * k1, su2 + 2 * k2, sw0 + 2 * a0, sw1 + 2 * a1, sw2 + 2 * a2
+    x0, x1, x2 = w0 + half * a0, w1 + half * a1, w2 + half * a2
+    k0, k1, k2, uu3 = _chart_rate(half, k0, k1, k2, x0, x1, x2, series_only)
+    a0, a1, a2 = _accel(J, J_inv, J_dot, 1, j, x0, x1, x2, t0, t1, t2)
+    su0, su1, su2, sw0, sw1, sw2 = su0 + 2 * k0, su1 + 2 * k1, su2 + 2 * k2, sw0 + 2 * a0, sw1 + 2 * a1, sw2 + 2 * a2
+    x0, x1, x2 = w0 + h * a0, w1 + h * a1, w2 + h * a2
+    k0, k1, k2, uu4 = _chart_rate(h, k0, k1, k2, x0, x1, x2, series_only)
+    a0, a1, a2 = _accel(J, J_inv, J_dot, 2, j, x0, x1, x2, t0, t1, t2)
+    su0, su1, su2, sw0, sw1, sw2 = su0 + k0, su1 + k1, su2 + k2, sw0 + a0, sw1 + a1, sw2 + a2
     u0, u1, u2 = (h / 6.0) * su0, (h / 6.0) * su1, (h / 6.0) * su2
     W[0, j], W[1, j], W[2, j] = w0 + (h / 6.0) * sw0, w1 + (h / 6.0) * sw1, w2 + (h / 6.0) * sw2
     uu = u0 * u0 + u1 * u1 + u2 * u2
-    worst = max(worst, uu * exp_lim)
+    worst = max(max(uu2, uu3, uu4) * (1.0 / _JR_INV_THRESHOLD**2), uu * (1.0 / SERIES_THRESHOLD**2))
     # R <- R exp(hat(u)), exp = I + A hat(u) + B (u u^T - |u|^2 I) (see so3._quadratic_form)
     if series_only:
         a, b = _series(uu, _A_SERIES), _series(uu, _B_SERIES)
@@ -137,22 +150,35 @@ def _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, series_only) -> float:
     return worst
 
 
-@nb.njit(cache=True, error_model="numpy", fastmath={"contract"})
+# The series-only step is inlined into the vectorized loop of _rkmk4; the rare closed-form redo is a plain call
+# (a second inlined copy would only add compile time).
+_rkmk4_inlined = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")(_rkmk4_body)
+_rkmk4_body = _fast(_rkmk4_body)
+
+
+@_fast
 def _rkmk4(R, W, tau, J, J_inv, J_dot, h, c2_max) -> None:
     """One RKMK4 step of a block of bodies (see :func:`_rkmk4_body`), series coefficients, vectorized."""
     for j in range(W.shape[1]):
-        c2_max[j] = _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, True)
+        c2_max[j] = _rkmk4_inlined(R, W, tau, J, J_inv, J_dot, h, j, True)
 
 
-@nb.njit(cache=True, error_model="numpy", fastmath={"contract"})
+@_fast
 def _rkmk4_checked(R, W, tau, J, J_inv, J_dot, h, c2_max, R_saved, W_saved) -> None:
     """:func:`_rkmk4`, redone with the closed-form coefficients for every body whose chart coordinate left the
     series' range (``|Omega| h`` large: never at the env's defaults). The result is the RKMK4 step either way."""
-    R_saved[:], W_saved[:] = R, W
+    for j in range(W.shape[1]):
+        for e in range(9):
+            R_saved[e, j] = R[e, j]
+        for e in range(3):
+            W_saved[e, j] = W[e, j]
     _rkmk4(R, W, tau, J, J_inv, J_dot, h, c2_max)
     for j in range(W.shape[1]):
         if c2_max[j] >= 1.0:
-            R[:, j], W[:, j] = R_saved[:, j], W_saved[:, j]
+            for e in range(9):
+                R[e, j] = R_saved[e, j]
+            for e in range(3):
+                W[e, j] = W_saved[e, j]
             _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, False)
 
 
@@ -337,7 +363,9 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 def _stage_inertia(t, liquid, J_static, J, J_dot, J_inv) -> None:
     """J = J_static + DeltaJ_liquid(t), its derivative and inverse, into (3, 3) outputs."""
     _liquid_inertia(t, liquid, J, J_dot)
-    J += J_static
+    for a in range(3):
+        for b in range(3):
+            J[a, b] += J_static[a, b]
     _inv3(J, J_inv)
 
 
@@ -376,15 +404,16 @@ def _advance_block(
         if has_liquid[i]:
             _stage_inertia(t[j], liquid[i], J_static[i], J, J_dot, J_inv)
         else:
-            J[:] = J_static[i]
-            J_dot[:] = 0.0
+            for a in range(3):
+                for b in range(3):
+                    J[a, b], J_dot[a, b] = J_static[i, a, b], 0.0
             _inv3(J, J_inv)
         for stage in range(3):
             _put(J, Js[stage], j)
             _put(J_inv, Jis[stage], j)
             _put(J_dot, Ds[stage], j)
-        applied[i] = 0.0
-        disturbance_mean[i] = 0.0
+        for k in range(3):
+            applied[i, k], disturbance_mean[i, k] = 0.0, 0.0
         saturated[i] = False
     for s in range(n_sub):
         for j in range(B):
@@ -392,8 +421,7 @@ def _advance_block(
             if latency > 0:
                 slot = (head + s) % latency
                 for k in range(3):
-                    tau[k, j] = queue[slot, i, k]
-                queue[slot, i] = command[i]
+                    tau[k, j], queue[slot, i, k] = queue[slot, i, k], command[i, k]
             else:
                 for k in range(3):
                     tau[k, j] = command[i, k]

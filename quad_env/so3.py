@@ -60,14 +60,17 @@ LOG_SYMMETRIC_THRESHOLD = np.pi / 2
 _N_TERMS = 10
 
 
-def _coeffs(offset: int) -> np.ndarray:
+# Coefficient tuples (not arrays): compiled code keeps them in registers, with no reference counting in hot loops.
+
+
+def _coeffs(offset: int) -> tuple[float, ...]:
     """Taylor coefficients in theta^2 of sum_k (-1)^k theta^(2k) / (2k + offset)!."""
-    return np.array([(-1) ** k / factorial(2 * k + offset) for k in range(_N_TERMS)])
+    return tuple((-1) ** k / factorial(2 * k + offset) for k in range(_N_TERMS))
 
 
-def _dcoeffs(offset: int) -> np.ndarray:
+def _dcoeffs(offset: int) -> tuple[float, ...]:
     """Taylor coefficients of (1/theta) d/dtheta of the series _coeffs(offset)."""
-    return np.array([(-1) ** k * 2 * k / factorial(2 * k + offset) for k in range(1, _N_TERMS + 1)])
+    return tuple((-1) ** k * 2 * k / factorial(2 * k + offset) for k in range(1, _N_TERMS + 1))
 
 
 _A_SERIES = _coeffs(1)  # sin(t)/t
@@ -76,17 +79,17 @@ _C_SERIES = _coeffs(3)  # (t - sin t)/t^3
 _DB_SERIES = _dcoeffs(2)  # B'(t)/t
 _DC_SERIES = _dcoeffs(3)  # C'(t)/t
 # (1 - (t/2) cot(t/2)) / t^2 = 1/12 + t^2/720 + t^4/30240 + t^6/1209600 + t^8/47900160 + ...
-_D_SERIES = np.array([1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160])
+_D_SERIES = (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160)
 
 
 # -- scalar coefficients --------------------------------------------------------------------------------------
 
 
 @kernel
-def _series(x: float, c: np.ndarray) -> float:
+def _series(x: float, c: tuple[float, ...]) -> float:
     """sum_k c[k] x^k by Horner's rule."""
     out = c[-1]
-    for k in range(c.shape[0] - 2, -1, -1):
+    for k in range(len(c) - 2, -1, -1):
         out = out * x + c[k]
     return out
 
@@ -231,7 +234,7 @@ def _log(R: np.ndarray, near: np.ndarray, use_near: bool, out: np.ndarray) -> No
             m = np.sqrt(near[0] * near[0] + near[1] * near[1] + near[2] * near[2])
             m = m if m > 0.0 else 1.0
             a0, a1, a2 = near[0] / m, near[1] / m, near[2] / m
-        k = np.round((a0 * near[0] + a1 * near[1] + a2 * near[2] - theta) / (2.0 * np.pi))
+        k = np.floor((a0 * near[0] + a1 * near[1] + a2 * near[2] - theta) / (2.0 * np.pi) + 0.5)  # nearest
         theta = theta + 2.0 * np.pi * k
     out[0], out[1], out[2] = theta * a0, theta * a1, theta * a2
 
