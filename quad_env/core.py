@@ -60,7 +60,7 @@ def _evaluate_kernel(
     terminated,
 ):  # fmt: skip
     """Observations (float32, clipped to [low, high]) of the envs ``idx``; ``with_score``: also the error
-    function, geodesic angle and rate error ``score (3, N)``, the reward terms and their sum ``reward (5, N)``
+    function, geodesic angle and rate error into rows 0-2 of ``score``, the reward terms and their sum ``reward (5, N)``
     (tracking, rate, effort, termination, total) and ``terminated``, all from the true state.
 
     ``noise_std = (attitude, rate)``: the measured attitude is ``R exp(b_R + s_R n_R)``, the measured rate
@@ -250,6 +250,9 @@ class TrackingCore:
             self.queue_head = 0
         self.task = task
         self.nominal_inertia = task.nominal_inertia
+        # Switches read on every step, resolved once here.
+        self._noise_on, self._actuator_on = task.noise.enabled, task.actuator.enabled
+        self._disturbance_on, self._impulse_duration = task.disturbance.enabled, task.disturbance.impulse_duration
         self._noise_std = np.array([task.noise.attitude_std, task.noise.rate_std])
         act = task.actuator
         self._actuator = np.array([act.mass * GRAVITY, act.thrust_coeff, act.arm, act.drag_ratio,
@@ -312,7 +315,7 @@ class TrackingCore:
 
         Each env draws ``NOISE_CHUNK`` steps at a time from its own generator, so the draws do not depend on the
         batch it runs in."""
-        if not self.task.noise.enabled:
+        if not self._noise_on:
             return
         idx = idx[self.noise_pos[idx] >= NOISE_CHUNK]  # chunks used up (or never drawn)
         for i in idx:
@@ -321,7 +324,7 @@ class TrackingCore:
             self.noise_pos[i] = 0
 
     def _take_noise(self, idx: np.ndarray) -> None:
-        if self.task.noise.enabled:
+        if self._noise_on:
             self.noise[idx] = self.noise_chunk[idx, self.noise_pos[idx]]
             self.noise_pos[idx] += 1
 
@@ -355,7 +358,7 @@ class TrackingCore:
         kernel_ = _evaluate_parallel if idx.shape[0] >= dynamics.PARALLEL_THRESHOLD else _evaluate_serial
         kernel_(
             idx, self.time, self.ref_offset, self.ref_amplitude, self.ref_omega, self.ref_phase, self.ref_terms,
-            self.R, self.Omega, self.task.noise.enabled, self.sensor_bias, self.noise, self._noise_std,
+            self.R, self.Omega, self._noise_on, self.sensor_bias, self.noise, self._noise_std,
             self.privileged, self.J_static, self.liquid, self.obs_low, self.obs_high, self._obs, scores is not None,
             score, action, self._weights, self.max_rate,
             np.inf if self.max_error_angle is None else self.max_error_angle, reward, terminated,
@@ -377,35 +380,8 @@ class TrackingCore:
         (N m), ``disturbance_torque`` (mean, N m) and ``actuator_saturated`` (a rotor speed limit was hit).
         Finished environments are not reset here. Every returned array is new (nothing is reused later).
         """
-        action = np.ascontiguousarray(action, dtype=np.float64)
-        n = self.num_envs
-        if action.shape != (n, 3):
-            raise ValueError(f"action must have shape ({n}, 3), got {action.shape}")
-        task = self.task
-        command, applied, disturbance = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-        saturated = np.empty(n, dtype=np.bool_)
-        ok = dynamics.advance(
-            action, self.max_torque, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
-            self.disturbance, task.disturbance.enabled, task.disturbance.impulse_duration, task.actuator.enabled,
-            self._actuator, self.rotor_speed, self.command_queue, self.queue_head, self.n_substeps, self.physics_dt,
-            command, applied, disturbance, saturated,
-        )  # fmt: skip
-        if not ok:
-            bad = np.argwhere(~np.isfinite(action))[0]
-            raise ValueError(f"action must be finite; env {bad[0]}, axis {bad[1]} is {action[tuple(bad)]}")
-        if task.latency:
-            self.queue_head = (self.queue_head + self.n_substeps) % task.latency
-        self.steps += 1
-        if task.noise.enabled:
-            self._draw_noise(self._all)
-            self._take_noise(self._all)
-        score, reward, terminated = np.empty((3, n)), np.empty((5, n)), np.empty(n, dtype=np.bool_)
-        self._obs = np.empty_like(self._obs)  # a new array: earlier observations handed out stay as they were
-        self._evaluate(self._all, (score, reward, terminated, action))
-        if self.max_episode_steps is not None:
-            truncated = (self.steps >= self.max_episode_steps) & ~terminated
-        else:
-            truncated = np.zeros(n, dtype=bool)
+        out = self._step(action)
+        reward, score, vec = out[0], out[1], out[2]
         info = {
             "reward_tracking": reward[0],
             "reward_rate": reward[1],
@@ -414,10 +390,45 @@ class TrackingCore:
             "error_function": score[0],
             "geodesic_angle": score[1],
             "rate_error": score[2],
-            "torque": applied,
-            "torque_command": command,
-            "disturbance_torque": disturbance,
-            "actuator_saturated": saturated,
-            "time": self.time.copy(),
+            "torque": vec[1],
+            "torque_command": vec[0],
+            "disturbance_torque": vec[2],
+            "actuator_saturated": out[4],
+            "time": score[3],
         }
-        return self._obs, reward[4], terminated, truncated, info
+        return self._obs, reward[4], out[3], out[5], info
+
+    def _step(self, action: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`step` without the info dict: ``(reward (5, N) (the terms, then their sum), score (4, N)
+        (error_function, geodesic_angle, rate_error, time), torques (3, N, 3) (command, applied, disturbance),
+        terminated, saturated, truncated)``, all new arrays; the observation is ``self._obs``."""
+        action = np.ascontiguousarray(action, dtype=np.float64)
+        n = self.num_envs
+        if action.shape != (n, 3):
+            raise ValueError(f"action must have shape ({n}, 3), got {action.shape}")
+        reward, score, vec = np.empty((5, n)), np.empty((4, n)), np.empty((3, n, 3))
+        flags = np.empty((2, n), dtype=np.bool_)  # terminated, saturated
+        ok = dynamics.advance(
+            action, self.max_torque, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
+            self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self._actuator,
+            self.rotor_speed, self.command_queue, self.queue_head, self.n_substeps, self.physics_dt,
+            vec[0], vec[1], vec[2], flags[1],
+        )  # fmt: skip
+        if not ok:
+            bad = np.argwhere(~np.isfinite(action))[0]
+            raise ValueError(f"action must be finite; env {bad[0]}, axis {bad[1]} is {action[tuple(bad)]}")
+        latency = self.command_queue.shape[0]
+        if latency:
+            self.queue_head = (self.queue_head + self.n_substeps) % latency
+        self.steps += 1
+        if self._noise_on:
+            self._draw_noise(self._all)
+            self._take_noise(self._all)
+        self._obs = np.empty_like(self._obs)  # a new array: earlier observations handed out stay as they were
+        self._evaluate(self._all, (score, reward, flags[0], action))
+        score[3] = self.time
+        if self.max_episode_steps is not None:
+            truncated = (self.steps >= self.max_episode_steps) & ~flags[0]
+        else:
+            truncated = np.zeros(n, dtype=np.bool_)
+        return reward, score, vec, flags[0], flags[1], truncated

@@ -163,10 +163,25 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")  # (the core checks finiteness)
-        obs, reward, terminated, _, info = self.core.step(action[None])
-        out = {k: (v[0] if v.ndim > 1 else v.item()) for k, v in info.items()}
-        self._last_error = out["error_function"]
-        return obs[0], reward.item(), terminated.item(), False, out
+        reward, score, torques, terminated, saturated, _ = self.core._step(action[None])
+        r = reward[:, 0].tolist()
+        e, angle, rate_error, time = score[:, 0].tolist()
+        info = {
+            "reward_tracking": r[0],
+            "reward_rate": r[1],
+            "reward_effort": r[2],
+            "reward_termination": r[3],
+            "error_function": e,
+            "geodesic_angle": angle,
+            "rate_error": rate_error,
+            "torque": torques[1, 0],
+            "torque_command": torques[0, 0],
+            "disturbance_torque": torques[2, 0],
+            "actuator_saturated": bool(saturated[0]),
+            "time": time,
+        }  # the keys of TrackingCore.step's info, as scalars and (3,) arrays
+        self._last_error = e
+        return self.core._obs[0], r[4], bool(terminated[0]), False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
