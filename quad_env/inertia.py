@@ -81,6 +81,11 @@ def box_inertia(x: _Pair, y: _Pair, z: _Pair, mass: float) -> np.ndarray:
     which is algebraically identical and avoids cancellation for thin boxes.
     """
     (a, b), (c, d), (e, f), m = _validate_box(x, y, z, mass)
+    return _box_inertia(a, b, c, d, e, f, m)
+
+
+def _box_inertia(a: float, b: float, c: float, d: float, e: float, f: float, m: float) -> np.ndarray:
+    """:func:`box_inertia` of checked values."""
     mean = np.array([(a + b) / 2, (c + d) / 2, (e + f) / 2])  # m
     mean_sq = np.array([a * a + a * b + b * b, c * c + c * d + d * d, e * e + e * f + f * f]) / 3  # m^2
     second = np.outer(mean, mean)  # <x_i x_j> for i != j (independent axes)

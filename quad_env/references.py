@@ -12,6 +12,7 @@ missing; the constructors below are our documented choices. Angles in rad, rates
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -121,6 +122,20 @@ class SumOfSines:
                 raise ValueError(f"{name} must have amplitude's shape {shape}, got {got}")
         if np.any(self.omega < 0.0):
             raise ValueError("omega must be >= 0 rad/s")
+
+    @classmethod
+    def _trusted(cls, offset: np.ndarray, amplitude: np.ndarray, omega: np.ndarray, phase: np.ndarray) -> SumOfSines:
+        """Construct from float64 arrays of valid shapes and values without checking them (the samplers' fast
+        path: their arrays are valid by construction). The arrays are made read-only, not copied."""
+        ref = object.__new__(cls)
+        for name, arr in zip(_FIELDS, (offset, amplitude, omega, phase), strict=True):
+            arr.flags.writeable = False
+            object.__setattr__(ref, name, arr)
+        return ref
+
+    def shifted(self, t0: float) -> SumOfSines:
+        """The same references started ``t0`` s later: ``zeta_d(t + t0)``."""
+        return SumOfSines._trusted(self.offset, self.amplitude, self.omega, self.phase + self.omega * t0)
 
     @property
     def num(self) -> int:
@@ -246,6 +261,15 @@ def random_smooth(
     """
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    args = _random_smooth_args(n, num_terms, max_angle, max_rate, omega_range, axis_scale)
+    return _random_smooth(rng, *args)
+
+
+def _random_smooth_args(
+    n: int, num_terms: int, max_angle: float, max_rate: float, omega_range: tuple[float, float], axis_scale: _Vec
+) -> tuple[int, int, float, float, float, float, np.ndarray]:
+    """The checked arguments of :func:`random_smooth`: ``(n, num_terms, max_angle, max_rate, omega_lo, omega_hi,
+    axis_scale (3,))``."""
     n, num_terms = _check_int("n", n), _check_int("num_terms", num_terms)
     if not 0.0 < max_angle < np.inf:
         raise ValueError(f"max_angle must be finite and > 0 rad, got {max_angle}")
@@ -257,6 +281,27 @@ def random_smooth(
     scale_axis = _per_env("axis_scale", axis_scale, 1)[0]
     if not np.all((scale_axis >= 0.0) & (scale_axis <= 1.0)) or not scale_axis.any():
         raise ValueError(f"axis_scale must lie in [0, 1] per axis and not be all zero, got {axis_scale!r}")
+    return n, num_terms, float(max_angle), float(max_rate), lo, hi, scale_axis
+
+
+def _random_smooth_params(**params: object) -> tuple:
+    """:func:`_random_smooth_args` of one env for keyword arguments of :func:`random_smooth` (its defaults apply)."""
+    bound = inspect.signature(random_smooth).bind(None, 1, **params)
+    bound.apply_defaults()
+    return _random_smooth_args(*tuple(bound.arguments.values())[1:])
+
+
+def _random_smooth(
+    rng: np.random.Generator,
+    n: int,
+    num_terms: int,
+    max_angle: float,
+    max_rate: float,
+    lo: float,
+    hi: float,
+    scale_axis: np.ndarray,
+) -> SumOfSines:
+    """:func:`random_smooth` with checked arguments (see :func:`_random_smooth_args`)."""
     shape = (n, 3, num_terms)
     offset = rng.uniform(-max_angle / 2, max_angle / 2, size=(n, 3)) * scale_axis
     omega = rng.uniform(lo, hi, size=shape)
@@ -266,7 +311,7 @@ def random_smooth(
     with np.errstate(divide="ignore"):  # a zero rate (omega_range = (0, 0)) allows any scale: inf
         angle_scale = np.min((max_angle - np.abs(offset)) / np.abs(raw).sum(axis=-1), axis=-1)
         scale = np.minimum(angle_scale, max_rate / rate)
-    return SumOfSines(offset, raw * scale[:, None, None], omega, phase)
+    return SumOfSines._trusted(offset, raw * scale[:, None, None], omega, phase)
 
 
 @kernel

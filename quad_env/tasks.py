@@ -15,13 +15,16 @@ Modelling error (eq 71, ``P_control = 0.8 P_quadrotor``) is split in two fields:
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from quad_env import inertia, references, so3
+from quad_env import inertia, references
+from quad_env.references import _desired_body_rates, _sum_of_sines
+from quad_env.so3 import _exp, kernel
 
 __all__ = [
     "PayloadDist",
@@ -158,26 +161,20 @@ class PayloadDist:
             elif kind == "box":
                 x, y, z, m = self.box
                 box = inertia.BoxPayload(tuple(x), tuple(y), tuple(z), m)
-            else:
-                lows = [rng.uniform(lo, hi - s) for (lo, hi), s in zip(self.region, self.size, strict=True)]
-                edges = [(float(a), float(a + s)) for a, s in zip(lows, self.size, strict=True)]
-                box = inertia.BoxPayload(*edges, mass=_uniform(rng, self.mass))
+            else:  # a box inside the (checked) region with a mass in the (checked) range: valid by construction
+                lows = [float(rng.uniform(lo, hi - s)) for (lo, hi), s in zip(self.region, self.size, strict=True)]
+                (a, b), (c, d), (e, f) = ((lo, lo + s) for lo, s in zip(lows, self.size, strict=True))
+                mass = _uniform(rng, self.mass)
+                return inertia._box_inertia(a, b, c, d, e, f, mass), no_liquid, np.array([a + b, c + d, e + f]) / 2
             centre = np.array([np.mean(box.x), np.mean(box.y), np.mean(box.z)])
             return box.inertia(), no_liquid, centre
+        liq = self.liquid
         if kind == "liquid":
-            liq = self.liquid
-        else:  # random_liquid
-            liq = inertia.LiquidPayload(
-                mass=_uniform(rng, self.mass),
-                r_max=_uniform(rng, self.liquid_r_max),
-                tau=_uniform(rng, self.liquid_tau),
-                omega=_uniform(rng, self.liquid_omega),
-                phase=float(rng.uniform(0.0, 2 * np.pi)),
-                height=self.liquid.height,
-                radius=self.liquid.radius,
-            )
-        params = np.array([liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase, liq.height, liq.radius])
-        return np.zeros((3, 3)), params, np.array([0.0, 0.0, liq.height])
+            params = [liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase]
+        else:  # random_liquid: ranges checked in __post_init__
+            params = [_uniform(rng, r) for r in (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega)]
+            params.append(float(rng.uniform(0.0, 2 * np.pi)))
+        return np.zeros((3, 3)), np.array([*params, liq.height, liq.radius]), np.array([0.0, 0.0, liq.height])
 
 
 @dataclass(frozen=True)
@@ -202,6 +199,9 @@ class ReferenceDist:
         object.__setattr__(self, "params", dict(self.params))
         object.__setattr__(self, "time_offset", _range("reference.time_offset", self.time_offset, 0.0, 1e4, "s"))
         ref = self._build(np.random.default_rng(0))  # validates params
+        # What sample() reuses: the reference itself if it is deterministic, else random_smooth's checked args.
+        cache = references._random_smooth_params(**self.params) if self.kind == "random_smooth" else ref
+        object.__setattr__(self, "_cache", cache)
         if self.kind == "random_smooth":
             rate = float(self.params.get("max_rate", 1.5))
             angle = float(self.params.get("max_angle", 0.8)) * np.sqrt(3)
@@ -239,11 +239,10 @@ class ReferenceDist:
 
     def sample(self, rng: np.random.Generator) -> references.SumOfSines:
         """One reference (N = 1), shifted by a random time offset."""
-        ref = self._build(rng)
+        cache = self._cache  # type: ignore[attr-defined]  (set in __post_init__)
+        ref = references._random_smooth(rng, *cache) if self.kind == "random_smooth" else cache
         t0 = _uniform(rng, self.time_offset)
-        if t0 == 0.0:
-            return ref
-        return dataclasses.replace(ref, phase=ref.phase + ref.omega * t0)
+        return ref if t0 == 0.0 else ref.shifted(t0)
 
 
 @dataclass(frozen=True)
@@ -331,7 +330,7 @@ class SensorNoise:
 
     @property
     def enabled(self) -> bool:
-        return any(getattr(self, f.name) > 0 for f in dataclasses.fields(self))
+        return self.attitude_std > 0 or self.rate_std > 0 or self.attitude_bias > 0 or self.rate_bias > 0
 
 
 MAX_IMPULSES = 8
@@ -395,7 +394,23 @@ DIST_DIM = 12 + 4 * MAX_IMPULSES
 
 def _unit(rng: np.random.Generator) -> np.ndarray:
     v = rng.normal(size=3)
-    return v / np.linalg.norm(v)
+    return v / math.sqrt(v.dot(v))  # = np.linalg.norm(v), without its overhead
+
+
+@kernel
+def _initial_state(offset, amplitude, omega, phase, rotation, rate, at_rest, R0, Omega0) -> None:
+    """R0 = R_d(0) exp(hat(rotation)) and Omega0 = rate (+ Omega_d(0) unless at_rest) of one reference."""
+    z, zd, zdd, Wd, Wdd = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    Rd, E, jr, jr_dot = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    _sum_of_sines(0.0, offset, amplitude, omega, phase, amplitude.shape[1], z, zd, zdd)
+    _exp(z, Rd)
+    _exp(rotation, E)
+    for a in range(3):
+        for b in range(3):
+            R0[a, b] = Rd[a, 0] * E[0, b] + Rd[a, 1] * E[1, b] + Rd[a, 2] * E[2, b]
+    _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
+    for k in range(3):
+        Omega0[k] = rate[k] if at_rest else rate[k] + Wd[k]
 
 
 @dataclass(frozen=True)
@@ -466,11 +481,9 @@ class Task:
         ref = self.reference.sample(rng)
         axis, rate_axis = _unit(rng), _unit(rng)
         angle, rate = _uniform(rng, self.initial.angle), _uniform(rng, self.initial.rate)
-        zeta_d, zeta_d_dot, zeta_d_ddot = ref(0.0)
-        R0 = so3.exp(zeta_d[0]) @ so3.exp(angle * axis)
-        Omega0 = rate * rate_axis
-        if not self.initial.at_rest:
-            Omega0 = Omega0 + references.desired_body_rates(zeta_d, zeta_d_dot, zeta_d_ddot)[0][0]
+        R0, Omega0 = np.empty((3, 3)), np.empty(3)
+        _initial_state(ref.offset[0], ref.amplitude[0], ref.omega[0], ref.phase[0], angle * axis, rate * rate_axis,
+                       self.initial.at_rest, R0, Omega0)  # fmt: skip
         dist = self.disturbance.sample(rng) if self.disturbance.enabled else np.zeros(DIST_DIM)
         bias = np.zeros(6)
         noise_seed = None
