@@ -67,13 +67,14 @@ def vector_env(num_envs: int, seconds: float) -> float:
 
 def physics_core(num_envs: int, seconds: float) -> float:
     """Physics steps/s of the simulator's hot loop, ``dynamics.advance``: 10 steps of 1 ms per call, payload
-    inertia, no actuator model, latency or disturbance."""
+    inertia, no actuator model, latency or disturbance. Zero torque from random rates (|Omega| ~ 1.6 rad/s): the
+    bodies tumble freely at bounded rates however long the run (a held torque would spin them up)."""
     rng = np.random.default_rng(0)
     n = num_envs
     R = so3.exp(rng.normal(size=(n, 3)))
     Omega = rng.normal(size=(n, 3))
     J = np.broadcast_to(inertia.J0 + inertia.SCENARIOS["scenario2"].inertia(), (n, 3, 3)).copy()
-    action = 0.01 * rng.normal(size=(n, 3))
+    action = np.zeros((n, 3))
     args = (
         action, np.full(3, 2.0), R, Omega, np.zeros(n), J, np.zeros((n, 7)), np.zeros(n, dtype=bool),
         np.zeros((n, 12)), False, 0.02, False, np.zeros(7), np.zeros((n, 4)), np.zeros((0, n, 3)), 0, 10, 1e-3,

@@ -101,9 +101,10 @@ def _chart_rate(c, k0, k1, k2, x0, x1, x2, series_only) -> tuple[float, float, f
     return x0 + 0.5 * p0 + D * q0, x1 + 0.5 * p1 + D * q1, x2 + 0.5 * p2 + D * q2, uu
 
 
-def _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, series_only) -> float:
-    """One RKMK4 step of body j of a block, in place; structure of arrays with the body index last: R (9, B)
-    row-major, W and tau (3, B); J, J_inv, J_dot (3, 9, B) at the step's start, midpoint and end.
+def _rkmk4_body(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, j, series_only) -> float:
+    """One RKMK4 step of body j of a block from ``(R, W)`` into ``(R_next, W_next)``; structure of arrays with the
+    body index last: R (9, B) row-major, W and tau (3, B); J, J_inv, J_dot (3, 9, B) at the step's start,
+    midpoint and end.
 
     With ``series_only`` the coefficients of Jr^-1 and exp are their Taylor series (no branch, no call);
     otherwise :mod:`quad_env.so3`'s coefficient functions, which are the same series below their thresholds.
@@ -130,7 +131,7 @@ def _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, series_only) -> float:
     a0, a1, a2 = _accel(J, J_inv, J_dot, 2, j, x0, x1, x2, t0, t1, t2)
     su0, su1, su2, sw0, sw1, sw2 = su0 + k0, su1 + k1, su2 + k2, sw0 + a0, sw1 + a1, sw2 + a2
     u0, u1, u2 = (h / 6.0) * su0, (h / 6.0) * su1, (h / 6.0) * su2
-    W[0, j], W[1, j], W[2, j] = w0 + (h / 6.0) * sw0, w1 + (h / 6.0) * sw1, w2 + (h / 6.0) * sw2
+    W_next[0, j], W_next[1, j], W_next[2, j] = w0 + (h / 6.0) * sw0, w1 + (h / 6.0) * sw1, w2 + (h / 6.0) * sw2
     uu = u0 * u0 + u1 * u1 + u2 * u2
     worst = max(max(uu2, uu3, uu4) * (1.0 / _JR_INV_THRESHOLD**2), uu * (1.0 / SERIES_THRESHOLD**2))
     # R <- R exp(hat(u)), exp = I + A hat(u) + B (u u^T - |u|^2 I) (see so3._quadratic_form)
@@ -144,9 +145,9 @@ def _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, series_only) -> float:
     e12, e21 = b * u1 * u2 - a * u0, b * u2 * u1 + a * u0
     for r in range(3):
         r0, r1, r2 = R[3 * r, j], R[3 * r + 1, j], R[3 * r + 2, j]
-        R[3 * r, j] = r0 * e00 + r1 * e10 + r2 * e20
-        R[3 * r + 1, j] = r0 * e01 + r1 * e11 + r2 * e21
-        R[3 * r + 2, j] = r0 * e02 + r1 * e12 + r2 * e22
+        R_next[3 * r, j] = r0 * e00 + r1 * e10 + r2 * e20
+        R_next[3 * r + 1, j] = r0 * e01 + r1 * e11 + r2 * e21
+        R_next[3 * r + 2, j] = r0 * e02 + r1 * e12 + r2 * e22
     return worst
 
 
@@ -157,29 +158,24 @@ _rkmk4_body = _fast(_rkmk4_body)
 
 
 @_fast
-def _rkmk4(R, W, tau, J, J_inv, J_dot, h, c2_max) -> None:
-    """One RKMK4 step of a block of bodies (see :func:`_rkmk4_body`), series coefficients, vectorized."""
+def _rkmk4(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, c2_max) -> bool:
+    """One RKMK4 step of a block of bodies, ``(R, W) -> (R_next, W_next)`` (see :func:`_rkmk4_body`), with the
+    series coefficients, in one branch-free loop. Returns whether a body's chart coordinate left the series'
+    range (``|Omega| h`` large: never at the env's defaults); then finish with :func:`_rkmk4_redo`. ``c2_max
+    (B,)`` is scratch."""
+    worst = 0.0
     for j in range(W.shape[1]):
-        c2_max[j] = _rkmk4_inlined(R, W, tau, J, J_inv, J_dot, h, j, True)
+        c2_max[j] = _rkmk4_inlined(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, j, True)
+        worst = max(worst, c2_max[j])
+    return worst >= 1.0
 
 
 @_fast
-def _rkmk4_checked(R, W, tau, J, J_inv, J_dot, h, c2_max, R_saved, W_saved) -> None:
-    """:func:`_rkmk4`, redone with the closed-form coefficients for every body whose chart coordinate left the
-    series' range (``|Omega| h`` large: never at the env's defaults). The result is the RKMK4 step either way."""
-    for j in range(W.shape[1]):
-        for e in range(9):
-            R_saved[e, j] = R[e, j]
-        for e in range(3):
-            W_saved[e, j] = W[e, j]
-    _rkmk4(R, W, tau, J, J_inv, J_dot, h, c2_max)
+def _rkmk4_redo(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, c2_max) -> None:
+    """Redo the bodies that :func:`_rkmk4` flagged with the closed-form coefficients: the RKMK4 step either way."""
     for j in range(W.shape[1]):
         if c2_max[j] >= 1.0:
-            for e in range(9):
-                R[e, j] = R_saved[e, j]
-            for e in range(3):
-                W[e, j] = W_saved[e, j]
-            _rkmk4_body(R, W, tau, J, J_inv, J_dot, h, j, False)
+            _rkmk4_body(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, j, False)
 
 
 @kernel
@@ -203,13 +199,16 @@ def _step_batch(R, W, torque, J, J_dot, h):
                         inv[a, b],
                         J_dot[s, i, a, b],
                     )
-    _rkmk4_checked(Rs, Ws, tau, Js, Jis, Ds, h, np.empty(n), np.empty((9, n)), np.empty((3, n)))
+    Rs_next, Ws_next = np.empty((9, n)), np.empty((3, n))
+    c2_max = np.empty(n)
+    if _rkmk4(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max):
+        _rkmk4_redo(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max)
     R_out, W_out = np.empty_like(R), np.empty_like(W)
     for i in range(n):
         for a in range(3):
-            W_out[i, a] = Ws[a, i]
+            W_out[i, a] = Ws_next[a, i]
             for b in range(3):
-                R_out[i, a, b] = Rs[3 * a + b, i]
+                R_out[i, a, b] = Rs_next[3 * a + b, i]
     return R_out, W_out
 
 
@@ -392,7 +391,7 @@ def _advance_block(
     B = min(n, lo + BLOCK) - lo
     Rs, Ws, tau = np.empty((9, B)), np.empty((3, B)), np.empty((3, B))
     Js, Jis, Ds = np.empty((3, 9, B)), np.empty((3, 9, B)), np.zeros((3, 9, B))
-    c2_max, R_saved, W_saved = np.empty(B), np.empty((9, B)), np.empty((3, B))
+    c2_max, Rs_next, Ws_next = np.empty(B), np.empty((9, B)), np.empty((3, B))  # Rs, Ws after a step
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     speed_sq, yaw, dist = np.empty(4), np.empty(4), np.zeros(3)
     t = time[lo : lo + B].copy()
@@ -459,21 +458,26 @@ def _advance_block(
                     _put(J, Js[stage], j)
                     _put(J_inv, Jis[stage], j)
                     _put(J_dot, Ds[stage], j)
-        _rkmk4_checked(Rs, Ws, tau, Js, Jis, Ds, h, c2_max, R_saved, W_saved)
+        if s % 2 == 0:  # the state ping-pongs between two buffers (no copy, no reference counting)
+            if _rkmk4(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max):
+                _rkmk4_redo(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max)
+        elif _rkmk4(Rs_next, Ws_next, Rs, Ws, tau, Js, Jis, Ds, h, c2_max):
+            _rkmk4_redo(Rs_next, Ws_next, Rs, Ws, tau, Js, Jis, Ds, h, c2_max)
         for j in range(B):
             t[j] += h
             if has_liquid[lo + j]:
                 for e in range(9):
                     Js[0, e, j], Jis[0, e, j], Ds[0, e, j] = Js[2, e, j], Jis[2, e, j], Ds[2, e, j]
+    odd = n_sub % 2 == 1  # the last step wrote Rs_next, Ws_next
     for j in range(B):
         i = lo + j
         time[i] = t[j]
         for a in range(3):
-            W[i, a] = Ws[a, j]
+            W[i, a] = Ws_next[a, j] if odd else Ws[a, j]
             applied[i, a] /= n_sub
             disturbance_mean[i, a] /= n_sub
             for b in range(3):
-                R[i, a, b] = Rs[3 * a + b, j]
+                R[i, a, b] = Rs_next[3 * a + b, j] if odd else Rs[3 * a + b, j]
 
 
 def _advance(
