@@ -54,92 +54,139 @@ NOISE_CHUNK = 128
 GRAVITY = 9.81  # m/s^2
 
 
-def _evaluate_kernel(
-    idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged,
+@kernel
+def _evaluate_block(
+    lo, hi, idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged,
     J_static, liquid, low, high, obs, with_score, score, action, weights, max_rate, max_error_angle, reward,
     terminated,
 ):  # fmt: skip
-    """Observations (float32, clipped to [low, high]) of the envs ``idx``; ``with_score``: also the error
-    function, geodesic angle and rate error into rows 0-2 of ``score``, the reward terms and their sum ``reward (5, N)``
-    (tracking, rate, effort, termination, total) and ``terminated``, all from the true state.
-
-    ``noise_std = (attitude, rate)``: the measured attitude is ``R exp(b_R + s_R n_R)``, the measured rate
-    ``Omega + b_W + s_W n_W``. ``max_error_angle = inf`` disables that termination.
-    """
+    """Entries ``lo ... hi - 1`` of ``idx`` of :func:`_evaluate` (one unit of its parallel loop)."""
     big = 0.0
     for k in range(high.shape[0]):
         big = max(big, high[k])
-    blocks = min(idx.shape[0], 64)
-    for block in nb.prange(blocks):
-        z, zd, zdd, Wd, Wdd = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-        jr, jr_dot, Rd, Rm, E = (np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
-                                 np.empty((3, 3)))  # fmt: skip
-        v, zeta, J, J_dot = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty((3, 3))
-        row = np.empty(obs.shape[1])
-        for j in range(block * idx.shape[0] // blocks, (block + 1) * idx.shape[0] // blocks):
-            i = idx[j]
-            _sum_of_sines(time[i], offset[i], amplitude[i], omega[i], phase[i], terms[i], z, zd, zdd)
-            _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
-            if noise_on:
-                for k in range(3):
-                    v[k] = bias[i, k] + noise_std[0] * noise[i, k]
-                _exp(v, E)
-                for a in range(3):
-                    for b in range(3):
-                        Rm[a, b] = R[i, a, 0] * E[0, b] + R[i, a, 1] * E[1, b] + R[i, a, 2] * E[2, b]
-                for k in range(3):
-                    row[3 + k] = W[i, k] + bias[i, 3 + k] + noise_std[1] * noise[i, 3 + k]
-            else:
-                for a in range(3):
-                    row[3 + a] = W[i, a]
-                    for b in range(3):
-                        Rm[a, b] = R[i, a, b]
-            _log(Rm, z, True, zeta)
+    z, zd, zdd, Wd, Wdd = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    jr, jr_dot, Rd, Rm, E = (np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
+                             np.empty((3, 3)))  # fmt: skip
+    v, zeta, J, J_dot = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty((3, 3))
+    row = np.empty(obs.shape[1])
+    for j in range(lo, hi):
+        i = idx[j]
+        _sum_of_sines(time[i], offset[i], amplitude[i], omega[i], phase[i], terms[i], z, zd, zdd)
+        _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
+        if noise_on:
             for k in range(3):
-                row[k], row[6 + k], row[9 + k], row[12 + k] = zeta[k], z[k], Wd[k], Wdd[k]
-            if privileged:
-                _liquid_inertia(time[i], liquid[i], J, J_dot)
-                for a in range(3):
-                    for b in range(3):
-                        J[a, b] += J_static[i, a, b]
-                for k in range(6):
-                    a, b = _SYM_ROWS[k], _SYM_COLS[k]
-                    row[15 + k], row[21 + k] = J[a, b], J_dot[a, b]
-            for k in range(obs.shape[1]):
-                x = row[k]
-                x = 0.0 if np.isnan(x) else (big if x == np.inf else (-big if x == -np.inf else x))
-                obs[i, k] = min(max(x, low[k]), high[k])
-            if not with_score:
-                continue
-            finite = True
+                v[k] = bias[i, k] + noise_std[0] * noise[i, k]
+            _exp(v, E)
             for a in range(3):
-                finite = finite and np.isfinite(W[i, a])
                 for b in range(3):
-                    finite = finite and np.isfinite(R[i, a, b])
-            _exp(z, Rd)
-            e = _error_function(Rd, R[i]) if finite else 2.0
-            angle = _geodesic_angle(Rd, R[i], E) if finite else np.inf
-            rate2 = 0.0
-            rate_norm2 = 0.0
+                    Rm[a, b] = R[i, a, 0] * E[0, b] + R[i, a, 1] * E[1, b] + R[i, a, 2] * E[2, b]
             for k in range(3):
-                rate2 += (W[i, k] - Wd[k]) ** 2
-                rate_norm2 += W[i, k] * W[i, k]
-            done = (not finite) or np.sqrt(rate_norm2) > max_rate or angle > max_error_angle
-            effort = 0.0
-            for k in range(3):
-                a_k = min(max(action[i, k], -1.0), 1.0)
-                effort += a_k * a_k
-            reward[0, i] = -weights[0] * e
-            reward[1, i] = -weights[1] * (min(rate2, (2.0 * max_rate) ** 2) if finite else (2.0 * max_rate) ** 2)
-            reward[2, i] = -weights[2] * effort
-            reward[3, i] = -weights[3] * done
-            reward[4, i] = reward[0, i] + reward[1, i] + reward[2, i] + reward[3, i]
-            terminated[i] = done
-            score[0, i], score[1, i], score[2, i] = e, angle, np.sqrt(rate2)
+                row[3 + k] = W[i, k] + bias[i, 3 + k] + noise_std[1] * noise[i, 3 + k]
+        else:
+            for a in range(3):
+                row[3 + a] = W[i, a]
+                for b in range(3):
+                    Rm[a, b] = R[i, a, b]
+        _log(Rm, z, True, zeta)
+        for k in range(3):
+            row[k], row[6 + k], row[9 + k], row[12 + k] = zeta[k], z[k], Wd[k], Wdd[k]
+        if privileged:
+            _liquid_inertia(time[i], liquid[i], J, J_dot)
+            for a in range(3):
+                for b in range(3):
+                    J[a, b] += J_static[i, a, b]
+            for k in range(6):
+                a, b = _SYM_ROWS[k], _SYM_COLS[k]
+                row[15 + k], row[21 + k] = J[a, b], J_dot[a, b]
+        for k in range(obs.shape[1]):
+            x = row[k]
+            x = 0.0 if np.isnan(x) else (big if x == np.inf else (-big if x == -np.inf else x))
+            obs[i, k] = min(max(x, low[k]), high[k])
+        if not with_score:
+            continue
+        finite = True
+        for a in range(3):
+            finite = finite and np.isfinite(W[i, a])
+            for b in range(3):
+                finite = finite and np.isfinite(R[i, a, b])
+        _exp(z, Rd)
+        e = _error_function(Rd, R[i]) if finite else 2.0
+        angle = _geodesic_angle(Rd, R[i], E) if finite else np.inf
+        rate2 = 0.0
+        rate_norm2 = 0.0
+        for k in range(3):
+            rate2 += (W[i, k] - Wd[k]) ** 2
+            rate_norm2 += W[i, k] * W[i, k]
+        done = (not finite) or np.sqrt(rate_norm2) > max_rate or angle > max_error_angle
+        effort = 0.0
+        for k in range(3):
+            a_k = min(max(action[i, k], -1.0), 1.0)
+            effort += a_k * a_k
+        reward[0, i] = -weights[0] * e
+        reward[1, i] = -weights[1] * (min(rate2, (2.0 * max_rate) ** 2) if finite else (2.0 * max_rate) ** 2)
+        reward[2, i] = -weights[2] * effort
+        reward[3, i] = -weights[3] * done
+        reward[4, i] = reward[0, i] + reward[1, i] + reward[2, i] + reward[3, i]
+        terminated[i] = done
+        score[0, i], score[1, i], score[2, i] = e, angle, np.sqrt(rate2)
 
 
-_evaluate_serial = kernel(_evaluate_kernel)
-_evaluate_parallel = parallel_kernel(_evaluate_kernel)
+def _evaluate(
+    idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged, J_static,
+    liquid, low, high, obs, with_score, score, action, weights, max_rate, max_error_angle, reward, terminated,
+):  # fmt: skip
+    """Observations (float32, clipped to [low, high]) of the envs ``idx``; ``with_score``: also the error
+    function, geodesic angle and rate error into rows 0-2 of ``score``, the reward terms and their sum ``reward
+    (5, N)`` (tracking, rate, effort, termination, total) and ``terminated``, all from the true state.
+
+    ``noise_std = (attitude, rate)``: the measured attitude is ``R exp(b_R + s_R n_R)``, the measured rate
+    ``Omega + b_W + s_W n_W``. ``max_error_angle = inf`` disables that termination. The envs go in up to 64
+    blocks (in parallel when compiled with ``parallel=True``).
+    """
+    n = idx.shape[0]
+    blocks = min(n, 64)
+    for block in nb.prange(blocks):
+        _evaluate_block(
+            block * n // blocks, (block + 1) * n // blocks, idx, time, offset, amplitude, omega, phase, terms, R, W,
+            noise_on, bias, noise, noise_std, privileged, J_static, liquid, low, high, obs, with_score, score,
+            action, weights, max_rate, max_error_angle, reward, terminated,
+        )  # fmt: skip
+
+
+_evaluate_serial = kernel(_evaluate)
+_evaluate_parallel = parallel_kernel(_evaluate)
+_evaluate_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(_evaluate)
+_advance_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(dynamics._advance)
+
+
+def _control_step(
+    action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
+    actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques, saturated, steps, max_steps, idx, offset,
+    amplitude, omega, phase, terms, noise_on, bias, noise, noise_std, privileged, low, high, obs, score, weights,
+    max_rate, max_error_angle, reward, terminated, truncated,
+):  # fmt: skip
+    """One control step of every env in one call: ``dynamics._advance`` (``torques = (command, applied,
+    disturbance)``), then :func:`_evaluate` with scores, the step counters, ``score[3] = time`` and truncation at
+    ``max_steps`` (0: never). Returns False, having changed nothing, if ``action`` has a non-finite entry."""
+    ok = _advance_inlined(
+        action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
+        actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques[0], torques[1], torques[2], saturated,
+    )  # fmt: skip
+    if not ok:
+        return False
+    _evaluate_inlined(  # with_score = ok (True): a literal True would compile _evaluate_block a second time
+        idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged,
+        J_static, liquid, low, high, obs, ok, score, action, weights, max_rate, max_error_angle, reward, terminated,
+    )  # fmt: skip
+    for i in range(steps.shape[0]):
+        steps[i] += 1
+        score[3, i] = time[i]
+        truncated[i] = max_steps > 0 and steps[i] >= max_steps and not terminated[i]
+    return True
+
+
+_control_serial = kernel(_control_step)
+_control_parallel = parallel_kernel(_control_step)
 
 
 @dataclass(frozen=True)
@@ -199,6 +246,7 @@ class TrackingCore:
         self.max_torque = torque
         self.max_rate = float(max_rate)
         self.max_error_angle = max_error_angle
+        self._max_error_angle = np.inf if max_error_angle is None else float(max_error_angle)
         self.reward_weights = reward_weights if reward_weights is not None else RewardWeights()
         self.privileged = bool(privileged)
         self.max_episode_steps = max_episode_steps
@@ -361,7 +409,7 @@ class TrackingCore:
             self.R, self.Omega, self._noise_on, self.sensor_bias, self.noise, self._noise_std,
             self.privileged, self.J_static, self.liquid, self.obs_low, self.obs_high, self._obs, scores is not None,
             score, action, self._weights, self.max_rate,
-            np.inf if self.max_error_angle is None else self.max_error_angle, reward, terminated,
+            self._max_error_angle, reward, terminated,
         )  # fmt: skip
 
     # -- dynamics ------------------------------------------------------------------------------------------------
@@ -406,29 +454,33 @@ class TrackingCore:
         n = self.num_envs
         if action.shape != (n, 3):
             raise ValueError(f"action must have shape ({n}, 3), got {action.shape}")
+        if self._noise_on:  # the noise of the step's observation, drawn first: only if the step will happen
+            if not np.all(np.isfinite(action)):
+                self._raise_non_finite(action)
+            self._draw_noise(self._all)
+            self._take_noise(self._all)
         reward, score, vec = np.empty((5, n)), np.empty((4, n)), np.empty((3, n, 3))
-        flags = np.empty((2, n), dtype=np.bool_)  # terminated, saturated
-        ok = dynamics.advance(
+        flags = np.empty((3, n), dtype=np.bool_)  # terminated, saturated, truncated
+        obs = np.empty_like(self._obs)  # a new array: earlier observations handed out stay as they were
+        step = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
+        ok = step(
             action, self.max_torque, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
             self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self._actuator,
-            self.rotor_speed, self.command_queue, self.queue_head, self.n_substeps, self.physics_dt,
-            vec[0], vec[1], vec[2], flags[1],
+            self.rotor_speed, self.command_queue, self.queue_head, self.n_substeps, self.physics_dt, vec, flags[1],
+            self.steps, self.max_episode_steps or 0, self._all, self.ref_offset, self.ref_amplitude, self.ref_omega,
+            self.ref_phase, self.ref_terms, self._noise_on, self.sensor_bias, self.noise, self._noise_std,
+            self.privileged, self.obs_low, self.obs_high, obs, score, self._weights, self.max_rate,
+            self._max_error_angle, reward, flags[0], flags[2],
         )  # fmt: skip
         if not ok:
-            bad = np.argwhere(~np.isfinite(action))[0]
-            raise ValueError(f"action must be finite; env {bad[0]}, axis {bad[1]} is {action[tuple(bad)]}")
+            self._raise_non_finite(action)
+        self._obs = obs
         latency = self.command_queue.shape[0]
         if latency:
             self.queue_head = (self.queue_head + self.n_substeps) % latency
-        self.steps += 1
-        if self._noise_on:
-            self._draw_noise(self._all)
-            self._take_noise(self._all)
-        self._obs = np.empty_like(self._obs)  # a new array: earlier observations handed out stay as they were
-        self._evaluate(self._all, (score, reward, flags[0], action))
-        score[3] = self.time
-        if self.max_episode_steps is not None:
-            truncated = (self.steps >= self.max_episode_steps) & ~flags[0]
-        else:
-            truncated = np.zeros(n, dtype=np.bool_)
-        return reward, score, vec, flags[0], flags[1], truncated
+        return reward, score, vec, flags[0], flags[1], flags[2]
+
+    @staticmethod
+    def _raise_non_finite(action: np.ndarray) -> None:
+        bad = np.argwhere(~np.isfinite(action))[0]
+        raise ValueError(f"action must be finite; env {bad[0]}, axis {bad[1]} is {action[tuple(bad)]}")

@@ -482,8 +482,10 @@ class Task:
         axis, rate_axis = _unit(rng), _unit(rng)
         angle, rate = _uniform(rng, self.initial.angle), _uniform(rng, self.initial.rate)
         R0, Omega0 = np.empty((3, 3)), np.empty(3)
-        _initial_state(ref.offset[0], ref.amplitude[0], ref.omega[0], ref.phase[0], angle * axis, rate * rate_axis,
-                       self.initial.at_rest, R0, Omega0)  # fmt: skip
+        # (writable copies of the read-only reference: the kernels are compiled for writable arrays only)
+        offset, amplitude, omega, phase = (np.array(a[0]) for a in (ref.offset, ref.amplitude, ref.omega, ref.phase))
+        at_rest = self.initial.at_rest
+        _initial_state(offset, amplitude, omega, phase, angle * axis, rate * rate_axis, at_rest, R0, Omega0)
         dist = self.disturbance.sample(rng) if self.disturbance.enabled else np.zeros(DIST_DIM)
         bias = np.zeros(6)
         noise_seed = None
