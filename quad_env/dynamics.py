@@ -458,26 +458,23 @@ def _advance_block(
                     _put(J, Js[stage], j)
                     _put(J_inv, Jis[stage], j)
                     _put(J_dot, Ds[stage], j)
-        if s % 2 == 0:  # the state ping-pongs between two buffers (no copy, no reference counting)
-            if _rkmk4(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max):
-                _rkmk4_redo(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max)
-        elif _rkmk4(Rs_next, Ws_next, Rs, Ws, tau, Js, Jis, Ds, h, c2_max):
-            _rkmk4_redo(Rs_next, Ws_next, Rs, Ws, tau, Js, Jis, Ds, h, c2_max)
+        if _rkmk4(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max):
+            _rkmk4_redo(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max)
+        Rs, Ws, Rs_next, Ws_next = Rs_next, Ws_next, Rs, Ws  # the state ping-pongs between two buffers
         for j in range(B):
             t[j] += h
             if has_liquid[lo + j]:
                 for e in range(9):
                     Js[0, e, j], Jis[0, e, j], Ds[0, e, j] = Js[2, e, j], Jis[2, e, j], Ds[2, e, j]
-    odd = n_sub % 2 == 1  # the last step wrote Rs_next, Ws_next
     for j in range(B):
         i = lo + j
         time[i] = t[j]
         for a in range(3):
-            W[i, a] = Ws_next[a, j] if odd else Ws[a, j]
+            W[i, a] = Ws[a, j]
             applied[i, a] /= n_sub
             disturbance_mean[i, a] /= n_sub
             for b in range(3):
-                R[i, a, b] = Rs_next[3 * a + b, j] if odd else Rs[3 * a + b, j]
+                R[i, a, b] = Rs[3 * a + b, j]
 
 
 def _advance(
