@@ -85,12 +85,13 @@ def box_inertia(x: _Pair, y: _Pair, z: _Pair, mass: float) -> np.ndarray:
 
 
 def _box_inertia(a: float, b: float, c: float, d: float, e: float, f: float, m: float) -> np.ndarray:
-    """:func:`box_inertia` of checked values."""
-    mean = np.array([(a + b) / 2, (c + d) / 2, (e + f) / 2])  # m
-    mean_sq = np.array([a * a + a * b + b * b, c * c + c * d + d * d, e * e + e * f + f * f]) / 3  # m^2
-    second = np.outer(mean, mean)  # <x_i x_j> for i != j (independent axes)
-    np.fill_diagonal(second, mean_sq)
-    return m * (np.trace(second) * np.eye(3) - second)  # eqs 24-26 diagonal, 27-29 (negative) products
+    """:func:`box_inertia` of checked values (scalar arithmetic: it runs at every episode reset)."""
+    mean = ((a + b) / 2, (c + d) / 2, (e + f) / 2)  # m
+    mean_sq = ((a * a + a * b + b * b) / 3, (c * c + c * d + d * d) / 3, (e * e + e * f + f * f) / 3)  # m^2
+    trace = mean_sq[0] + mean_sq[1] + mean_sq[2]
+    # eqs 24-26: m (<|x|^2> - <x_i^2>) on the diagonal; 27-29: -m <x_i x_j> = -m <x_i> <x_j> (independent axes)
+    return np.array([[m * (trace - mean_sq[i]) if i == j else m * -(mean[i] * mean[j]) for j in range(3)]
+                     for i in range(3)])  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -307,11 +307,29 @@ def _random_smooth(
     omega = rng.uniform(lo, hi, size=shape)
     phase = rng.uniform(0.0, 2.0 * np.pi, size=shape)
     raw = rng.uniform(-1.0, 1.0, size=shape) * scale_axis[:, None]
-    rate = np.linalg.norm(np.abs(raw * omega).sum(axis=-1), axis=-1)
-    with np.errstate(divide="ignore"):  # a zero rate (omega_range = (0, 0)) allows any scale: inf
-        angle_scale = np.min((max_angle - np.abs(offset)) / np.abs(raw).sum(axis=-1), axis=-1)
-        scale = np.minimum(angle_scale, max_rate / rate)
-    return SumOfSines._trusted(offset, raw * scale[:, None, None], omega, phase)
+    amplitude = np.empty(shape)
+    _bounded_amplitudes(offset, raw, omega, max_angle, max_rate, amplitude)
+    return SumOfSines._trusted(offset, amplitude, omega, phase)
+
+
+@kernel
+def _bounded_amplitudes(offset, raw, omega, max_angle, max_rate, amplitude) -> None:
+    """amplitude = raw * s per env, s the largest scale with ``max_rate()`` <= max_rate and ``|offset_i| +
+    sum_k |amplitude_ik|`` <= max_angle (see :func:`random_smooth`). A zero rate or a zero axis allows any
+    scale (inf) for that bound."""
+    for n in range(raw.shape[0]):
+        rate2, angle_scale = 0.0, np.inf
+        for i in range(3):
+            axis_rate, axis_sum = 0.0, 0.0
+            for k in range(raw.shape[2]):
+                axis_rate += abs(raw[n, i, k] * omega[n, i, k])
+                axis_sum += abs(raw[n, i, k])
+            rate2 += axis_rate * axis_rate
+            angle_scale = min(angle_scale, (max_angle - abs(offset[n, i])) / axis_sum)
+        scale = min(angle_scale, max_rate / np.sqrt(rate2))
+        for i in range(3):
+            for k in range(raw.shape[2]):
+                amplitude[n, i, k] = raw[n, i, k] * scale
 
 
 @kernel
