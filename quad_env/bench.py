@@ -1,15 +1,21 @@
-"""Throughput benchmark: python -m quad_env.bench [--seconds S] [--sizes 1 64 1024 4096].
+"""Throughput benchmark: python -m quad_env.bench [--seconds S] [--sizes 1 64 1024 4096] [--tasks full ...]
+[--cold-start].
 
 Prints, in one run: steps/s of the single env through ``gymnasium.make`` next to Gymnasium's ``Pendulum-v1``, env
-steps/s of the vector env at several batch sizes (10 ms control, 1 ms physics, random task, autoreset included),
-and physics steps/s of the simulator's hot loop alone (``dynamics.advance``). Each figure is the median of three
-timed runs of about ``S`` seconds.
+steps/s of the vector env at several batch sizes (10 ms control, 1 ms physics, random actions, episode sampling
+and autoreset included) for each task, and physics steps/s of the simulator's hot loop alone
+(``dynamics.advance``). Each figure is the median of three timed runs of about ``S`` seconds. ``--cold-start``
+also times, in a fresh interpreter with an empty numba cache, the first import, ``gymnasium.make``, reset and step.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -18,6 +24,7 @@ import numpy as np
 
 import quad_env  # noqa: F401  (registers the environments)
 from quad_env import dynamics, inertia, so3
+from quad_env.tasks import PRESETS
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 
@@ -53,8 +60,8 @@ def single_env(env_id: str, seconds: float) -> float:
     return _rate(run, 1, seconds)
 
 
-def vector_env(num_envs: int, seconds: float) -> float:
-    env = QuadSO3TrackVectorEnv(num_envs=num_envs, task="full", max_episode_steps=1000)
+def vector_env(num_envs: int, seconds: float, task: str = "full") -> float:
+    env = QuadSO3TrackVectorEnv(num_envs=num_envs, task=task, max_episode_steps=1000)
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-0.05, 0.05, size=(num_envs, 3)).astype(np.float32)
 
@@ -88,13 +95,39 @@ def physics_core(num_envs: int, seconds: float) -> float:
     return _rate(run, 10 * n, seconds)
 
 
+_COLD_START = """
+import time
+t0 = time.perf_counter()
+import numpy as np, gymnasium as gym
+import quad_env
+env = gym.make("QuadSO3Track-v0")
+env.reset(seed=0)
+env.step(np.zeros(3, dtype=np.float32))
+print(time.perf_counter() - t0)
+"""
+
+
+def cold_start() -> float:
+    """Seconds from a fresh interpreter's first import to its first step, with an empty numba cache (compiling
+    every kernel on that path), measured inside the child."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", _COLD_START], env=env, check=True, capture_output=True, text=True)
+    return float(out.stdout.split()[-1])
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m quad_env.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="length of each timed run (default 1)")
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096], help="vector env batch sizes")
+    parser.add_argument("--tasks", nargs="+", default=["full"], help="vector env tasks (presets; default full)")
+    parser.add_argument("--cold-start", action="store_true", help="also time a cold start (empty numba cache)")
     args = parser.parse_args(argv)
     if args.seconds <= 0 or any(s < 1 for s in args.sizes):
         parser.error("--seconds must be > 0 and every --sizes entry >= 1")
+    unknown = [t for t in args.tasks if t not in PRESETS]
+    if unknown:
+        parser.error(f"unknown task {unknown[0]!r}; presets: {', '.join(PRESETS)}")
 
     print(
         f"quad_env {quad_env.__version__}, numpy {np.__version__}, Python {platform.python_version()}, "
@@ -105,13 +138,16 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'single env, gymnasium.make':<44} {'steps/s':>12}")
     print(f"  {'Pendulum-v1':<42} {pendulum:12,.0f}")
     print(f"  {'QuadSO3Track-v0 (10 physics steps each)':<42} {ours:12,.0f}   ({ours / pendulum:.3f} x Pendulum)")
-    print(f"{'vector env, QuadSO3Track-v0 task':<44} {'env steps/s':>12} {'physics steps/s':>16}")
-    for n in args.sizes:
-        rate = vector_env(n, args.seconds)
-        print(f"  {'N = ' + str(n):<42} {rate:12,.0f} {10 * rate:16,.0f}")
+    for task in args.tasks:
+        print(f"{'vector env, task ' + task:<44} {'env steps/s':>12} {'physics steps/s':>16}")
+        for n in args.sizes:
+            rate = vector_env(n, args.seconds, task)
+            print(f"  {'N = ' + str(n):<42} {rate:12,.0f} {10 * rate:16,.0f}")
     print(f"{'physics core, dynamics.advance':<44} {'':>12} {'physics steps/s':>16}")
     for n in args.sizes:
         print(f"  {'N = ' + str(n):<42} {'':>12} {physics_core(n, args.seconds):16,.0f}")
+    if args.cold_start:
+        print(f"{'cold start: import, make, reset, step':<44} {cold_start():11.1f} s   (empty numba cache)")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,22 @@
+"""The benchmark script runs and reports every figure (its speed is measured by running it, not here)."""
+
+import pytest
+
+from quad_env import bench
+
+
+def test_bench_prints_every_section(capsys):
+    bench.main(["--seconds", "0.01", "--sizes", "1", "3", "--tasks", "nominal", "realistic"])
+    out = capsys.readouterr().out
+    for line in ("Pendulum-v1", "x Pendulum", "vector env, task nominal", "vector env, task realistic",
+                 "physics core", "N = 3"):  # fmt: skip
+        assert line in out
+    rates = [float(row.split()[-1].replace(",", "")) for row in out.splitlines() if row.strip().startswith("N = ")]
+    assert len(rates) == 3 * 2 and all(r > 0 for r in rates)
+
+
+@pytest.mark.parametrize("argv", [["--seconds", "0"], ["--sizes", "0"], ["--tasks", "no_such_task"]])
+def test_bench_rejects_bad_arguments(argv, capsys):
+    with pytest.raises(SystemExit):
+        bench.main(argv)
+    assert "error" in capsys.readouterr().err
