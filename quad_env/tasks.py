@@ -198,26 +198,23 @@ class ReferenceDist:
             raise ValueError(f"reference.kind must be one of {REFERENCE_KINDS}, got {self.kind!r}")
         object.__setattr__(self, "params", dict(self.params))
         object.__setattr__(self, "time_offset", _range("reference.time_offset", self.time_offset, 0.0, 1e4, "s"))
-        ref = self._build(np.random.default_rng(0))  # validates params
-        # What sample() reuses: the reference itself if it is deterministic, else random_smooth's checked args.
-        cache = references._random_smooth_params(**self.params) if self.kind == "random_smooth" else ref
+        # What sample() reuses, checked here: random_smooth's arguments, or the deterministic reference itself.
+        cache = self._build()
         object.__setattr__(self, "_cache", cache)
         if self.kind == "random_smooth":
-            rate = float(self.params.get("max_rate", 1.5))
-            angle = float(self.params.get("max_angle", 0.8)) * np.sqrt(3)
+            terms, angle, rate = cache[1], cache[2] * np.sqrt(3), cache[3]  # bounds that random_smooth enforces
         else:
-            rate, angle = (
-                float(ref.max_rate()[0]),
-                float(np.linalg.norm(np.abs(ref.offset) + np.abs(ref.amplitude).sum(-1))),
-            )
-        if ref.amplitude.shape[-1] > MAX_TERMS:
-            raise ValueError(f"reference has {ref.amplitude.shape[-1]} terms per axis; at most {MAX_TERMS}")
+            terms, rate = cache.amplitude.shape[-1], float(cache.max_rate()[0])
+            angle = float(np.linalg.norm(np.abs(cache.offset) + np.abs(cache.amplitude).sum(-1)))
+        if terms > MAX_TERMS:
+            raise ValueError(f"reference has {terms} terms per axis; at most {MAX_TERMS}")
         if rate > MAX_REFERENCE_RATE:
             raise ValueError(f"reference rate bound {rate:.3g} rad/s exceeds {MAX_REFERENCE_RATE} rad/s")
         if angle > MAX_REFERENCE_ANGLE and self.kind != "random_smooth":
             raise ValueError(f"reference |zeta_d| may reach {angle:.3g} rad; at most {MAX_REFERENCE_ANGLE:.3g} rad")
 
-    def _build(self, rng: np.random.Generator) -> references.SumOfSines:
+    def _build(self) -> references.SumOfSines | tuple:
+        """The deterministic reference, or for ``random_smooth`` its checked arguments (no draw)."""
         p = self.params
         try:
             if self.kind == "paper":
@@ -233,7 +230,7 @@ class ReferenceDist:
                 if unknown:
                     raise TypeError(f"unexpected keyword argument {sorted(unknown)[0]!r}")
                 return references.sinusoid(p.get("offset", 0.0), 0.0, 0.0)
-            return references.random_smooth(rng, 1, **p)
+            return references._random_smooth_params(**p)
         except TypeError as err:  # unknown or missing keyword arguments
             raise ValueError(f"reference.params for kind {self.kind!r}: {err}") from None
 
