@@ -160,27 +160,32 @@ _advance_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(dyn
 
 
 def _control_step(
-    action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
-    actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques, saturated, steps, max_steps, idx, offset,
-    amplitude, omega, phase, terms, noise_on, bias, noise, noise_std, privileged, low, high, obs, score, weights,
-    max_rate, max_error_angle, reward, terminated, truncated,
+    action, consts, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
+    actuator_on, rotor_speed, queue, head, n_sub, h, torques, steps, max_steps, idx, offset, amplitude, omega, phase,
+    terms, noise_on, bias, noise, privileged, bounds, obs, out, max_rate, max_error_angle, flags,
 ):  # fmt: skip
     """One control step of every env in one call: ``dynamics._advance`` (``torques = (command, applied,
-    disturbance)``), then :func:`_evaluate` with scores, the step counters, ``score[3] = time`` and truncation at
-    ``max_steps`` (0: never). Returns False, having changed nothing, if ``action`` has a non-finite entry."""
+    disturbance)``), then :func:`_evaluate` with scores, the step counters and truncation at ``max_steps`` (0:
+    never). Few arguments, as each costs time in the call: ``consts = (max_torque (3), actuator (7), noise_std (2),
+    weights (4))``, ``bounds = (low, high)`` of the observation, ``out (9, N) = (reward (5), score (3), time)``,
+    ``flags (3, N) = (terminated, saturated, truncated)``. Returns False, having changed nothing, if ``action`` has
+    a non-finite entry."""
+    max_torque, actuator, noise_std, weights = consts[0:3], consts[3:10], consts[10:12], consts[12:16]
+    reward, score, terminated, truncated = out[0:5], out[5:9], flags[0], flags[2]
     ok = _advance_inlined(
         action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
-        actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques[0], torques[1], torques[2], saturated,
+        actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques[0], torques[1], torques[2], flags[1],
     )  # fmt: skip
     if not ok:
         return False
     _evaluate_inlined(  # with_score = ok (True): a literal True would compile _evaluate_block a second time
         idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged,
-        J_static, liquid, low, high, obs, ok, score, action, weights, max_rate, max_error_angle, reward, terminated,
+        J_static, liquid, bounds[0], bounds[1], obs, ok, score, action, weights, max_rate, max_error_angle, reward,
+        terminated,
     )  # fmt: skip
     for i in range(steps.shape[0]):
         steps[i] += 1
-        score[3, i] = time[i]
+        out[8, i] = time[i]
         truncated[i] = max_steps > 0 and steps[i] >= max_steps and not terminated[i]
     return True
 
@@ -252,6 +257,9 @@ class TrackingCore:
         self.max_episode_steps = max_episode_steps
         self.obs_dim = 27 if privileged else 15
         self.obs_low, self.obs_high = self._obs_bounds()
+        self._bounds = np.stack([self.obs_low, self.obs_high])
+        w = self.reward_weights
+        self._weights = np.array([w.tracking, w.rate, w.effort, w.termination])
         self.set_task(task)
 
         n = self.num_envs
@@ -281,8 +289,6 @@ class TrackingCore:
         self._all = np.arange(n)
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         self._no_score = (np.zeros((3, n)), np.zeros((5, n)), np.zeros(n, dtype=np.bool_), np.zeros((n, 3)))
-        w = self.reward_weights
-        self._weights = np.array([w.tracking, w.rate, w.effort, w.termination])
 
     # -- configuration -------------------------------------------------------------------------------------------
 
@@ -306,6 +312,7 @@ class TrackingCore:
         self._actuator = np.array([act.mass * GRAVITY, act.thrust_coeff, act.arm, act.drag_ratio,
                                    act.speed_range[0] ** 2, act.speed_range[1] ** 2,
                                    np.exp(-self.physics_dt / act.time_constant)])  # fmt: skip
+        self._consts = np.concatenate([self.max_torque, self._actuator, self._noise_std, self._weights])
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         high = np.empty(self.obs_dim, dtype=np.float32)
@@ -459,18 +466,17 @@ class TrackingCore:
                 self._raise_non_finite(action)
             self._draw_noise(self._all)
             self._take_noise(self._all)
-        reward, score, vec = np.empty((5, n)), np.empty((4, n)), np.empty((3, n, 3))
+        out, vec = np.empty((9, n)), np.empty((3, n, 3))  # (reward (5), score (4)); torques
         flags = np.empty((3, n), dtype=np.bool_)  # terminated, saturated, truncated
         obs = np.empty_like(self._obs)  # a new array: earlier observations handed out stay as they were
         step = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
         ok = step(
-            action, self.max_torque, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
-            self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self._actuator,
-            self.rotor_speed, self.command_queue, self.queue_head, self.n_substeps, self.physics_dt, vec, flags[1],
-            self.steps, self.max_episode_steps or 0, self._all, self.ref_offset, self.ref_amplitude, self.ref_omega,
-            self.ref_phase, self.ref_terms, self._noise_on, self.sensor_bias, self.noise, self._noise_std,
-            self.privileged, self.obs_low, self.obs_high, obs, score, self._weights, self.max_rate,
-            self._max_error_angle, reward, flags[0], flags[2],
+            action, self._consts, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
+            self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self.rotor_speed,
+            self.command_queue, self.queue_head, self.n_substeps, self.physics_dt, vec, self.steps,
+            self.max_episode_steps or 0, self._all, self.ref_offset, self.ref_amplitude, self.ref_omega,
+            self.ref_phase, self.ref_terms, self._noise_on, self.sensor_bias, self.noise, self.privileged,
+            self._bounds, obs, out, self.max_rate, self._max_error_angle, flags,
         )  # fmt: skip
         if not ok:
             self._raise_non_finite(action)
@@ -478,7 +484,7 @@ class TrackingCore:
         latency = self.command_queue.shape[0]
         if latency:
             self.queue_head = (self.queue_head + self.n_substeps) % latency
-        return reward, score, vec, flags[0], flags[1], flags[2]
+        return out[0:5], out[5:9], vec, flags[0], flags[1], flags[2]
 
     @staticmethod
     def _raise_non_finite(action: np.ndarray) -> None:
