@@ -160,9 +160,9 @@ _advance_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(dyn
 
 
 def _control_step(
-    action, consts, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
-    actuator_on, rotor_speed, queue, head, n_sub, h, torques, steps, max_steps, idx, offset, amplitude, omega, phase,
-    terms, noise_on, bias, noise, privileged, bounds, obs, out, max_rate, max_error_angle, flags,
+    action, torques, obs, out, flags, head, max_steps, consts, R, W, time, J_static, liquid, has_liquid, disturbance,
+    disturbance_on, impulse_duration, actuator_on, rotor_speed, queue, n_sub, h, steps, idx, offset, amplitude,
+    omega, phase, terms, noise_on, bias, noise, privileged, bounds, max_rate, max_error_angle,
 ):  # fmt: skip
     """One control step of every env in one call: ``dynamics._advance`` (``torques = (command, applied,
     disturbance)``), then :func:`_evaluate` with scores, the step counters and truncation at ``max_steps`` (0:
@@ -313,6 +313,7 @@ class TrackingCore:
                                    act.speed_range[0] ** 2, act.speed_range[1] ** 2,
                                    np.exp(-self.physics_dt / act.time_constant)])  # fmt: skip
         self._consts = np.concatenate([self.max_torque, self._actuator, self._noise_std, self._weights])
+        self._step_args: tuple | None = None  # rebuilt on the next step (arrays are assigned only here and in init)
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         high = np.empty(self.obs_dim, dtype=np.float32)
@@ -470,14 +471,16 @@ class TrackingCore:
         flags = np.empty((3, n), dtype=np.bool_)  # terminated, saturated, truncated
         obs = np.empty_like(self._obs)  # a new array: earlier observations handed out stay as they were
         step = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
-        ok = step(
-            action, self._consts, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
-            self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self.rotor_speed,
-            self.command_queue, self.queue_head, self.n_substeps, self.physics_dt, vec, self.steps,
-            self.max_episode_steps or 0, self._all, self.ref_offset, self.ref_amplitude, self.ref_omega,
-            self.ref_phase, self.ref_terms, self._noise_on, self.sensor_bias, self.noise, self.privileged,
-            self._bounds, obs, out, self.max_rate, self._max_error_angle, flags,
-        )  # fmt: skip
+        if self._step_args is None:  # the arguments that stay the same objects from step to step
+            self._step_args = (
+                self._consts, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
+                self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self.rotor_speed,
+                self.command_queue, self.n_substeps, self.physics_dt, self.steps, self._all, self.ref_offset,
+                self.ref_amplitude, self.ref_omega, self.ref_phase, self.ref_terms, self._noise_on, self.sensor_bias,
+                self.noise, self.privileged, self._bounds, self.max_rate, self._max_error_angle,
+            )  # fmt: skip
+        max_steps = self.max_episode_steps or 0
+        ok = step(action, vec, obs, out, flags, self.queue_head, max_steps, *self._step_args)
         if not ok:
             self._raise_non_finite(action)
         self._obs = obs
