@@ -22,6 +22,7 @@ def _results(agents: dict[str, dict[str, float]]) -> dict:
     classical = {
         "pd_paper": {"nominal": 1.0, "payload": 1.0},
         "pd_tuned": {"nominal": 0.5, "payload": 0.5},
+        "geometric_tuned": {"nominal": 0.6, "payload": 0.45},  # worse overall than pd_tuned (0.52 > 0.5)
         "adaptive": {"nominal": 0.9, "payload": 0.8},
         "pd_true_inertia": {"nominal": 1.0, "payload": 0.7},
     }
@@ -47,7 +48,7 @@ def test_report_groups_seeds_and_judges_the_target():
     assert "| other | 7: 0.485 | 0.485 | other-seed7 (0.485) |" in text
     assert "`pd_tuned`" in text and "`adaptive`" in text and "`pd_true_inertia`" in text
     assert "cfg-seed2" not in text.split("## IQM IAE")[1]  # only the best seed of a config is tabulated
-    assert "| payload | 1 [0.9, 1.1] | 0.5 [0.45, 0.55] |" in text
+    assert "| payload | 1 [0.9, 1.1] | 0.5 [0.45, 0.55] | 0.45 [0.405, 0.495] |" in text  # best tuned first
     assert "| cfg | 1: payload | 1.04 | yes |" in text
     assert "| other | 0 | 1 | no |" in text
     for phase in ("whole", "transient", "tracking"):

@@ -6,7 +6,7 @@ Trained agents are the entrants evaluated with ``--model RUN_DIR``; their runs a
 
 * per config: the overall score of every seed, their mean and the best seed;
 * per phase (whole episode, transient, tracking) and task: the IQM IAE [95% bootstrap CI] of the reference
-  controller, the best tuned classical controller (entrants named ``*_tuned``, best overall score), the adaptive
+  controller, the tuned classical controllers (entrants named ``*_tuned``, best overall score first), the adaptive
   baseline, every privileged entrant and the best seed of every config;
 * the target of the residual-RL claim, per config (best seed): on how many perturbed tasks (every task but
   ``nominal``) it beats the best tuned classical controller -- the upper end of its CI lies below that
@@ -58,7 +58,11 @@ def report(results: Mapping[str, Any]) -> str:
     tuned = [n for n in classical if n.endswith("_tuned")]
     best_tuned = min(tuned, key=overall.__getitem__) if tuned else None
     best = {c: min((n for _, n in runs), key=overall.__getitem__) for c, runs in sorted(trained.items())}
-    shown = [results["reference"], best_tuned, "adaptive" if "adaptive" in classical else None]
+    shown = [
+        results["reference"],
+        *sorted(tuned, key=overall.__getitem__),
+        "adaptive" if "adaptive" in classical else None,
+    ]
     shown += [n for n, e in entrants.items() if e.get("privileged") and n in overall] + list(best.values())
     shown = list(dict.fromkeys(n for n in shown if n))
 
