@@ -153,7 +153,6 @@ def _evaluate(
         )  # fmt: skip
 
 
-_evaluate_serial = kernel(_evaluate)
 _evaluate_parallel = parallel_kernel(_evaluate)
 _evaluate_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(_evaluate)
 _advance_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(dynamics._advance)
@@ -407,18 +406,19 @@ class TrackingCore:
         """
         return self._obs.copy()
 
-    def _evaluate(self, idx: np.ndarray, scores: tuple | None = None) -> None:
-        """Fill the observations of the envs ``idx``; given ``scores = (score, reward, terminated, action)``
-        output arrays and the action, also the step's scores (see ``_evaluate_kernel``)."""
-        score, reward, terminated, action = self._no_score if scores is None else scores
-        kernel_ = _evaluate_parallel if idx.shape[0] >= dynamics.PARALLEL_THRESHOLD else _evaluate_serial
-        kernel_(
+    def _evaluate(self, idx: np.ndarray) -> None:
+        """Fill the observations of the envs ``idx`` (no scores: the control step computes those)."""
+        score, reward, terminated, action = self._no_score
+        args = (
             idx, self.time, self.ref_offset, self.ref_amplitude, self.ref_omega, self.ref_phase, self.ref_terms,
-            self.R, self.Omega, self._noise_on, self.sensor_bias, self.noise, self._noise_std,
-            self.privileged, self.J_static, self.liquid, self.obs_low, self.obs_high, self._obs, scores is not None,
-            score, action, self._weights, self.max_rate,
-            self._max_error_angle, reward, terminated,
+            self.R, self.Omega, self._noise_on, self.sensor_bias, self.noise, self._noise_std, self.privileged,
+            self.J_static, self.liquid, self.obs_low, self.obs_high, self._obs, False, score, action, self._weights,
+            self.max_rate, self._max_error_angle, reward, terminated,
         )  # fmt: skip
+        if idx.shape[0] >= dynamics.PARALLEL_THRESHOLD:
+            _evaluate_parallel(*args)
+        else:  # one block: the block kernel itself (compiled anyway for the control step)
+            _evaluate_block(0, idx.shape[0], *args)
 
     # -- dynamics ------------------------------------------------------------------------------------------------
 
