@@ -436,28 +436,27 @@ class TrackingCore:
         (N m), ``disturbance_torque`` (mean, N m) and ``actuator_saturated`` (a rotor speed limit was hit).
         Finished environments are not reset here. Every returned array is new (nothing is reused later).
         """
-        out = self._step(action)
-        reward, score, vec = out[0], out[1], out[2]
+        out, vec, flags = self._step(action)
         info = {
-            "reward_tracking": reward[0],
-            "reward_rate": reward[1],
-            "reward_effort": reward[2],
-            "reward_termination": reward[3],
-            "error_function": score[0],
-            "geodesic_angle": score[1],
-            "rate_error": score[2],
+            "reward_tracking": out[0],
+            "reward_rate": out[1],
+            "reward_effort": out[2],
+            "reward_termination": out[3],
+            "error_function": out[5],
+            "geodesic_angle": out[6],
+            "rate_error": out[7],
             "torque": vec[1],
             "torque_command": vec[0],
             "disturbance_torque": vec[2],
-            "actuator_saturated": out[4],
-            "time": score[3],
+            "actuator_saturated": flags[1],
+            "time": out[8],
         }
-        return self._obs, reward[4], out[3], out[5], info
+        return self._obs, out[4], flags[0], flags[2], info
 
-    def _step(self, action: np.ndarray) -> tuple[np.ndarray, ...]:
-        """:meth:`step` without the info dict: ``(reward (5, N) (the terms, then their sum), score (4, N)
-        (error_function, geodesic_angle, rate_error, time), torques (3, N, 3) (command, applied, disturbance),
-        terminated, saturated, truncated)``, all new arrays; the observation is ``self._obs``."""
+    def _step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` without the info dict: new arrays ``out (9, N)`` (the four reward terms, their sum,
+        error_function, geodesic_angle, rate_error, time), ``torques (3, N, 3)`` (command, applied, disturbance) and
+        ``flags (3, N)`` (terminated, saturated, truncated); the observation is ``self._obs``."""
         action = np.ascontiguousarray(action, dtype=np.float64)
         n = self.num_envs
         if action.shape != (n, 3):
@@ -487,7 +486,7 @@ class TrackingCore:
         latency = self.command_queue.shape[0]
         if latency:
             self.queue_head = (self.queue_head + self.n_substeps) % latency
-        return out[0:5], out[5:9], vec, flags[0], flags[1], flags[2]
+        return out, vec, flags
 
     @staticmethod
     def _raise_non_finite(action: np.ndarray) -> None:

@@ -163,25 +163,26 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")  # (the core checks finiteness)
-        reward, score, torques, terminated, saturated, _ = self.core._step(action[None])
-        r = reward[:, 0].tolist()
-        e, angle, rate_error, time = score[:, 0].tolist()
+        out, torques, flags = self.core._step(action[None])
+        r0, r1, r2, r3, reward, e, angle, rate_error, time = out[:, 0].tolist()
+        terminated, saturated, _ = flags[:, 0].tolist()
+        torques = torques[:, 0]
         info = {
-            "reward_tracking": r[0],
-            "reward_rate": r[1],
-            "reward_effort": r[2],
-            "reward_termination": r[3],
+            "reward_tracking": r0,
+            "reward_rate": r1,
+            "reward_effort": r2,
+            "reward_termination": r3,
             "error_function": e,
             "geodesic_angle": angle,
             "rate_error": rate_error,
-            "torque": torques[1, 0],
-            "torque_command": torques[0, 0],
-            "disturbance_torque": torques[2, 0],
-            "actuator_saturated": bool(saturated[0]),
+            "torque": torques[1],
+            "torque_command": torques[0],
+            "disturbance_torque": torques[2],
+            "actuator_saturated": saturated,
             "time": time,
         }  # the keys of TrackingCore.step's info, as scalars and (3,) arrays
         self._last_error = e
-        return self.core._obs[0], r[4], bool(terminated[0]), False, info
+        return self.core._obs[0], reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
