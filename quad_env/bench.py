@@ -133,6 +133,8 @@ def main(argv: list[str] | None = None) -> None:
         f"quad_env {quad_env.__version__}, numpy {np.__version__}, Python {platform.python_version()}, "
         f"{platform.machine()}"
     )
+    if args.cold_start:  # first: the worker threads of the parallel runs below would compete with the child
+        print(f"{'cold start: import, make, reset, step':<44} {cold_start():11.1f} s   (empty numba cache)")
     pendulum = single_env("Pendulum-v1", args.seconds)
     ours = single_env("QuadSO3Track-v0", args.seconds)
     print(f"{'single env, gymnasium.make':<44} {'steps/s':>12}")
@@ -146,8 +148,6 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'physics core, dynamics.advance':<44} {'':>12} {'physics steps/s':>16}")
     for n in args.sizes:
         print(f"  {'N = ' + str(n):<42} {'':>12} {physics_core(n, args.seconds):16,.0f}")
-    if args.cold_start:
-        print(f"{'cold start: import, make, reset, step':<44} {cold_start():11.1f} s   (empty numba cache)")
 
 
 if __name__ == "__main__":
