@@ -210,6 +210,26 @@ class RewardWeights:
             object.__setattr__(self, name, value)
 
 
+def step_info(out, torques, saturated) -> dict:
+    """The info of a step from the rows of the control step's ``out`` (reward terms 0-3, their sum 4,
+    error_function, geodesic_angle, rate_error, time) and ``torques`` (command, applied, disturbance): arrays over
+    the batch, or one env's values."""
+    return {
+        "reward_tracking": out[0],
+        "reward_rate": out[1],
+        "reward_effort": out[2],
+        "reward_termination": out[3],
+        "error_function": out[5],
+        "geodesic_angle": out[6],
+        "rate_error": out[7],
+        "torque": torques[1],
+        "torque_command": torques[0],
+        "disturbance_torque": torques[2],
+        "actuator_saturated": saturated,
+        "time": out[8],
+    }
+
+
 class TrackingCore:
     """N attitude-tracking episodes advanced in lockstep. Arrays are float64; observations float32."""
 
@@ -436,22 +456,8 @@ class TrackingCore:
         (N m), ``disturbance_torque`` (mean, N m) and ``actuator_saturated`` (a rotor speed limit was hit).
         Finished environments are not reset here. Every returned array is new (nothing is reused later).
         """
-        out, vec, flags = self._step(action)
-        info = {
-            "reward_tracking": out[0],
-            "reward_rate": out[1],
-            "reward_effort": out[2],
-            "reward_termination": out[3],
-            "error_function": out[5],
-            "geodesic_angle": out[6],
-            "rate_error": out[7],
-            "torque": vec[1],
-            "torque_command": vec[0],
-            "disturbance_torque": vec[2],
-            "actuator_saturated": flags[1],
-            "time": out[8],
-        }
-        return self._obs, out[4], flags[0], flags[2], info
+        out, torques, flags = self._step(action)
+        return self._obs, out[4], flags[0], flags[2], step_info(out, torques, flags[1])
 
     def _step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` without the info dict: new arrays ``out (9, N)`` (the four reward terms, their sum,

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from quad_env import so3
-from quad_env.core import RewardWeights, TrackingCore
+from quad_env.core import RewardWeights, TrackingCore, step_info
 from quad_env.tasks import Task, get_task
 
 __all__ = ["QuadSO3TrackEnv", "CoreShell", "make_core", "apply_reset_options"]
@@ -164,25 +164,11 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         if action.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")  # (the core checks finiteness)
         out, torques, flags = self.core._step(action[None])
-        r0, r1, r2, r3, reward, e, angle, rate_error, time = out[:, 0].tolist()
+        values = out[:, 0].tolist()
         terminated, saturated, _ = flags[:, 0].tolist()
-        torques = torques[:, 0]
-        info = {
-            "reward_tracking": r0,
-            "reward_rate": r1,
-            "reward_effort": r2,
-            "reward_termination": r3,
-            "error_function": e,
-            "geodesic_angle": angle,
-            "rate_error": rate_error,
-            "torque": torques[1],
-            "torque_command": torques[0],
-            "disturbance_torque": torques[2],
-            "actuator_saturated": saturated,
-            "time": time,
-        }  # the keys of TrackingCore.step's info, as scalars and (3,) arrays
-        self._last_error = e
-        return self.core._obs[0], reward, terminated, False, info
+        info = step_info(values, torques[:, 0], saturated)  # the keys of TrackingCore.step, as scalars and (3,)
+        self._last_error = info["error_function"]
+        return self.core._obs[0], values[4], terminated, False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
