@@ -155,7 +155,7 @@ def _evaluate(
 
 _evaluate_parallel = parallel_kernel(_evaluate)
 _evaluate_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(_evaluate)
-_advance_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(dynamics._advance)
+_advance_batch = dynamics._advance_serial  # _control_parallel calls dynamics._advance_parallel instead
 
 
 def _control_step(
@@ -171,7 +171,7 @@ def _control_step(
     a non-finite entry."""
     max_torque, actuator, noise_std, weights = consts[0:3], consts[3:10], consts[10:12], consts[12:16]
     reward, score, terminated, truncated = out[0:5], out[5:9], flags[0], flags[2]
-    ok = _advance_inlined(
+    ok = _advance_batch(
         action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
         actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques[0], torques[1], torques[2], flags[1],
     )  # fmt: skip
@@ -190,7 +190,7 @@ def _control_step(
 
 
 _control_serial = kernel(_control_step)
-_control_parallel = parallel_kernel(_control_step)
+_control_parallel = parallel_kernel(_control_step, _advance_batch=dynamics._advance_parallel)
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from quad_env.inertia import _liquid_inertia
+from quad_env.inertia import _liquid_inertia_at, _liquid_phase, _liquid_phase_shift
 from quad_env.so3 import (
     _A_SERIES,
     _B_SERIES,
@@ -359,9 +359,10 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 
 
 @kernel
-def _stage_inertia(t, liquid, J_static, J, J_dot, J_inv) -> None:
-    """J = J_static + DeltaJ_liquid(t), its derivative and inverse, into (3, 3) outputs."""
-    _liquid_inertia(t, liquid, J, J_dot)
+def _stage_inertia(phase, j, liquid, J_static, J, J_dot, J_inv) -> None:
+    """J = J_static + DeltaJ_liquid, its derivative and inverse, into (3, 3) outputs, at the time whose liquid
+    phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``."""
+    _liquid_inertia_at(phase[0, j], phase[1, j], phase[2, j], liquid, J, J_dot)
     for a in range(3):
         for b in range(3):
             J[a, b] += J_static[a, b]
@@ -394,6 +395,7 @@ def _advance_block(
     c2_max, Rs_next, Ws_next = np.empty(B), np.empty((9, B)), np.empty((3, B))  # Rs, Ws after a step
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     speed_sq, yaw, dist = np.empty(4), np.empty(4), np.zeros(3)
+    phase = np.empty((6, B))  # the liquid's phase at the last stage time (rows 0-2) and over h / 2 (rows 3-5)
     t = time[lo : lo + B].copy()
     for j in range(B):
         i = lo + j
@@ -401,7 +403,10 @@ def _advance_block(
         for k in range(3):
             Ws[k, j] = W[i, k]
         if has_liquid[i]:
-            _stage_inertia(t[j], liquid[i], J_static[i], J, J_dot, J_inv)
+            q = liquid[i]
+            phase[0, j], phase[1, j], phase[2, j] = _liquid_phase(t[j], q[2], q[3], q[4])
+            phase[3, j], phase[4, j], phase[5, j] = _liquid_phase(0.5 * h, q[2], q[3], 0.0)
+            _stage_inertia(phase, j, q, J_static[i], J, J_dot, J_inv)
         else:
             for a in range(3):
                 for b in range(3):
@@ -453,8 +458,11 @@ def _advance_block(
                     disturbance_mean[i, k] += dist[k]
                     tau[k, j] += dist[k]
             if has_liquid[i]:  # the step's start is the previous step's end (stage 2, kept below)
-                for stage in range(1, 3):
-                    _stage_inertia(t[j] + 0.5 * h * stage, liquid[i], J_static[i], J, J_dot, J_inv)
+                for stage in range(1, 3):  # the phase half a step on: no trigonometry in the substeps
+                    phase[0, j], phase[1, j], phase[2, j] = _liquid_phase_shift(
+                        phase[0, j], phase[1, j], phase[2, j], phase[3, j], phase[4, j], phase[5, j]
+                    )
+                    _stage_inertia(phase, j, liquid[i], J_static[i], J, J_dot, J_inv)
                     _put(J, Js[stage], j)
                     _put(J_inv, Jis[stage], j)
                     _put(J_dot, Ds[stage], j)
@@ -487,7 +495,9 @@ def _advance(
     nothing, if ``action`` has a non-finite entry. Per physics step: the command issued ``queue.shape[0]`` steps
     earlier (the latency queue, a ring buffer at ``head``), through the rotor model (``actuator = (thrust, b, d,
     k/b, lo^2, hi^2, lag decay per step)``), plus the disturbance torque at the step's start, held over the step;
-    the liquid's inertia at the RK4 stage times. Writes the mean applied control torque, mean disturbance and
+    the liquid's inertia at the RK4 stage times (its phase exact at the control step's start, then shifted half a
+    physics step at a time by the addition formulas, which agree with the direct evaluation to about 1e-15
+    over a control step). Writes the mean applied control torque, mean disturbance and
     saturation flags. Bodies go through the integrator in blocks of :data:`BLOCK` (in parallel when compiled
     with ``parallel=True``).
     """

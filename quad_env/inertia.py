@@ -135,20 +135,39 @@ PRINTED_DELTA_J: dict[str, np.ndarray] = {  # kg m^2, as published (4 decimals),
 
 
 @kernel
-def _liquid_position(t, r_max, tau, omega, phase, height) -> tuple:
-    """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), th = omega t + phase."""
-    th = np.tanh(t / tau)
-    r, r_dot = r_max * th, r_max / tau * (1.0 - th * th)  # m, m/s
+def _liquid_phase(t: float, tau: float, omega: float, phase: float) -> tuple[float, float, float]:
+    """The transcendental part of the liquid's motion at time t: ``(tanh(t / tau), cos(th), sin(th))``,
+    ``th = omega t + phase``."""
     ang = omega * t + phase  # rad
-    cos, sin = np.cos(ang), np.sin(ang)
+    return np.tanh(t / tau), np.cos(ang), np.sin(ang)
+
+
+@kernel
+def _liquid_phase_shift(th, cos, sin, th_d, cos_d, sin_d) -> tuple[float, float, float]:
+    """The phase at ``t + d`` from the phase at ``t`` and ``_liquid_phase(d, tau, omega, 0)``, by the addition
+    formulas of tanh, cos and sin: arithmetic only, for the integrator's stage times."""
+    return (th + th_d) / (1.0 + th * th_d), cos * cos_d - sin * sin_d, sin * cos_d + cos * sin_d
+
+
+@kernel
+def _liquid_state(th, cos, sin, r_max, tau, omega, height) -> tuple:
+    """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), from the phase at t."""
+    r, r_dot = r_max * th, r_max / tau * (1.0 - th * th)  # m, m/s
     return r * cos, r * sin, height, r_dot * cos - r * omega * sin, r_dot * sin + r * omega * cos, 0.0
 
 
 @kernel
-def _liquid_inertia(t: float, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
-    """DeltaJ(t), DeltaJdot(t) into (3, 3) outputs; params = (mass, r_max, tau, omega, phase, height, radius)."""
+def _liquid_position(t, r_max, tau, omega, phase, height) -> tuple:
+    """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), th = omega t + phase."""
+    th, cos, sin = _liquid_phase(t, tau, omega, phase)
+    return _liquid_state(th, cos, sin, r_max, tau, omega, height)
+
+
+@kernel
+def _liquid_inertia_at(th, cos, sin, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
+    """DeltaJ, DeltaJdot into (3, 3) outputs at the time whose phase (see _liquid_phase) is (th, cos, sin)."""
     m, radius = params[0], params[6]
-    p0, p1, p2, v0, v1, v2 = _liquid_position(t, params[1], params[2], params[3], params[4], params[5])
+    p0, p1, p2, v0, v1, v2 = _liquid_state(th, cos, sin, params[1], params[2], params[3], params[5])
     p, v = (p0, p1, p2), (v0, v1, v2)
     pp = p0 * p0 + p1 * p1 + p2 * p2
     pv = p0 * v0 + p1 * v1 + p2 * v2
@@ -159,6 +178,13 @@ def _liquid_inertia(t: float, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.nda
             dJ_dot[i, j] = -m * (v[i] * p[j] + p[i] * v[j])
         dJ[i, i] += sphere + m * pp
         dJ_dot[i, i] += 2.0 * m * pv
+
+
+@kernel
+def _liquid_inertia(t: float, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
+    """DeltaJ(t), DeltaJdot(t) into (3, 3) outputs; params = (mass, r_max, tau, omega, phase, height, radius)."""
+    th, cos, sin = _liquid_phase(t, params[2], params[3], params[4])
+    _liquid_inertia_at(th, cos, sin, params, dJ, dJ_dot)
 
 
 @kernel

@@ -38,11 +38,13 @@ kernel = nb.njit(cache=True, error_model="numpy")
 """Decorator of the compiled kernels: cached on disk, numpy semantics for division by zero."""
 
 
-def parallel_kernel(fn):
+def parallel_kernel(fn, **calls):
     """The multi-threaded (``prange``) compilation of a kernel's Python function, cached under its own name: numba's
     disk cache keys on the function's name, so compiling the same function object serially and in parallel would
-    load one variant's machine code for the other."""
-    twin = types.FunctionType(fn.__code__, fn.__globals__, f"{fn.__name__}_parallel", fn.__defaults__, fn.__closure__)
+    load one variant's machine code for the other. ``calls`` rebinds global names of ``fn`` (the compiled
+    functions it calls) for this variant."""
+    namespace = {**fn.__globals__, **calls} if calls else fn.__globals__
+    twin = types.FunctionType(fn.__code__, namespace, f"{fn.__name__}_parallel", fn.__defaults__, fn.__closure__)
     twin.__qualname__ = f"{fn.__qualname__}_parallel"
     twin.__doc__ = fn.__doc__
     return nb.njit(cache=True, error_model="numpy", parallel=True)(twin)

@@ -22,6 +22,8 @@ from quad_env.inertia import (
     LiquidPayload,
     box_inertia,
     check_physical,
+    _liquid_phase,
+    _liquid_phase_shift,
     liquid_inertia,
 )
 
@@ -181,6 +183,19 @@ def test_liquid_jdot_matches_finite_difference(t: float) -> None:
     fd = (liq.inertia(t + h)[0] - liq.inertia(t - h)[0]) / (2 * h)
     np.testing.assert_allclose(dJ_dot, fd, rtol=0, atol=1e-8)
     np.testing.assert_array_equal(dJ_dot, dJ_dot.T)
+
+
+@pytest.mark.parametrize("t0", [0.0, 0.37, 4.0, 9.9])
+def test_liquid_phase_shift_agrees_with_direct_evaluation(t0: float) -> None:
+    """The integrator shifts the liquid's phase by half physics steps over a control step (20 shifts of 0.5 ms)
+    instead of evaluating tanh, cos and sin at each stage time: both give the same phase to round-off (the direct
+    one's argument omega t + phase alone is rounded to about 1e-14 rad at t = 10 s)."""
+    tau, omega, phase, d = 0.7, 5.0, 2.1, 5e-4
+    shift = _liquid_phase(d, tau, omega, 0.0)
+    state = _liquid_phase(t0, tau, omega, phase)
+    for k in range(1, 21):
+        state = _liquid_phase_shift(*state, *shift)
+        np.testing.assert_allclose(state, _liquid_phase(t0 + k * d, tau, omega, phase), rtol=0, atol=1e-14)
 
 
 def test_liquid_radius_monotone_and_bounded() -> None:
