@@ -132,30 +132,32 @@ def _evaluate_block(
 
 
 def _evaluate(
-    idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged, J_static,
+    lo, hi, idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged, J_static,
     liquid, low, high, obs, with_score, score, action, weights, max_rate, max_error_angle, reward, terminated,
 ):  # fmt: skip
-    """Observations (float32, clipped to [low, high]) of the envs ``idx``; ``with_score``: also the error
+    """Observations (float32, clipped to [low, high]) of the envs ``idx[lo:hi]``; ``with_score``: also the error
     function, geodesic angle and rate error into rows 0-2 of ``score``, the reward terms and their sum ``reward
     (5, N)`` (tracking, rate, effort, termination, total) and ``terminated``, all from the true state.
 
     ``noise_std = (attitude, rate)``: the measured attitude is ``R exp(b_R + s_R n_R)``, the measured rate
     ``Omega + b_W + s_W n_W``. ``max_error_angle = inf`` disables that termination. The envs go in up to 64
-    blocks (in parallel when compiled with ``parallel=True``).
+    blocks of :func:`_evaluate_block` (which takes the same arguments), in parallel: this is the multi-threaded
+    driver.
     """
-    n = idx.shape[0]
+    n = hi - lo
     blocks = min(n, 64)
     for block in nb.prange(blocks):
         _evaluate_block(
-            block * n // blocks, (block + 1) * n // blocks, idx, time, offset, amplitude, omega, phase, terms, R, W,
+            lo + block * n // blocks, lo + (block + 1) * n // blocks, idx, time, offset, amplitude, omega, phase, terms, R, W,
             noise_on, bias, noise, noise_std, privileged, J_static, liquid, low, high, obs, with_score, score,
             action, weights, max_rate, max_error_angle, reward, terminated,
         )  # fmt: skip
 
 
 _evaluate_parallel = parallel_kernel(_evaluate)
-_evaluate_inlined = nb.njit(cache=True, error_model="numpy", inline="always")(_evaluate)
-_advance_batch = dynamics._advance_serial  # _control_parallel calls dynamics._advance_parallel instead
+# The control step calls these (_control_parallel their parallel drivers): calls, not inlined code, which compiled
+# slower in the larger function.
+_advance_batch, _evaluate_batch = dynamics._advance_serial, _evaluate_block
 
 
 def _control_step(
@@ -177,10 +179,11 @@ def _control_step(
     )  # fmt: skip
     if not ok:
         return False
-    _evaluate_inlined(  # with_score = ok (True): a literal True would compile _evaluate_block a second time
-        idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged,
-        J_static, liquid, bounds[0], bounds[1], obs, ok, score, action, weights, max_rate, max_error_angle, reward,
-        terminated,
+    # with_score = ok (True) and np.int64(0): literal constants would compile _evaluate_block a second time
+    _evaluate_batch(
+        np.int64(0), steps.shape[0], idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise,
+        noise_std, privileged, J_static, liquid, bounds[0], bounds[1], obs, ok, score, action, weights, max_rate,
+        max_error_angle, reward, terminated,
     )  # fmt: skip
     for i in range(steps.shape[0]):
         steps[i] += 1
@@ -190,7 +193,9 @@ def _control_step(
 
 
 _control_serial = kernel(_control_step)
-_control_parallel = parallel_kernel(_control_step, _advance_batch=dynamics._advance_parallel)
+_control_parallel = parallel_kernel(
+    _control_step, _advance_batch=dynamics._advance_parallel, _evaluate_batch=_evaluate_parallel
+)
 
 
 @dataclass(frozen=True)
@@ -435,10 +440,8 @@ class TrackingCore:
             self.J_static, self.liquid, self.obs_low, self.obs_high, self._obs, False, score, action, self._weights,
             self.max_rate, self._max_error_angle, reward, terminated,
         )  # fmt: skip
-        if idx.shape[0] >= dynamics.PARALLEL_THRESHOLD:
-            _evaluate_parallel(*args)
-        else:  # one block: the block kernel itself (compiled anyway for the control step)
-            _evaluate_block(0, idx.shape[0], *args)
+        evaluate = _evaluate_parallel if idx.shape[0] >= dynamics.PARALLEL_THRESHOLD else _evaluate_block
+        evaluate(0, idx.shape[0], *args)
 
     # -- dynamics ------------------------------------------------------------------------------------------------
 

@@ -71,144 +71,209 @@ def _inv3(J: np.ndarray, out: np.ndarray) -> None:
 
 
 _fast = nb.njit(cache=True, error_model="numpy", fastmath={"contract"})  # fused multiply-adds allowed
+_inline = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 
+# The integrator works on blocks of up to BLOCK bodies in a flat workspace ``ws``: row r of body j is
+# ``ws[r * BLOCK + j]``. A row stride known at compile time, and array accesses only in the loop itself or in
+# small plain kernels that LLVM inlines (an IR-inlined function that takes an array brings reference counting
+# into the loop), are what let the compiler vectorize the step over the bodies.
+BLOCK = 64
+"""Bodies advanced together by one call of the vectorized integrator (and the unit of parallel work)."""
 
-@nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
-def _accel(J, J_inv, J_dot, s, j, x0, x1, x2, t0, t1, t2) -> tuple[float, float, float]:
-    """dOmega/dt = J^-1 (tau - Omega x J Omega - Jdot Omega) at Omega = x, with stage s's inertia of body j (see
-    :func:`_rkmk4_body` for the layout)."""
-    h0 = J[s, 0, j] * x0 + J[s, 1, j] * x1 + J[s, 2, j] * x2
-    h1 = J[s, 3, j] * x0 + J[s, 4, j] * x1 + J[s, 5, j] * x2
-    h2 = J[s, 6, j] * x0 + J[s, 7, j] * x1 + J[s, 8, j] * x2
-    d0 = J_dot[s, 0, j] * x0 + J_dot[s, 1, j] * x1 + J_dot[s, 2, j] * x2
-    d1 = J_dot[s, 3, j] * x0 + J_dot[s, 4, j] * x1 + J_dot[s, 5, j] * x2
-    d2 = J_dot[s, 6, j] * x0 + J_dot[s, 7, j] * x1 + J_dot[s, 8, j] * x2
-    r0, r1, r2 = t0 - (x1 * h2 - x2 * h1) - d0, t1 - (x2 * h0 - x0 * h2) - d1, t2 - (x0 * h1 - x1 * h0) - d2
-    a0 = J_inv[s, 0, j] * r0 + J_inv[s, 1, j] * r1 + J_inv[s, 2, j] * r2
-    a1 = J_inv[s, 3, j] * r0 + J_inv[s, 4, j] * r1 + J_inv[s, 5, j] * r2
-    a2 = J_inv[s, 6, j] * r0 + J_inv[s, 7, j] * r1 + J_inv[s, 8, j] * r2
-    return a0, a1, a2
+_R, _W, _TAU, _J, _J_INV, _J_DOT, _R_OLD, _W_OLD, _WORST = 0, 9, 12, 15, 42, 69, 96, 105, 108
+"""Rows of the workspace: R (9, row-major), Omega (3), torque (3); J, J^-1 and Jdot (9 each at the step's
+start, midpoint and end: row ``_J + 9 s + 3 a + b``); R and Omega before the step; the step's |u|^2 /
+threshold^2 (see :func:`_rkmk4_step`)."""
+_ROWS = 109
 
 
 @_fast
+def _load3(ws: np.ndarray, row: int, j: int) -> tuple[float, float, float]:
+    o = row * BLOCK + j
+    return ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK]
+
+
+@_fast
+def _load9(ws: np.ndarray, row: int, j: int) -> tuple:
+    o = row * BLOCK + j
+    return (ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK], ws[o + 5 * BLOCK],
+            ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK])  # fmt: skip
+
+
+@_fast
+def _store3(ws: np.ndarray, row: int, j: int, v: tuple) -> None:
+    o = row * BLOCK + j
+    ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK] = v[0], v[1], v[2]
+
+
+@_fast
+def _store9(ws: np.ndarray, row: int, j: int, v: tuple) -> None:
+    o = row * BLOCK + j
+    ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK] = v[0], v[1], v[2], v[3], v[4]
+    ws[o + 5 * BLOCK], ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK] = v[5], v[6], v[7], v[8]
+
+
+@_inline
+def _accel(J, J_inv, J_dot, x0, x1, x2, t) -> tuple[float, float, float]:
+    """dOmega/dt = J^-1 (tau - Omega x J Omega - Jdot Omega) at Omega = x; J, J_inv, J_dot: 9-tuples, t = tau."""
+    h0 = J[0] * x0 + J[1] * x1 + J[2] * x2
+    h1 = J[3] * x0 + J[4] * x1 + J[5] * x2
+    h2 = J[6] * x0 + J[7] * x1 + J[8] * x2
+    d0 = J_dot[0] * x0 + J_dot[1] * x1 + J_dot[2] * x2
+    d1 = J_dot[3] * x0 + J_dot[4] * x1 + J_dot[5] * x2
+    d2 = J_dot[6] * x0 + J_dot[7] * x1 + J_dot[8] * x2
+    r0, r1, r2 = t[0] - (x1 * h2 - x2 * h1) - d0, t[1] - (x2 * h0 - x0 * h2) - d1, t[2] - (x0 * h1 - x1 * h0) - d2
+    a0 = J_inv[0] * r0 + J_inv[1] * r1 + J_inv[2] * r2
+    a1 = J_inv[3] * r0 + J_inv[4] * r1 + J_inv[5] * r2
+    a2 = J_inv[6] * r0 + J_inv[7] * r1 + J_inv[8] * r2
+    return a0, a1, a2
+
+
+@_inline
+def _series5(x, c) -> float:
+    """so3._series of a 5-term series, written out (a loop over the tuple would keep the step from vectorizing)."""
+    return (((c[4] * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
+
+
+@_inline
+def _series10(x, c) -> float:
+    """so3._series of a 10-term series, written out."""
+    inner = (((c[9] * x + c[8]) * x + c[7]) * x + c[6]) * x + c[5]
+    return ((((inner * x + c[4]) * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
+
+
+@_inline
 def _chart_rate(c, k0, k1, k2, x0, x1, x2, series_only) -> tuple[float, float, float, float]:
     """du/ds = Jr^-1(u) x at the chart coordinate u = c k; also returns |u|^2."""
     u0, u1, u2 = c * k0, c * k1, c * k2
     uu = u0 * u0 + u1 * u1 + u2 * u2
-    D = _series(uu, _D_SERIES) if series_only else _jr_inv_coefficient(uu)
+    D = _series5(uu, _D_SERIES) if series_only else _jr_inv_coefficient(uu)
     p0, p1, p2 = u1 * x2 - u2 * x1, u2 * x0 - u0 * x2, u0 * x1 - u1 * x0
     q0, q1, q2 = u1 * p2 - u2 * p1, u2 * p0 - u0 * p2, u0 * p1 - u1 * p0
     return x0 + 0.5 * p0 + D * q0, x1 + 0.5 * p1 + D * q1, x2 + 0.5 * p2 + D * q2, uu
 
 
-def _rkmk4_body(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, j, series_only) -> float:
-    """One RKMK4 step of body j of a block from ``(R, W)`` into ``(R_next, W_next)``; structure of arrays with the
-    body index last: R (9, B) row-major, W and tau (3, B); J, J_inv, J_dot (3, 9, B) at the step's start,
-    midpoint and end.
+@_inline
+def _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, series_only) -> tuple:
+    """One RKMK4 step of one body: ``(R_next, W_next, worst)`` from R (9-tuple, row-major), W (3-tuple), the
+    torque tau (3-tuple) and J, J_inv, J_dot (3-tuples of 9-tuples: values at the step's start, midpoint and end).
 
     With ``series_only`` the coefficients of Jr^-1 and exp are their Taylor series (no branch, no call);
     otherwise :mod:`quad_env.so3`'s coefficient functions, which are the same series below their thresholds.
-    Returns the largest ``|u|^2 / threshold^2`` met by the chart coordinate ``u``: below 1 both ways give the
+    ``worst`` is the largest ``|u|^2 / threshold^2`` met by the chart coordinate ``u``: below 1 both ways give the
     same step.
     """
-    w0, w1, w2 = W[0, j], W[1, j], W[2, j]
-    t0, t1, t2 = tau[0, j], tau[1, j], tau[2, j]
+    w0, w1, w2 = W
     half = 0.5 * h
     # Stage 1 at u = 0, where Jr^-1(0) = I; stages 2 and 3 at the midpoint, 4 at the end. Sums: k1 + 2 k2 + ...
-    a0, a1, a2 = _accel(J, J_inv, J_dot, 0, j, w0, w1, w2, t0, t1, t2)
+    a0, a1, a2 = _accel(J[0], J_inv[0], J_dot[0], w0, w1, w2, tau)
     k0, k1, k2 = w0, w1, w2
     su0, su1, su2, sw0, sw1, sw2 = k0, k1, k2, a0, a1, a2
     x0, x1, x2 = w0 + half * a0, w1 + half * a1, w2 + half * a2
     k0, k1, k2, uu2 = _chart_rate(half, k0, k1, k2, x0, x1, x2, series_only)
-    a0, a1, a2 = _accel(J, J_inv, J_dot, 1, j, x0, x1, x2, t0, t1, t2)
+    a0, a1, a2 = _accel(J[1], J_inv[1], J_dot[1], x0, x1, x2, tau)
     su0, su1, su2, sw0, sw1, sw2 = su0 + 2 * k0, su1 + 2 * k1, su2 + 2 * k2, sw0 + 2 * a0, sw1 + 2 * a1, sw2 + 2 * a2
     x0, x1, x2 = w0 + half * a0, w1 + half * a1, w2 + half * a2
     k0, k1, k2, uu3 = _chart_rate(half, k0, k1, k2, x0, x1, x2, series_only)
-    a0, a1, a2 = _accel(J, J_inv, J_dot, 1, j, x0, x1, x2, t0, t1, t2)
+    a0, a1, a2 = _accel(J[1], J_inv[1], J_dot[1], x0, x1, x2, tau)
     su0, su1, su2, sw0, sw1, sw2 = su0 + 2 * k0, su1 + 2 * k1, su2 + 2 * k2, sw0 + 2 * a0, sw1 + 2 * a1, sw2 + 2 * a2
     x0, x1, x2 = w0 + h * a0, w1 + h * a1, w2 + h * a2
     k0, k1, k2, uu4 = _chart_rate(h, k0, k1, k2, x0, x1, x2, series_only)
-    a0, a1, a2 = _accel(J, J_inv, J_dot, 2, j, x0, x1, x2, t0, t1, t2)
+    a0, a1, a2 = _accel(J[2], J_inv[2], J_dot[2], x0, x1, x2, tau)
     su0, su1, su2, sw0, sw1, sw2 = su0 + k0, su1 + k1, su2 + k2, sw0 + a0, sw1 + a1, sw2 + a2
     u0, u1, u2 = (h / 6.0) * su0, (h / 6.0) * su1, (h / 6.0) * su2
-    W_next[0, j], W_next[1, j], W_next[2, j] = w0 + (h / 6.0) * sw0, w1 + (h / 6.0) * sw1, w2 + (h / 6.0) * sw2
+    W_next = (w0 + (h / 6.0) * sw0, w1 + (h / 6.0) * sw1, w2 + (h / 6.0) * sw2)
     uu = u0 * u0 + u1 * u1 + u2 * u2
     worst = max(max(uu2, uu3, uu4) * (1.0 / _JR_INV_THRESHOLD**2), uu * (1.0 / SERIES_THRESHOLD**2))
     # R <- R exp(hat(u)), exp = I + A hat(u) + B (u u^T - |u|^2 I) (see so3._quadratic_form)
     if series_only:
-        a, b = _series(uu, _A_SERIES), _series(uu, _B_SERIES)
+        a, b = _series10(uu, _A_SERIES), _series10(uu, _B_SERIES)
     else:
         a, b = _exp_ab(uu)
     e00, e11, e22 = b * u0 * u0 + (1.0 - b * uu), b * u1 * u1 + (1.0 - b * uu), b * u2 * u2 + (1.0 - b * uu)
     e01, e10 = b * u0 * u1 - a * u2, b * u1 * u0 + a * u2
     e02, e20 = b * u0 * u2 + a * u1, b * u2 * u0 - a * u1
     e12, e21 = b * u1 * u2 - a * u0, b * u2 * u1 + a * u0
-    for r in range(3):
-        r0, r1, r2 = R[3 * r, j], R[3 * r + 1, j], R[3 * r + 2, j]
-        R_next[3 * r, j] = r0 * e00 + r1 * e10 + r2 * e20
-        R_next[3 * r + 1, j] = r0 * e01 + r1 * e11 + r2 * e21
-        R_next[3 * r + 2, j] = r0 * e02 + r1 * e12 + r2 * e22
-    return worst
-
-
-# The series-only step is inlined into the vectorized loop of _rkmk4; the rare closed-form redo is a plain call
-# (a second inlined copy would only add compile time).
-_rkmk4_inlined = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")(_rkmk4_body)
-_rkmk4_body = _fast(_rkmk4_body)
+    R_next = (
+        R[0] * e00 + R[1] * e10 + R[2] * e20, R[0] * e01 + R[1] * e11 + R[2] * e21, R[0] * e02 + R[1] * e12 + R[2] * e22,
+        R[3] * e00 + R[4] * e10 + R[5] * e20, R[3] * e01 + R[4] * e11 + R[5] * e21, R[3] * e02 + R[4] * e12 + R[5] * e22,
+        R[6] * e00 + R[7] * e10 + R[8] * e20, R[6] * e01 + R[7] * e11 + R[8] * e21, R[6] * e02 + R[7] * e12 + R[8] * e22,
+    )  # fmt: skip
+    return R_next, W_next, worst
 
 
 @_fast
-def _rkmk4(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, c2_max) -> bool:
-    """One RKMK4 step of a block of bodies, ``(R, W) -> (R_next, W_next)`` (see :func:`_rkmk4_body`), with the
-    series coefficients, in one branch-free loop. Returns whether a body's chart coordinate left the series'
-    range (``|Omega| h`` large: never at the env's defaults); then finish with :func:`_rkmk4_redo`. ``c2_max
-    (B,)`` is scratch."""
+def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
+    """One RKMK4 step of bodies 0 ... n - 1 of a workspace, in place, with the series coefficients, in one
+    branch-free (vectorized) loop; R and Omega before the step go to their ``_OLD`` rows. Returns whether a body's
+    chart coordinate left the series' range (``|Omega| h`` large: never at the env's defaults); then finish with
+    :func:`_rkmk4_redo`."""
+    for j in range(n):  # (the loads are written out here: a helper that makes them all would not be inlined)
+        R, W, tau = _load9(ws, _R, j), _load3(ws, _W, j), _load3(ws, _TAU, j)
+        J = (_load9(ws, _J, j), _load9(ws, _J + 9, j), _load9(ws, _J + 18, j))
+        J_inv = (_load9(ws, _J_INV, j), _load9(ws, _J_INV + 9, j), _load9(ws, _J_INV + 18, j))
+        J_dot = (_load9(ws, _J_DOT, j), _load9(ws, _J_DOT + 9, j), _load9(ws, _J_DOT + 18, j))
+        R_next, W_next, worst = _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, True)
+        _store9(ws, _R_OLD, j, R)
+        _store3(ws, _W_OLD, j, W)
+        _store9(ws, _R, j, R_next)
+        _store3(ws, _W, j, W_next)
+        ws[_WORST * BLOCK + j] = worst
     worst = 0.0
-    for j in range(W.shape[1]):
-        c2_max[j] = _rkmk4_inlined(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, j, True)
-        worst = max(worst, c2_max[j])
+    for j in range(n):
+        worst = max(worst, ws[_WORST * BLOCK + j])
     return worst >= 1.0
 
 
 @_fast
-def _rkmk4_redo(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, c2_max) -> None:
-    """Redo the bodies that :func:`_rkmk4` flagged with the closed-form coefficients: the RKMK4 step either way."""
-    for j in range(W.shape[1]):
-        if c2_max[j] >= 1.0:
-            _rkmk4_body(R, W, R_next, W_next, tau, J, J_inv, J_dot, h, j, False)
+def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> None:
+    """Redo the bodies that :func:`_rkmk4` flagged, from their ``_OLD`` rows, with the closed-form coefficients:
+    the RKMK4 step either way."""
+    for j in range(n):
+        if ws[_WORST * BLOCK + j] >= 1.0:
+            R, W, tau = _load9(ws, _R_OLD, j), _load3(ws, _W_OLD, j), _load3(ws, _TAU, j)
+            J = (_load9(ws, _J, j), _load9(ws, _J + 9, j), _load9(ws, _J + 18, j))
+            J_inv = (_load9(ws, _J_INV, j), _load9(ws, _J_INV + 9, j), _load9(ws, _J_INV + 18, j))
+            J_dot = (_load9(ws, _J_DOT, j), _load9(ws, _J_DOT + 9, j), _load9(ws, _J_DOT + 18, j))
+            R_next, W_next, _ = _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, False)
+            _store9(ws, _R, j, R_next)
+            _store3(ws, _W, j, W_next)
+
+
+@kernel
+def _put(M: np.ndarray, ws: np.ndarray, row: int, j: int) -> None:
+    """Rows ``row ... row + 8`` of body j of a workspace <- the entries of the (3, 3) matrix M."""
+    for a in range(3):
+        for b in range(3):
+            ws[(row + 3 * a + b) * BLOCK + j] = M[a, b]
 
 
 @kernel
 def _step_batch(R, W, torque, J, J_dot, h):
     """A step of every body; J, J_dot: (3, N, 3, 3) stage values. Returns new arrays."""
     n = R.shape[0]
-    Rs, Ws, tau = np.empty((9, n)), np.empty((3, n)), np.empty((3, n))
-    Js, Jis, Ds = np.empty((3, 9, n)), np.empty((3, 9, n)), np.empty((3, 9, n))
-    inv = np.empty((3, 3))
-    for i in range(n):
-        for a in range(3):
-            Ws[a, i], tau[a, i] = W[i, a], torque[i, a]
-            for b in range(3):
-                Rs[3 * a + b, i] = R[i, a, b]
-        for s in range(3):
-            _inv3(J[s, i], inv)
-            for a in range(3):
-                for b in range(3):
-                    Js[s, 3 * a + b, i], Jis[s, 3 * a + b, i], Ds[s, 3 * a + b, i] = (
-                        J[s, i, a, b],
-                        inv[a, b],
-                        J_dot[s, i, a, b],
-                    )
-    Rs_next, Ws_next = np.empty((9, n)), np.empty((3, n))
-    c2_max = np.empty(n)
-    if _rkmk4(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max):
-        _rkmk4_redo(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max)
     R_out, W_out = np.empty_like(R), np.empty_like(W)
-    for i in range(n):
-        for a in range(3):
-            W_out[i, a] = Ws_next[a, i]
-            for b in range(3):
-                R_out[i, a, b] = Rs_next[3 * a + b, i]
+    ws, inv = np.empty(_ROWS * BLOCK), np.empty((3, 3))
+    for lo in range(0, n, BLOCK):
+        B = min(n, lo + BLOCK) - lo
+        for j in range(B):
+            i = lo + j
+            _put(R[i], ws, _R, j)
+            for a in range(3):
+                ws[(_W + a) * BLOCK + j], ws[(_TAU + a) * BLOCK + j] = W[i, a], torque[i, a]
+            for s in range(3):
+                _inv3(J[s, i], inv)
+                _put(J[s, i], ws, _J + 9 * s, j)
+                _put(inv, ws, _J_INV + 9 * s, j)
+                _put(J_dot[s, i], ws, _J_DOT + 9 * s, j)
+        if _rkmk4(ws, B, h):
+            _rkmk4_redo(ws, B, h)
+        for j in range(B):
+            i = lo + j
+            for a in range(3):
+                W_out[i, a] = ws[(_W + a) * BLOCK + j]
+                for b in range(3):
+                    R_out[i, a, b] = ws[(_R + 3 * a + b) * BLOCK + j]
     return R_out, W_out
 
 
@@ -369,18 +434,6 @@ def _stage_inertia(phase, j, liquid, J_static, J, J_dot, J_inv) -> None:
     _inv3(J, J_inv)
 
 
-BLOCK = 64
-"""Bodies advanced together by one call of the vectorized integrator (and the unit of parallel work)."""
-
-
-@kernel
-def _put(M: np.ndarray, dst: np.ndarray, j: int) -> None:
-    """Column j of a (9, B) structure-of-arrays block <- the entries of the (3, 3) matrix M."""
-    for a in range(3):
-        for b in range(3):
-            dst[3 * a + b, j] = M[a, b]
-
-
 @kernel
 def _advance_block(
     block, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration, actuator_on,
@@ -390,18 +443,16 @@ def _advance_block(
     n, latency = R.shape[0], queue.shape[0]
     lo = block * BLOCK
     B = min(n, lo + BLOCK) - lo
-    Rs, Ws, tau = np.empty((9, B)), np.empty((3, B)), np.empty((3, B))
-    Js, Jis, Ds = np.empty((3, 9, B)), np.empty((3, 9, B)), np.zeros((3, 9, B))
-    c2_max, Rs_next, Ws_next = np.empty(B), np.empty((9, B)), np.empty((3, B))  # Rs, Ws after a step
+    ws, tau = np.empty(_ROWS * BLOCK), np.empty((3, B))  # the workspace; the torque of a substep
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     speed_sq, yaw, dist = np.empty(4), np.empty(4), np.zeros(3)
     phase = np.empty((6, B))  # the liquid's phase at the last stage time (rows 0-2) and over h / 2 (rows 3-5)
     t = time[lo : lo + B].copy()
     for j in range(B):
         i = lo + j
-        _put(R[i], Rs, j)
+        _put(R[i], ws, _R, j)
         for k in range(3):
-            Ws[k, j] = W[i, k]
+            ws[(_W + k) * BLOCK + j] = W[i, k]
         if has_liquid[i]:
             q = liquid[i]
             phase[0, j], phase[1, j], phase[2, j] = _liquid_phase(t[j], q[2], q[3], q[4])
@@ -413,9 +464,9 @@ def _advance_block(
                     J[a, b], J_dot[a, b] = J_static[i, a, b], 0.0
             _inv3(J, J_inv)
         for stage in range(3):
-            _put(J, Js[stage], j)
-            _put(J_inv, Jis[stage], j)
-            _put(J_dot, Ds[stage], j)
+            _put(J, ws, _J + 9 * stage, j)
+            _put(J_inv, ws, _J_INV + 9 * stage, j)
+            _put(J_dot, ws, _J_DOT + 9 * stage, j)
         for k in range(3):
             applied[i, k], disturbance_mean[i, k] = 0.0, 0.0
         saturated[i] = False
@@ -463,26 +514,28 @@ def _advance_block(
                         phase[0, j], phase[1, j], phase[2, j], phase[3, j], phase[4, j], phase[5, j]
                     )
                     _stage_inertia(phase, j, liquid[i], J_static[i], J, J_dot, J_inv)
-                    _put(J, Js[stage], j)
-                    _put(J_inv, Jis[stage], j)
-                    _put(J_dot, Ds[stage], j)
-        if _rkmk4(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max):
-            _rkmk4_redo(Rs, Ws, Rs_next, Ws_next, tau, Js, Jis, Ds, h, c2_max)
-        Rs, Ws, Rs_next, Ws_next = Rs_next, Ws_next, Rs, Ws  # the state ping-pongs between two buffers
+                    _put(J, ws, _J + 9 * stage, j)
+                    _put(J_inv, ws, _J_INV + 9 * stage, j)
+                    _put(J_dot, ws, _J_DOT + 9 * stage, j)
+            for k in range(3):
+                ws[(_TAU + k) * BLOCK + j] = tau[k, j]
+        if _rkmk4(ws, B, h):
+            _rkmk4_redo(ws, B, h)
         for j in range(B):
             t[j] += h
             if has_liquid[lo + j]:
                 for e in range(9):
-                    Js[0, e, j], Jis[0, e, j], Ds[0, e, j] = Js[2, e, j], Jis[2, e, j], Ds[2, e, j]
+                    for first, last in ((_J, _J + 18), (_J_INV, _J_INV + 18), (_J_DOT, _J_DOT + 18)):
+                        ws[(first + e) * BLOCK + j] = ws[(last + e) * BLOCK + j]
     for j in range(B):
         i = lo + j
         time[i] = t[j]
         for a in range(3):
-            W[i, a] = Ws[a, j]
+            W[i, a] = ws[(_W + a) * BLOCK + j]
             applied[i, a] /= n_sub
             disturbance_mean[i, a] /= n_sub
             for b in range(3):
-                R[i, a, b] = Rs[3 * a + b, j]
+                R[i, a, b] = ws[(_R + 3 * a + b) * BLOCK + j]
 
 
 def _advance(
