@@ -20,7 +20,7 @@ from quad_env import dynamics, inertia
 from quad_env.inertia import _liquid_inertia
 from quad_env.metrics import _error_function, _geodesic_angle
 from quad_env.references import _desired_body_rates, _sum_of_sines, desired_body_rates, sum_of_sines
-from quad_env.so3 import _exp, _log, kernel, parallel_kernel
+from quad_env.so3 import _exp, _log, kernel, kernel_twin, parallel_kernel
 from quad_env.tasks import DIST_DIM, MAX_TERMS, Task
 
 __all__ = ["TrackingCore", "RewardWeights", "OBS_LAYOUT", "PRIVILEGED_LAYOUT"]
@@ -193,8 +193,8 @@ def _control_step(
 
 
 _control_serial = kernel(_control_step)
-_control_parallel = parallel_kernel(
-    _control_step, _advance_batch=dynamics._advance_parallel, _evaluate_batch=_evaluate_parallel
+_control_parallel = kernel_twin(  # (the parallel loops are in the functions it calls)
+    _control_step, "parallel", _advance_batch=dynamics._advance_parallel, _evaluate_batch=_evaluate_parallel
 )
 
 

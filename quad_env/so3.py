@@ -38,16 +38,21 @@ kernel = nb.njit(cache=True, error_model="numpy")
 """Decorator of the compiled kernels: cached on disk, numpy semantics for division by zero."""
 
 
-def parallel_kernel(fn, **calls):
-    """The multi-threaded (``prange``) compilation of a kernel's Python function, cached under its own name: numba's
-    disk cache keys on the function's name, so compiling the same function object serially and in parallel would
-    load one variant's machine code for the other. ``calls`` rebinds global names of ``fn`` (the compiled
-    functions it calls) for this variant."""
+def kernel_twin(fn, suffix: str, *, parallel: bool = False, **calls):
+    """A second compilation of a kernel's Python function, cached under its own name (``<name>_<suffix>``): numba's
+    disk cache keys on the function's name, so compiling the same function object twice would load one variant's
+    machine code for the other. ``parallel``: multi-threaded (``prange``); ``calls`` rebinds global names of
+    ``fn`` (the compiled functions it calls) for this variant."""
     namespace = {**fn.__globals__, **calls} if calls else fn.__globals__
-    twin = types.FunctionType(fn.__code__, namespace, f"{fn.__name__}_parallel", fn.__defaults__, fn.__closure__)
-    twin.__qualname__ = f"{fn.__qualname__}_parallel"
+    twin = types.FunctionType(fn.__code__, namespace, f"{fn.__name__}_{suffix}", fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = f"{fn.__qualname__}_{suffix}"
     twin.__doc__ = fn.__doc__
-    return nb.njit(cache=True, error_model="numpy", parallel=True)(twin)
+    return nb.njit(cache=True, error_model="numpy", parallel=parallel)(twin)
+
+
+def parallel_kernel(fn):
+    """The multi-threaded (``prange``) compilation of a kernel's Python function (see :func:`kernel_twin`)."""
+    return kernel_twin(fn, "parallel", parallel=True)
 
 
 SERIES_THRESHOLD = 1.0
