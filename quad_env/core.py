@@ -148,16 +148,17 @@ def _evaluate(
     blocks = min(n, 64)
     for block in nb.prange(blocks):
         _evaluate_block(
-            lo + block * n // blocks, lo + (block + 1) * n // blocks, idx, time, offset, amplitude, omega, phase, terms, R, W,
-            noise_on, bias, noise, noise_std, privileged, J_static, liquid, low, high, obs, with_score, score,
-            action, weights, max_rate, max_error_angle, reward, terminated,
+            lo + block * n // blocks, lo + (block + 1) * n // blocks, idx, time, offset, amplitude, omega, phase,
+            terms, R, W, noise_on, bias, noise, noise_std, privileged, J_static, liquid, low, high, obs, with_score,
+            score, action, weights, max_rate, max_error_angle, reward, terminated,
         )  # fmt: skip
 
 
 _evaluate_parallel = parallel_kernel(_evaluate)
-# The control step calls these (_control_parallel their parallel drivers): calls, not inlined code, which compiled
-# slower in the larger function.
-_advance_batch, _evaluate_batch = dynamics._advance_serial, _evaluate_block
+# What the serial control step runs: the advance driver inlined (it compiles once, with the step) and one block of
+# the evaluation. _control_parallel calls the multi-threaded drivers instead (an inlined prange loop ran slower).
+_advance_batch = nb.njit(cache=True, error_model="numpy", inline="always")(dynamics._advance)
+_evaluate_batch = _evaluate_block
 
 
 def _control_step(

@@ -240,6 +240,10 @@ def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> None:
             _store3(ws, _W, j, W_next)
 
 
+# The control step's copies, inlined where they are called: compiled once with it, not once more on their own.
+_rkmk4_inlined, _rkmk4_redo_inlined = _inline(_rkmk4.py_func), _inline(_rkmk4_redo.py_func)
+
+
 @kernel
 def _put(M: np.ndarray, ws: np.ndarray, row: int, j: int) -> None:
     """Rows ``row ... row + 8`` of body j of a workspace <- the entries of the (3, 3) matrix M."""
@@ -519,8 +523,8 @@ def _advance_block(
                     _put(J_dot, ws, _J_DOT + 9 * stage, j)
             for k in range(3):
                 ws[(_TAU + k) * BLOCK + j] = tau[k, j]
-        if _rkmk4(ws, B, h):
-            _rkmk4_redo(ws, B, h)
+        if _rkmk4_inlined(ws, B, h):
+            _rkmk4_redo_inlined(ws, B, h)
         for j in range(B):
             t[j] += h
             if has_liquid[lo + j]:
