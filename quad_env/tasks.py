@@ -66,7 +66,10 @@ def _range(name: str, value: Any, low: float, high: float, unit: str) -> tuple[f
 
 
 def _uniform(rng: np.random.Generator, pair: tuple[float, float]) -> float:
-    return float(rng.uniform(pair[0], pair[1]))
+    """``rng.uniform(*pair)``: the same draw (numpy computes ``low + (high - low) * random()``), at a third of the
+    cost of its argument handling (episodes are sampled at every reset)."""
+    lo, hi = pair
+    return lo + (hi - lo) * rng.random()
 
 
 def _replace(obj: Any, overrides: Mapping[str, Any], where: str) -> Any:
@@ -151,7 +154,7 @@ class PayloadDist:
         """
         kind = self.kind
         if kind == "random":
-            kind = "random_liquid" if rng.uniform() < self.p_liquid else "random_box"
+            kind = "random_liquid" if rng.random() < self.p_liquid else "random_box"
         no_liquid = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # zero mass (tau = 1 s keeps the formula finite)
         if kind == "none":
             return np.zeros((3, 3)), no_liquid, np.zeros(3)
@@ -162,7 +165,7 @@ class PayloadDist:
                 x, y, z, m = self.box
                 box = inertia.BoxPayload(tuple(x), tuple(y), tuple(z), m)
             else:  # a box inside the (checked) region with a mass in the (checked) range: valid by construction
-                lows = [float(rng.uniform(lo, hi - s)) for (lo, hi), s in zip(self.region, self.size, strict=True)]
+                lows = [_uniform(rng, (lo, hi - s)) for (lo, hi), s in zip(self.region, self.size, strict=True)]
                 (a, b), (c, d), (e, f) = ((lo, lo + s) for lo, s in zip(lows, self.size, strict=True))
                 mass = _uniform(rng, self.mass)
                 return inertia._box_inertia(a, b, c, d, e, f, mass), no_liquid, np.array([a + b, c + d, e + f]) / 2
@@ -173,7 +176,7 @@ class PayloadDist:
             params = [liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase]
         else:  # random_liquid: ranges checked in __post_init__
             params = [_uniform(rng, r) for r in (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega)]
-            params.append(float(rng.uniform(0.0, 2 * np.pi)))
+            params.append(_uniform(rng, (0.0, 2 * np.pi)))
         return np.zeros((3, 3)), np.array([*params, liq.height, liq.radius]), np.array([0.0, 0.0, liq.height])
 
 
