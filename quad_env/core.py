@@ -132,8 +132,9 @@ def _evaluate_block(
 
 
 def _evaluate(
-    lo, hi, idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged, J_static,
-    liquid, low, high, obs, with_score, score, action, weights, max_rate, max_error_angle, reward, terminated,
+    lo, hi, idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged,
+    J_static, liquid, low, high, obs, with_score, score, action, weights, max_rate, max_error_angle, reward,
+    terminated,
 ):  # fmt: skip
     """Observations (float32, clipped to [low, high]) of the envs ``idx[lo:hi]``; ``with_score``: also the error
     function, geodesic angle and rate error into rows 0-2 of ``score``, the reward terms and their sum ``reward

@@ -33,7 +33,7 @@ from quad_env.so3 import (
     SERIES_THRESHOLD,
     _exp_ab,
     _jr_inv_coefficient,
-    _series,
+    helper,
     kernel,
     parallel_kernel,
 )
@@ -57,7 +57,7 @@ PARALLEL_THRESHOLD = 256
 # -- rigid body ----------------------------------------------------------------------------------------------------
 
 
-@kernel
+@helper
 def _inv3(J: np.ndarray, out: np.ndarray) -> None:
     """out = J^-1 of a 3 x 3 matrix by the adjugate."""
     a, b, c = J[0, 0], J[0, 1], J[0, 2]
@@ -71,6 +71,7 @@ def _inv3(J: np.ndarray, out: np.ndarray) -> None:
 
 
 _fast = nb.njit(cache=True, error_model="numpy", fastmath={"contract"})  # fused multiply-adds allowed
+_fast_helper = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, no_cpython_wrapper=True)  # (see helper)
 _inline = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 
 # The integrator works on blocks of up to BLOCK bodies in a flat workspace ``ws``: row r of body j is
@@ -87,28 +88,32 @@ threshold^2 (see :func:`_rkmk4_step`)."""
 _ROWS = 109
 
 
-@_fast
-def _load3(ws: np.ndarray, row: int, j: int) -> tuple[float, float, float]:
-    o = row * BLOCK + j
+@_inline
+def _at(row: int, j: int) -> int:
+    """Flat index of row ``row`` of body j. The helpers below take it, not the row: a row constant passed to a
+    compiled function would compile it once more for each value."""
+    return row * BLOCK + j
+
+
+@_fast_helper
+def _load3(ws: np.ndarray, o: int) -> tuple[float, float, float]:
+    """Three rows of a workspace from flat index ``o`` (see :func:`_at`)."""
     return ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK]
 
 
-@_fast
-def _load9(ws: np.ndarray, row: int, j: int) -> tuple:
-    o = row * BLOCK + j
+@_fast_helper
+def _load9(ws: np.ndarray, o: int) -> tuple:
     return (ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK], ws[o + 5 * BLOCK],
             ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK])  # fmt: skip
 
 
-@_fast
-def _store3(ws: np.ndarray, row: int, j: int, v: tuple) -> None:
-    o = row * BLOCK + j
+@_fast_helper
+def _store3(ws: np.ndarray, o: int, v: tuple) -> None:
     ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK] = v[0], v[1], v[2]
 
 
-@_fast
-def _store9(ws: np.ndarray, row: int, j: int, v: tuple) -> None:
-    o = row * BLOCK + j
+@_fast_helper
+def _store9(ws: np.ndarray, o: int, v: tuple) -> None:
     ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK] = v[0], v[1], v[2], v[3], v[4]
     ws[o + 5 * BLOCK], ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK] = v[5], v[6], v[7], v[8]
 
@@ -194,30 +199,33 @@ def _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, series_only) -> tuple:
     e01, e10 = b * u0 * u1 - a * u2, b * u1 * u0 + a * u2
     e02, e20 = b * u0 * u2 + a * u1, b * u2 * u0 - a * u1
     e12, e21 = b * u1 * u2 - a * u0, b * u2 * u1 + a * u0
-    R_next = (
-        R[0] * e00 + R[1] * e10 + R[2] * e20, R[0] * e01 + R[1] * e11 + R[2] * e21, R[0] * e02 + R[1] * e12 + R[2] * e22,
-        R[3] * e00 + R[4] * e10 + R[5] * e20, R[3] * e01 + R[4] * e11 + R[5] * e21, R[3] * e02 + R[4] * e12 + R[5] * e22,
-        R[6] * e00 + R[7] * e10 + R[8] * e20, R[6] * e01 + R[7] * e11 + R[8] * e21, R[6] * e02 + R[7] * e12 + R[8] * e22,
+    R_next = (  # R times exp, row by row
+        R[0] * e00 + R[1] * e10 + R[2] * e20, R[0] * e01 + R[1] * e11 + R[2] * e21,
+        R[0] * e02 + R[1] * e12 + R[2] * e22,
+        R[3] * e00 + R[4] * e10 + R[5] * e20, R[3] * e01 + R[4] * e11 + R[5] * e21,
+        R[3] * e02 + R[4] * e12 + R[5] * e22,
+        R[6] * e00 + R[7] * e10 + R[8] * e20, R[6] * e01 + R[7] * e11 + R[8] * e21,
+        R[6] * e02 + R[7] * e12 + R[8] * e22,
     )  # fmt: skip
     return R_next, W_next, worst
 
 
-@_fast
+@_fast_helper
 def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
     """One RKMK4 step of bodies 0 ... n - 1 of a workspace, in place, with the series coefficients, in one
     branch-free (vectorized) loop; R and Omega before the step go to their ``_OLD`` rows. Returns whether a body's
     chart coordinate left the series' range (``|Omega| h`` large: never at the env's defaults); then finish with
     :func:`_rkmk4_redo`."""
     for j in range(n):  # (the loads are written out here: a helper that makes them all would not be inlined)
-        R, W, tau = _load9(ws, _R, j), _load3(ws, _W, j), _load3(ws, _TAU, j)
-        J = (_load9(ws, _J, j), _load9(ws, _J + 9, j), _load9(ws, _J + 18, j))
-        J_inv = (_load9(ws, _J_INV, j), _load9(ws, _J_INV + 9, j), _load9(ws, _J_INV + 18, j))
-        J_dot = (_load9(ws, _J_DOT, j), _load9(ws, _J_DOT + 9, j), _load9(ws, _J_DOT + 18, j))
+        R, W, tau = _load9(ws, _at(_R, j)), _load3(ws, _at(_W, j)), _load3(ws, _at(_TAU, j))
+        J = _load9(ws, _at(_J, j)), _load9(ws, _at(_J + 9, j)), _load9(ws, _at(_J + 18, j))
+        J_inv = _load9(ws, _at(_J_INV, j)), _load9(ws, _at(_J_INV + 9, j)), _load9(ws, _at(_J_INV + 18, j))
+        J_dot = _load9(ws, _at(_J_DOT, j)), _load9(ws, _at(_J_DOT + 9, j)), _load9(ws, _at(_J_DOT + 18, j))
         R_next, W_next, worst = _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, True)
-        _store9(ws, _R_OLD, j, R)
-        _store3(ws, _W_OLD, j, W)
-        _store9(ws, _R, j, R_next)
-        _store3(ws, _W, j, W_next)
+        _store9(ws, _at(_R_OLD, j), R)
+        _store3(ws, _at(_W_OLD, j), W)
+        _store9(ws, _at(_R, j), R_next)
+        _store3(ws, _at(_W, j), W_next)
         ws[_WORST * BLOCK + j] = worst
     worst = 0.0
     for j in range(n):
@@ -225,31 +233,31 @@ def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
     return worst >= 1.0
 
 
-@_fast
+@_fast_helper
 def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> None:
     """Redo the bodies that :func:`_rkmk4` flagged, from their ``_OLD`` rows, with the closed-form coefficients:
     the RKMK4 step either way."""
     for j in range(n):
         if ws[_WORST * BLOCK + j] >= 1.0:
-            R, W, tau = _load9(ws, _R_OLD, j), _load3(ws, _W_OLD, j), _load3(ws, _TAU, j)
-            J = (_load9(ws, _J, j), _load9(ws, _J + 9, j), _load9(ws, _J + 18, j))
-            J_inv = (_load9(ws, _J_INV, j), _load9(ws, _J_INV + 9, j), _load9(ws, _J_INV + 18, j))
-            J_dot = (_load9(ws, _J_DOT, j), _load9(ws, _J_DOT + 9, j), _load9(ws, _J_DOT + 18, j))
+            R, W, tau = _load9(ws, _at(_R_OLD, j)), _load3(ws, _at(_W_OLD, j)), _load3(ws, _at(_TAU, j))
+            J = _load9(ws, _at(_J, j)), _load9(ws, _at(_J + 9, j)), _load9(ws, _at(_J + 18, j))
+            J_inv = _load9(ws, _at(_J_INV, j)), _load9(ws, _at(_J_INV + 9, j)), _load9(ws, _at(_J_INV + 18, j))
+            J_dot = _load9(ws, _at(_J_DOT, j)), _load9(ws, _at(_J_DOT + 9, j)), _load9(ws, _at(_J_DOT + 18, j))
             R_next, W_next, _ = _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, False)
-            _store9(ws, _R, j, R_next)
-            _store3(ws, _W, j, W_next)
+            _store9(ws, _at(_R, j), R_next)
+            _store3(ws, _at(_W, j), W_next)
 
 
 # The control step's copies, inlined where they are called: compiled once with it, not once more on their own.
 _rkmk4_inlined, _rkmk4_redo_inlined = _inline(_rkmk4.py_func), _inline(_rkmk4_redo.py_func)
 
 
-@kernel
-def _put(M: np.ndarray, ws: np.ndarray, row: int, j: int) -> None:
-    """Rows ``row ... row + 8`` of body j of a workspace <- the entries of the (3, 3) matrix M."""
+@helper
+def _put(M: np.ndarray, ws: np.ndarray, o: int) -> None:
+    """Nine rows of a workspace from flat index ``o`` (see :func:`_at`) <- the entries of the (3, 3) matrix M."""
     for a in range(3):
         for b in range(3):
-            ws[(row + 3 * a + b) * BLOCK + j] = M[a, b]
+            ws[o + (3 * a + b) * BLOCK] = M[a, b]
 
 
 @kernel
@@ -262,14 +270,14 @@ def _step_batch(R, W, torque, J, J_dot, h):
         B = min(n, lo + BLOCK) - lo
         for j in range(B):
             i = lo + j
-            _put(R[i], ws, _R, j)
+            _put(R[i], ws, _at(_R, j))
             for a in range(3):
                 ws[(_W + a) * BLOCK + j], ws[(_TAU + a) * BLOCK + j] = W[i, a], torque[i, a]
             for s in range(3):
                 _inv3(J[s, i], inv)
-                _put(J[s, i], ws, _J + 9 * s, j)
-                _put(inv, ws, _J_INV + 9 * s, j)
-                _put(J_dot[s, i], ws, _J_DOT + 9 * s, j)
+                _put(J[s, i], ws, _at(_J + 9 * s, j))
+                _put(inv, ws, _at(_J_INV + 9 * s, j))
+                _put(J_dot[s, i], ws, _at(_J_DOT + 9 * s, j))
         if _rkmk4(ws, B, h):
             _rkmk4_redo(ws, B, h)
         for j in range(B):
@@ -427,7 +435,7 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 # -- the simulator's hot loop -------------------------------------------------------------------------------------
 
 
-@kernel
+@helper
 def _stage_inertia(phase, j, liquid, J_static, J, J_dot, J_inv) -> None:
     """J = J_static + DeltaJ_liquid, its derivative and inverse, into (3, 3) outputs, at the time whose liquid
     phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``."""
@@ -438,7 +446,7 @@ def _stage_inertia(phase, j, liquid, J_static, J, J_dot, J_inv) -> None:
     _inv3(J, J_inv)
 
 
-@kernel
+@helper
 def _advance_block(
     block, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration, actuator_on,
     actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean, saturated,
@@ -454,7 +462,7 @@ def _advance_block(
     t = time[lo : lo + B].copy()
     for j in range(B):
         i = lo + j
-        _put(R[i], ws, _R, j)
+        _put(R[i], ws, _at(_R, j))
         for k in range(3):
             ws[(_W + k) * BLOCK + j] = W[i, k]
         if has_liquid[i]:
@@ -468,9 +476,9 @@ def _advance_block(
                     J[a, b], J_dot[a, b] = J_static[i, a, b], 0.0
             _inv3(J, J_inv)
         for stage in range(3):
-            _put(J, ws, _J + 9 * stage, j)
-            _put(J_inv, ws, _J_INV + 9 * stage, j)
-            _put(J_dot, ws, _J_DOT + 9 * stage, j)
+            _put(J, ws, _at(_J + 9 * stage, j))
+            _put(J_inv, ws, _at(_J_INV + 9 * stage, j))
+            _put(J_dot, ws, _at(_J_DOT + 9 * stage, j))
         for k in range(3):
             applied[i, k], disturbance_mean[i, k] = 0.0, 0.0
         saturated[i] = False
@@ -518,9 +526,9 @@ def _advance_block(
                         phase[0, j], phase[1, j], phase[2, j], phase[3, j], phase[4, j], phase[5, j]
                     )
                     _stage_inertia(phase, j, liquid[i], J_static[i], J, J_dot, J_inv)
-                    _put(J, ws, _J + 9 * stage, j)
-                    _put(J_inv, ws, _J_INV + 9 * stage, j)
-                    _put(J_dot, ws, _J_DOT + 9 * stage, j)
+                    _put(J, ws, _at(_J + 9 * stage, j))
+                    _put(J_inv, ws, _at(_J_INV + 9 * stage, j))
+                    _put(J_dot, ws, _at(_J_DOT + 9 * stage, j))
             for k in range(3):
                 ws[(_TAU + k) * BLOCK + j] = tau[k, j]
         if _rkmk4_inlined(ws, B, h):

@@ -20,10 +20,10 @@ from quad_env.inertia import (
     SIM4_LIQUID,
     BoxPayload,
     LiquidPayload,
-    box_inertia,
-    check_physical,
     _liquid_phase,
     _liquid_phase_shift,
+    box_inertia,
+    check_physical,
     liquid_inertia,
 )
 
