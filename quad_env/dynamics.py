@@ -33,7 +33,6 @@ from quad_env.so3 import (
     SERIES_THRESHOLD,
     _exp_ab,
     _jr_inv_coefficient,
-    helper,
     kernel,
     parallel_kernel,
 )
@@ -57,7 +56,7 @@ PARALLEL_THRESHOLD = 256
 # -- rigid body ----------------------------------------------------------------------------------------------------
 
 
-@helper
+@kernel
 def _inv3(J: np.ndarray, out: np.ndarray) -> None:
     """out = J^-1 of a 3 x 3 matrix by the adjugate."""
     a, b, c = J[0, 0], J[0, 1], J[0, 2]
@@ -71,7 +70,6 @@ def _inv3(J: np.ndarray, out: np.ndarray) -> None:
 
 
 _fast = nb.njit(cache=True, error_model="numpy", fastmath={"contract"})  # fused multiply-adds allowed
-_fast_helper = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, no_cpython_wrapper=True)  # (see helper)
 _inline = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
 
 # The integrator works on blocks of up to BLOCK bodies in a flat workspace ``ws``: row r of body j is
@@ -95,24 +93,24 @@ def _at(row: int, j: int) -> int:
     return row * BLOCK + j
 
 
-@_fast_helper
+@_fast
 def _load3(ws: np.ndarray, o: int) -> tuple[float, float, float]:
     """Three rows of a workspace from flat index ``o`` (see :func:`_at`)."""
     return ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK]
 
 
-@_fast_helper
+@_fast
 def _load9(ws: np.ndarray, o: int) -> tuple:
     return (ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK], ws[o + 5 * BLOCK],
             ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK])  # fmt: skip
 
 
-@_fast_helper
+@_fast
 def _store3(ws: np.ndarray, o: int, v: tuple) -> None:
     ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK] = v[0], v[1], v[2]
 
 
-@_fast_helper
+@_fast
 def _store9(ws: np.ndarray, o: int, v: tuple) -> None:
     ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK] = v[0], v[1], v[2], v[3], v[4]
     ws[o + 5 * BLOCK], ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK] = v[5], v[6], v[7], v[8]
@@ -210,7 +208,7 @@ def _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, series_only) -> tuple:
     return R_next, W_next, worst
 
 
-@_fast_helper
+@_fast
 def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
     """One RKMK4 step of bodies 0 ... n - 1 of a workspace, in place, with the series coefficients, in one
     branch-free (vectorized) loop; R and Omega before the step go to their ``_OLD`` rows. Returns whether a body's
@@ -233,7 +231,7 @@ def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
     return worst >= 1.0
 
 
-@_fast_helper
+@_fast
 def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> None:
     """Redo the bodies that :func:`_rkmk4` flagged, from their ``_OLD`` rows, with the closed-form coefficients:
     the RKMK4 step either way."""
@@ -252,7 +250,7 @@ def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> None:
 _rkmk4_inlined, _rkmk4_redo_inlined = _inline(_rkmk4.py_func), _inline(_rkmk4_redo.py_func)
 
 
-@helper
+@kernel
 def _put(M: np.ndarray, ws: np.ndarray, o: int) -> None:
     """Nine rows of a workspace from flat index ``o`` (see :func:`_at`) <- the entries of the (3, 3) matrix M."""
     for a in range(3):
@@ -435,7 +433,7 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 # -- the simulator's hot loop -------------------------------------------------------------------------------------
 
 
-@helper
+@kernel
 def _stage_inertia(phase, j, liquid, J_static, J, J_dot, J_inv) -> None:
     """J = J_static + DeltaJ_liquid, its derivative and inverse, into (3, 3) outputs, at the time whose liquid
     phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``."""
@@ -446,7 +444,7 @@ def _stage_inertia(phase, j, liquid, J_static, J, J_dot, J_inv) -> None:
     _inv3(J, J_inv)
 
 
-@helper
+@kernel
 def _advance_block(
     block, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration, actuator_on,
     actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean, saturated,

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.so3 import helper, kernel
+from quad_env.so3 import kernel
 
 J0: np.ndarray = np.diag([0.082, 0.0845, 0.1377])  # kg m^2, nominal inertia (Sec. V)
 J0.flags.writeable = False
@@ -149,21 +149,21 @@ def _liquid_phase_shift(th, cos, sin, th_d, cos_d, sin_d) -> tuple[float, float,
     return (th + th_d) / (1.0 + th * th_d), cos * cos_d - sin * sin_d, sin * cos_d + cos * sin_d
 
 
-@helper
+@kernel
 def _liquid_state(th, cos, sin, r_max, tau, omega, height) -> tuple:
     """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), from the phase at t."""
     r, r_dot = r_max * th, r_max / tau * (1.0 - th * th)  # m, m/s
     return r * cos, r * sin, height, r_dot * cos - r * omega * sin, r_dot * sin + r * omega * cos, 0.0
 
 
-@helper
+@kernel
 def _liquid_position(t, r_max, tau, omega, phase, height) -> tuple:
     """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), th = omega t + phase."""
     th, cos, sin = _liquid_phase(t, tau, omega, phase)
     return _liquid_state(th, cos, sin, r_max, tau, omega, height)
 
 
-@helper
+@kernel
 def _liquid_inertia_at(th, cos, sin, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
     """DeltaJ, DeltaJdot into (3, 3) outputs at the time whose phase (see _liquid_phase) is (th, cos, sin)."""
     m, radius = params[0], params[6]
@@ -180,7 +180,7 @@ def _liquid_inertia_at(th, cos, sin, params: np.ndarray, dJ: np.ndarray, dJ_dot:
         dJ_dot[i, i] += 2.0 * m * pv
 
 
-@helper
+@kernel
 def _liquid_inertia(t: float, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
     """DeltaJ(t), DeltaJdot(t) into (3, 3) outputs; params = (mass, r_max, tau, omega, phase, height, radius)."""
     th, cos, sin = _liquid_phase(t, params[2], params[3], params[4])

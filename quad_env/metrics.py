@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from quad_env.so3 import _angle, _flat, helper, kernel
+from quad_env.so3 import _angle, _flat, kernel
 
 __all__ = ["error_function", "iae", "geodesic_angle"]
 
 
-@helper
+@kernel
 def _error_function(R_d: np.ndarray, R: np.ndarray) -> float:
     """2 - sqrt(1 + tr(R_d^T R)) with the root's argument clipped to [0, 4]."""
     trace = 0.0
@@ -23,7 +23,7 @@ def _error_function(R_d: np.ndarray, R: np.ndarray) -> float:
     return 2.0 - np.sqrt(min(max(1.0 + trace, 0.0), 4.0))
 
 
-@helper
+@kernel
 def _geodesic_angle(R_d: np.ndarray, R: np.ndarray, scratch: np.ndarray) -> float:
     """Rotation angle of R_d^T R; scratch: (3, 3)."""
     for i in range(3):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.so3 import _jr, _jr_dot, helper, kernel
+from quad_env.so3 import _jr, _jr_dot, kernel
 
 __all__ = [
     "SumOfSines",
@@ -35,7 +35,7 @@ _Vec = float | Sequence[float] | np.ndarray
 _FIELDS = ("offset", "amplitude", "omega", "phase")
 
 
-@helper
+@kernel
 def _sum_of_sines(
     t: float,
     offset: np.ndarray,
@@ -332,7 +332,7 @@ def _bounded_amplitudes(offset, raw, omega, max_angle, max_rate, amplitude) -> N
                 amplitude[n, i, k] = raw[n, i, k] * scale
 
 
-@helper
+@kernel
 def _desired_body_rates(
     z: np.ndarray, zd: np.ndarray, zdd: np.ndarray, W: np.ndarray, Wd: np.ndarray, jr: np.ndarray, jr_dot: np.ndarray
 ) -> None:

@@ -37,10 +37,6 @@ __all__ = [
 kernel = nb.njit(cache=True, error_model="numpy")
 """Decorator of the compiled kernels: cached on disk, numpy semantics for division by zero."""
 
-helper = nb.njit(cache=True, error_model="numpy", no_cpython_wrapper=True)
-"""Decorator of the kernels that only other kernels call: without the wrapper that calls from Python need, which
-saves compile time on a cold start."""
-
 
 def kernel_twin(fn, suffix: str, *, parallel: bool = False, **calls):
     """A second compilation of a kernel's Python function, cached under its own name (``<name>_<suffix>``): numba's
@@ -96,7 +92,7 @@ _D_SERIES = (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160)
 # -- scalar coefficients --------------------------------------------------------------------------------------
 
 
-@helper
+@kernel
 def _series(x: float, c: tuple[float, ...]) -> float:
     """sum_k c[k] x^k by Horner's rule."""
     out = c[-1]
@@ -105,7 +101,7 @@ def _series(x: float, c: tuple[float, ...]) -> float:
     return out
 
 
-@helper
+@kernel
 def _exp_coefficients(t2: float) -> tuple[float, float, float]:
     """A = sin t / t, B = (1 - cos t)/t^2, C = (t - sin t)/t^3 of t^2 = t2."""
     if t2 < SERIES_THRESHOLD * SERIES_THRESHOLD:
@@ -116,7 +112,7 @@ def _exp_coefficients(t2: float) -> tuple[float, float, float]:
     return s / t, 0.5 * half * half, (t - s) / (t2 * t)
 
 
-@helper
+@kernel
 def _exp_coefficient_rates(t2: float) -> tuple[float, float]:
     """B'(t)/t and C'(t)/t, smooth at 0."""
     if t2 < SERIES_THRESHOLD * SERIES_THRESHOLD:
@@ -126,7 +122,7 @@ def _exp_coefficient_rates(t2: float) -> tuple[float, float]:
     return (t * s - 2.0 * (1.0 - c)) / (t2 * t2), ((1.0 - c) * t - 3.0 * (t - s)) / (t2 * t2 * t)
 
 
-@helper
+@kernel
 def _jr_inv_coefficient(t2: float) -> float:
     """D = (1 - (t/2) cot(t/2)) / t^2."""
     if t2 < _JR_INV_THRESHOLD * _JR_INV_THRESHOLD:
@@ -139,7 +135,7 @@ def _jr_inv_coefficient(t2: float) -> float:
 # -- kernels on one vector / matrix -----------------------------------------------------------------------------
 
 
-@helper
+@kernel
 def _quadratic_form(z: np.ndarray, a: float, b: float, out: np.ndarray) -> None:
     """out = I + a hat(z) + b hat(z)^2, with hat(z)^2 = z z^T - |z|^2 I."""
     t2 = z[0] * z[0] + z[1] * z[1] + z[2] * z[2]
@@ -155,7 +151,7 @@ def _quadratic_form(z: np.ndarray, a: float, b: float, out: np.ndarray) -> None:
     out[2, 1] += a * z[0]
 
 
-@helper
+@kernel
 def _exp_ab(t2: float) -> tuple[float, float]:
     """A and B of _exp_coefficients only (all that exp needs)."""
     if t2 < SERIES_THRESHOLD * SERIES_THRESHOLD:
@@ -165,27 +161,27 @@ def _exp_ab(t2: float) -> tuple[float, float]:
     return np.sin(t) / t, 0.5 * half * half
 
 
-@helper
+@kernel
 def _exp(z: np.ndarray, out: np.ndarray) -> None:
     """out = exp(hat(z)) (Rodrigues, eq 7)."""
     A, B = _exp_ab(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
     _quadratic_form(z, A, B, out)
 
 
-@helper
+@kernel
 def _jr(z: np.ndarray, out: np.ndarray) -> None:
     """out = Jr(z) = I - B hat(z) + C hat(z)^2."""
     _, B, C = _exp_coefficients(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
     _quadratic_form(z, -B, C, out)
 
 
-@helper
+@kernel
 def _jr_inv(z: np.ndarray, out: np.ndarray) -> None:
     """out = Jr^-1(z) = I + hat(z)/2 + D hat(z)^2."""
     _quadratic_form(z, 0.5, _jr_inv_coefficient(z[0] * z[0] + z[1] * z[1] + z[2] * z[2]), out)
 
 
-@helper
+@kernel
 def _jr_dot(z: np.ndarray, zd: np.ndarray, out: np.ndarray) -> None:
     """out = d/dt Jr(z(t)) along dz/dt = zd (see right_jacobian_dot)."""
     t2 = z[0] * z[0] + z[1] * z[1] + z[2] * z[2]
@@ -208,7 +204,7 @@ def _jr_dot(z: np.ndarray, zd: np.ndarray, out: np.ndarray) -> None:
     out[2, 1] += p * z[0] + q * zd[0]
 
 
-@helper
+@kernel
 def _angle(R: np.ndarray) -> float:
     """Rotation angle in [0, pi] by atan2 of the skew part's norm and the trace (accurate near 0 and pi)."""
     w0, w1, w2 = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
@@ -217,7 +213,7 @@ def _angle(R: np.ndarray) -> float:
     return np.arctan2(sin, cos)
 
 
-@helper
+@kernel
 def _log(R: np.ndarray, near: np.ndarray, use_near: bool, out: np.ndarray) -> None:
     """out = log(R), the principal value, or with use_near the branch (theta + 2 pi k) axis nearest `near`."""
     theta = _angle(R)
