@@ -11,6 +11,8 @@ is what makes a vector env equal to N single envs seeded ``seed, seed + 1, ...``
 
 from __future__ import annotations
 
+import itertools
+import math
 from dataclasses import dataclass
 
 import numba as nb
@@ -52,6 +54,56 @@ NOISE_CHUNK = 128
 """White sensor noise is drawn per env in chunks of this many control steps (same draws for any batch size)."""
 
 GRAVITY = 9.81  # m/s^2
+
+
+STATE_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
+    ("R", (3, 3)),  # attitude, body -> inertial
+    ("Omega", (3,)),  # rad/s, body rates
+    ("time", ()),  # s, since the episode began
+    ("J_static", (3, 3)),  # kg m^2, plant inertia without the liquid
+    ("liquid", (7,)),  # liquid parameters (see tasks.Episode)
+    ("disturbance", (DIST_DIM,)),  # disturbance parameters (see tasks.Disturbance.sample)
+    ("rotor_speed", (4,)),  # rad/s, actuator model state
+    ("ref_offset", (3,)),  # reference: zeta_d(t) = offset + sum_k amplitude_k sin(omega_k t + phase_k)
+    ("ref_amplitude", (3, MAX_TERMS)),
+    ("ref_omega", (3, MAX_TERMS)),
+    ("ref_phase", (3, MAX_TERMS)),
+    ("sensor_bias", (6,)),  # attitude (rad) and rate (rad/s) biases
+    ("noise", (6,)),  # standard-normal draws of the current observation's white noise
+)
+"""The per-env float64 arrays the control step reads and writes, in the order they sit in one buffer: field by
+field, each ``(N, *shape)`` and C-contiguous. One buffer is one kernel argument instead of thirteen (each array
+argument costs about 70 ns to pass: a third of a single env's step went to passing 36 arguments).
+:func:`_state_views` is the same layout in compiled code (a test checks that they agree)."""
+
+COUNTER_FIELDS = ("steps", "_all", "ref_terms")
+"""The per-env int64 arrays, rows of one ``(3, N)`` buffer: control steps taken, ``arange(N)``, sine terms in use."""
+
+_STARTS = tuple(itertools.accumulate((math.prod(shape) for _, shape in STATE_FIELDS), initial=0))
+"""Where each field of :data:`STATE_FIELDS` starts, in units of N float64; the last entry is the size per env."""
+
+
+def _field_views(state: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    """Named views of the state buffer of ``n`` envs (:data:`STATE_FIELDS`)."""
+    return {
+        name: state[start * n : end * n].reshape((n, *shape))
+        for (name, shape), start, end in zip(STATE_FIELDS, _STARTS, _STARTS[1:], strict=False)
+    }
+
+
+@nb.njit(cache=True, inline="always")
+def _state_views(state, n):
+    """:func:`_field_views` in compiled code, as a tuple in the order of :data:`STATE_FIELDS`."""
+    s = _STARTS
+    return (
+        state[s[0] * n : s[1] * n].reshape((n, 3, 3)), state[s[1] * n : s[2] * n].reshape((n, 3)),
+        state[s[2] * n : s[3] * n], state[s[3] * n : s[4] * n].reshape((n, 3, 3)),
+        state[s[4] * n : s[5] * n].reshape((n, 7)), state[s[5] * n : s[6] * n].reshape((n, DIST_DIM)),
+        state[s[6] * n : s[7] * n].reshape((n, 4)), state[s[7] * n : s[8] * n].reshape((n, 3)),
+        state[s[8] * n : s[9] * n].reshape((n, 3, MAX_TERMS)), state[s[9] * n : s[10] * n].reshape((n, 3, MAX_TERMS)),
+        state[s[10] * n : s[11] * n].reshape((n, 3, MAX_TERMS)), state[s[11] * n : s[12] * n].reshape((n, 6)),
+        state[s[12] * n : s[13] * n].reshape((n, 6)),
+    )  # fmt: skip
 
 
 @kernel
@@ -163,17 +215,23 @@ _evaluate_batch = _evaluate_block
 
 
 def _control_step(
-    action, torques, obs, out, flags, head, max_steps, consts, R, W, time, J_static, liquid, has_liquid, disturbance,
-    disturbance_on, impulse_duration, actuator_on, rotor_speed, queue, n_sub, h, steps, idx, offset, amplitude,
-    omega, phase, terms, noise_on, bias, noise, privileged, bounds, max_rate, max_error_angle,
+    action, torques, obs, out, flags, head, max_steps, state, counters, params, has_liquid, queue, disturbance_on,
+    impulse_duration, actuator_on, n_sub, h, noise_on, privileged, max_rate, max_error_angle,
 ):  # fmt: skip
     """One control step of every env in one call: ``dynamics._advance`` (``torques = (command, applied,
     disturbance)``), then :func:`_evaluate` with scores, the step counters and truncation at ``max_steps`` (0:
-    never). Few arguments, as each costs time in the call: ``consts = (max_torque (3), actuator (7), noise_std (2),
-    weights (4))``, ``bounds = (low, high)`` of the observation, ``out (9, N) = (reward (5), score (3), time)``,
-    ``flags (3, N) = (terminated, saturated, truncated)``. Returns False, having changed nothing, if ``action`` has
-    a non-finite entry."""
-    max_torque, actuator, noise_std, weights = consts[0:3], consts[3:10], consts[10:12], consts[12:16]
+    never). Few arguments, as each costs time in the call: ``state`` holds the per-env arrays (see
+    :data:`STATE_FIELDS`), ``counters = (steps, arange(N), ref_terms)`` and ``params = (max_torque (3), actuator
+    (7), noise_std (2), weights (4), observation low, observation high)``; ``out (9, N) = (reward (5), score (3),
+    time)``, ``flags (3, N) = (terminated, saturated, truncated)``. Returns False, having changed nothing, if
+    ``action`` has a non-finite entry."""
+    n, d = action.shape[0], obs.shape[1]
+    R, W, time, J_static, liquid, disturbance, rotor_speed, offset, amplitude, omega, phase, bias, noise = (
+        _state_views(state, n)
+    )
+    steps, idx, terms = counters[0], counters[1], counters[2]
+    max_torque, actuator, noise_std, weights = params[0:3], params[3:10], params[10:12], params[12:16]
+    low, high = params[16 : 16 + d], params[16 + d : 16 + 2 * d]
     reward, score, terminated, truncated = out[0:5], out[5:9], flags[0], flags[2]
     ok = _advance_batch(
         action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
@@ -183,11 +241,11 @@ def _control_step(
         return False
     # with_score = ok (True) and np.int64(0): literal constants would compile _evaluate_block a second time
     _evaluate_batch(
-        np.int64(0), steps.shape[0], idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise,
-        noise_std, privileged, J_static, liquid, bounds[0], bounds[1], obs, ok, score, action, weights, max_rate,
-        max_error_angle, reward, terminated,
+        np.int64(0), n, idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std,
+        privileged, J_static, liquid, low, high, obs, ok, score, action, weights, max_rate, max_error_angle, reward,
+        terminated,
     )  # fmt: skip
-    for i in range(steps.shape[0]):
+    for i in range(n):
         steps[i] += 1
         out[8, i] = time[i]
         truncated[i] = max_steps > 0 and steps[i] >= max_steps and not terminated[i]
@@ -283,38 +341,42 @@ class TrackingCore:
         self.max_episode_steps = max_episode_steps
         self.obs_dim = 27 if privileged else 15
         self.obs_low, self.obs_high = self._obs_bounds()
-        self._bounds = np.stack([self.obs_low, self.obs_high])
         w = self.reward_weights
         self._weights = np.array([w.tracking, w.rate, w.effort, w.termination])
         self.set_task(task)
 
         n = self.num_envs
         self.rngs = [np.random.default_rng() for _ in range(n)]
-        self.R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-        self.Omega = np.zeros((n, 3))
-        self.time = np.zeros(n)
-        self.steps = np.zeros(n, dtype=np.int64)
-        self.J_static = np.broadcast_to(inertia.J0, (n, 3, 3)).copy()
-        self.liquid = np.zeros((n, 7))
+        self._state = np.zeros(_STARTS[-1] * n)  # the arrays of STATE_FIELDS, as views (_make_views)
+        self._counters = np.zeros((len(COUNTER_FIELDS), n), dtype=np.int64)
+        self._make_views()
+        self.R[:] = np.eye(3)
+        self.J_static[:] = inertia.J0
+        self._all[:] = np.arange(n)
         self.payload_centre = np.zeros((n, 3))
-        self.ref_offset = np.zeros((n, 3))
-        self.ref_amplitude = np.zeros((n, 3, MAX_TERMS))
-        self.ref_omega = np.zeros((n, 3, MAX_TERMS))
-        self.ref_phase = np.zeros((n, 3, MAX_TERMS))
-        self.disturbance = np.zeros((n, DIST_DIM))
-        self.sensor_bias = np.zeros((n, 6))
         self.noise_rngs: list[np.random.Generator | None] = [None] * n
         self.noise_chunk = np.zeros((n, NOISE_CHUNK, 6))
         self.noise_pos = np.zeros(n, dtype=np.int64)
-        self.noise = np.zeros((n, 6))  # standard-normal draws of the current observation
-        self.rotor_speed = np.zeros((n, 4))
         self.command_queue = np.zeros((self.task.latency, n, 3))
         self.queue_head = 0
-        self.ref_terms = np.zeros(n, dtype=np.int64)  # sine terms in use per env (the rest are padding)
         self.has_liquid = np.zeros(n, dtype=np.bool_)
-        self._all = np.arange(n)
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         self._no_score = (np.zeros((3, n)), np.zeros((5, n)), np.zeros(n, dtype=np.bool_), np.zeros((n, 3)))
+
+    def _make_views(self) -> None:
+        """The attributes ``R``, ``Omega``, ... (:data:`STATE_FIELDS`) and ``steps``, ``ref_terms``: views of the
+        two buffers the control step takes."""
+        self.__dict__.update(_field_views(self._state, self.num_envs))
+        self.__dict__.update(zip(COUNTER_FIELDS, self._counters, strict=True))
+
+    def __getstate__(self) -> dict:
+        # (a pickled view would come back as a copy, no longer part of its buffer)
+        names = {name for name, _ in STATE_FIELDS} | set(COUNTER_FIELDS)
+        return {k: v for k, v in self.__dict__.items() if k not in names}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._make_views()
 
     # -- configuration -------------------------------------------------------------------------------------------
 
@@ -338,7 +400,9 @@ class TrackingCore:
         self._actuator = np.array([act.mass * GRAVITY, act.thrust_coeff, act.arm, act.drag_ratio,
                                    act.speed_range[0] ** 2, act.speed_range[1] ** 2,
                                    np.exp(-self.physics_dt / act.time_constant)])  # fmt: skip
-        self._consts = np.concatenate([self.max_torque, self._actuator, self._noise_std, self._weights])
+        self._params = np.concatenate([self.max_torque, self._actuator, self._noise_std, self._weights,
+                                       self.obs_low, self.obs_high])  # fmt: skip
+        self._low, self._high = self._params[16 : 16 + self.obs_dim], self._params[16 + self.obs_dim :]
         self._step_args: tuple | None = None  # rebuilt on the next step (arrays are assigned only here and in init)
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -439,7 +503,7 @@ class TrackingCore:
         args = (
             idx, self.time, self.ref_offset, self.ref_amplitude, self.ref_omega, self.ref_phase, self.ref_terms,
             self.R, self.Omega, self._noise_on, self.sensor_bias, self.noise, self._noise_std, self.privileged,
-            self.J_static, self.liquid, self.obs_low, self.obs_high, self._obs, False, score, action, self._weights,
+            self.J_static, self.liquid, self._low, self._high, self._obs, False, score, action, self._weights,
             self.max_rate, self._max_error_angle, reward, terminated,
         )  # fmt: skip
         evaluate = _evaluate_parallel if idx.shape[0] >= dynamics.PARALLEL_THRESHOLD else _evaluate_block
@@ -483,11 +547,9 @@ class TrackingCore:
         step = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
         if self._step_args is None:  # the arguments that stay the same objects from step to step
             self._step_args = (
-                self._consts, self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
-                self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self.rotor_speed,
-                self.command_queue, self.n_substeps, self.physics_dt, self.steps, self._all, self.ref_offset,
-                self.ref_amplitude, self.ref_omega, self.ref_phase, self.ref_terms, self._noise_on, self.sensor_bias,
-                self.noise, self.privileged, self._bounds, self.max_rate, self._max_error_angle,
+                self._state, self._counters, self._params, self.has_liquid, self.command_queue, self._disturbance_on,
+                self._impulse_duration, self._actuator_on, self.n_substeps, self.physics_dt, self._noise_on,
+                self.privileged, self.max_rate, self._max_error_angle,
             )  # fmt: skip
         max_steps = self.max_episode_steps or 0
         ok = step(action, vec, obs, out, flags, self.queue_head, max_steps, *self._step_args)

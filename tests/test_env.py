@@ -12,7 +12,8 @@ from gymnasium.vector import AutoresetMode
 
 import quad_env
 from quad_env import inertia, so3
-from quad_env.core import OBS_LAYOUT, PRIVILEGED_LAYOUT
+from quad_env import core as core_module
+from quad_env.core import COUNTER_FIELDS, OBS_LAYOUT, PRIVILEGED_LAYOUT, STATE_FIELDS
 from quad_env.env import QuadSO3TrackEnv
 from quad_env.metrics import error_function, geodesic_angle
 from quad_env.vector_env import QuadSO3TrackVectorEnv
@@ -292,3 +293,24 @@ def test_env_pickles_and_copies():
     obs = env.step(a)[0]
     np.testing.assert_array_equal(obs, clone.step(a)[0])
     np.testing.assert_array_equal(obs, twin.step(a)[0])
+    for copied in (clone, twin):  # the state arrays are views of the buffers the kernels write, as in the original
+        np.testing.assert_array_equal(copied.core.R, env.core.R)
+        np.testing.assert_array_equal(copied.core.steps, env.core.steps)
+        assert np.shares_memory(copied.core.Omega, copied.core._state)
+
+
+def test_state_buffer_layout_is_the_kernels():
+    """The named state arrays and the views the control step takes of the same buffer are the same memory."""
+    core = QuadSO3TrackVectorEnv(num_envs=3, task="realistic").core
+    views = core_module._state_views.py_func(core._state, 3)
+    assert len(views) == len(STATE_FIELDS)
+    for (name, shape), view in zip(STATE_FIELDS, views, strict=True):
+        named = getattr(core, name)
+        assert view.shape == named.shape == (3, *shape), name
+        assert view.__array_interface__["data"][0] == named.__array_interface__["data"][0], name
+        assert np.shares_memory(named, core._state), name
+    assert views[-1].__array_interface__["data"][0] + views[-1].nbytes == (
+        core._state.__array_interface__["data"][0] + core._state.nbytes
+    )
+    for row, name in enumerate(COUNTER_FIELDS):
+        assert np.shares_memory(getattr(core, name), core._counters[row]), name
