@@ -226,9 +226,8 @@ def _control_step(
     time)``, ``flags (3, N) = (terminated, saturated, truncated)``. Returns False, having changed nothing, if
     ``action`` has a non-finite entry."""
     n, d = action.shape[0], obs.shape[1]
-    R, W, time, J_static, liquid, disturbance, rotor_speed, offset, amplitude, omega, phase, bias, noise = (
-        _state_views(state, n)
-    )
+    (R, W, time, J_static, liquid, disturbance, rotor_speed, offset, amplitude, omega, phase, bias,
+     noise) = _state_views(state, n)  # fmt: skip
     steps, idx, terms = counters[0], counters[1], counters[2]
     max_torque, actuator, noise_std, weights = params[0:3], params[3:10], params[10:12], params[12:16]
     low, high = params[16 : 16 + d], params[16 + d : 16 + 2 * d]

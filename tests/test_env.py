@@ -11,8 +11,8 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import quad_env
-from quad_env import inertia, so3
 from quad_env import core as core_module
+from quad_env import inertia, so3
 from quad_env.core import COUNTER_FIELDS, OBS_LAYOUT, PRIVILEGED_LAYOUT, STATE_FIELDS
 from quad_env.env import QuadSO3TrackEnv
 from quad_env.metrics import error_function, geodesic_angle
