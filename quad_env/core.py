@@ -143,7 +143,7 @@ def _evaluate_block(
         for k in range(3):
             row[k], row[6 + k], row[9 + k], row[12 + k] = zeta[k], z[k], Wd[k], Wdd[k]
         if privileged:
-            _liquid_inertia(time[i], liquid[i], J, J_dot)
+            _liquid_inertia(time[i], liquid, i, J, J_dot)
             for a in range(3):
                 for b in range(3):
                     J[a, b] += J_static[i, a, b]

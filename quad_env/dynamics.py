@@ -33,6 +33,8 @@ from quad_env.so3 import (
     SERIES_THRESHOLD,
     _exp_ab,
     _jr_inv_coefficient,
+    _series5,
+    _series10,
     kernel,
     parallel_kernel,
 )
@@ -130,19 +132,6 @@ def _accel(J, J_inv, J_dot, x0, x1, x2, t) -> tuple[float, float, float]:
     a1 = J_inv[3] * r0 + J_inv[4] * r1 + J_inv[5] * r2
     a2 = J_inv[6] * r0 + J_inv[7] * r1 + J_inv[8] * r2
     return a0, a1, a2
-
-
-@_inline
-def _series5(x, c) -> float:
-    """so3._series of a 5-term series, written out (a loop over the tuple would keep the step from vectorizing)."""
-    return (((c[4] * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
-
-
-@_inline
-def _series10(x, c) -> float:
-    """so3._series of a 10-term series, written out."""
-    inner = (((c[9] * x + c[8]) * x + c[7]) * x + c[6]) * x + c[5]
-    return ((((inner * x + c[4]) * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
 
 
 @_inline
@@ -434,13 +423,14 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 
 
 @kernel
-def _stage_inertia(phase, j, liquid, J_static, J, J_dot, J_inv) -> None:
-    """J = J_static + DeltaJ_liquid, its derivative and inverse, into (3, 3) outputs, at the time whose liquid
-    phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``."""
-    _liquid_inertia_at(phase[0, j], phase[1, j], phase[2, j], liquid, J, J_dot)
+def _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv) -> None:
+    """J = J_static[i] + DeltaJ_liquid of body i, its derivative and inverse, into (3, 3) outputs, at the time
+    whose liquid phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``. (Whole arrays and an
+    index, not the rows: a row is a new array, whose reference count costs more than the rest in the substeps.)"""
+    _liquid_inertia_at(phase[0, j], phase[1, j], phase[2, j], liquid, i, J, J_dot)
     for a in range(3):
         for b in range(3):
-            J[a, b] += J_static[a, b]
+            J[a, b] += J_static[i, a, b]
     _inv3(J, J_inv)
 
 
@@ -467,7 +457,7 @@ def _advance_block(
             q = liquid[i]
             phase[0, j], phase[1, j], phase[2, j] = _liquid_phase(t[j], q[2], q[3], q[4])
             phase[3, j], phase[4, j], phase[5, j] = _liquid_phase(0.5 * h, q[2], q[3], 0.0)
-            _stage_inertia(phase, j, q, J_static[i], J, J_dot, J_inv)
+            _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv)
         else:
             for a in range(3):
                 for b in range(3):
@@ -523,7 +513,7 @@ def _advance_block(
                     phase[0, j], phase[1, j], phase[2, j] = _liquid_phase_shift(
                         phase[0, j], phase[1, j], phase[2, j], phase[3, j], phase[4, j], phase[5, j]
                     )
-                    _stage_inertia(phase, j, liquid[i], J_static[i], J, J_dot, J_inv)
+                    _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv)
                     _put(J, ws, _at(_J + 9 * stage, j))
                     _put(J_inv, ws, _at(_J_INV + 9 * stage, j))
                     _put(J_dot, ws, _at(_J_DOT + 9 * stage, j))

@@ -164,10 +164,11 @@ def _liquid_position(t, r_max, tau, omega, phase, height) -> tuple:
 
 
 @kernel
-def _liquid_inertia_at(th, cos, sin, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
-    """DeltaJ, DeltaJdot into (3, 3) outputs at the time whose phase (see _liquid_phase) is (th, cos, sin)."""
-    m, radius = params[0], params[6]
-    p0, p1, p2, v0, v1, v2 = _liquid_state(th, cos, sin, params[1], params[2], params[3], params[5])
+def _liquid_inertia_at(th, cos, sin, params: np.ndarray, k, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
+    """DeltaJ, DeltaJdot of the liquid ``params[k]`` into (3, 3) outputs at the time whose phase (see
+    _liquid_phase) is (th, cos, sin)."""
+    m, radius = params[k, 0], params[k, 6]
+    p0, p1, p2, v0, v1, v2 = _liquid_state(th, cos, sin, params[k, 1], params[k, 2], params[k, 3], params[k, 5])
     p, v = (p0, p1, p2), (v0, v1, v2)
     pp = p0 * p0 + p1 * p1 + p2 * p2
     pv = p0 * v0 + p1 * v1 + p2 * v2
@@ -181,10 +182,11 @@ def _liquid_inertia_at(th, cos, sin, params: np.ndarray, dJ: np.ndarray, dJ_dot:
 
 
 @kernel
-def _liquid_inertia(t: float, params: np.ndarray, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
-    """DeltaJ(t), DeltaJdot(t) into (3, 3) outputs; params = (mass, r_max, tau, omega, phase, height, radius)."""
-    th, cos, sin = _liquid_phase(t, params[2], params[3], params[4])
-    _liquid_inertia_at(th, cos, sin, params, dJ, dJ_dot)
+def _liquid_inertia(t: float, params: np.ndarray, k, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
+    """DeltaJ(t), DeltaJdot(t) of the liquid ``params[k] = (mass, r_max, tau, omega, phase, height, radius)`` into
+    (3, 3) outputs."""
+    th, cos, sin = _liquid_phase(t, params[k, 2], params[k, 3], params[k, 4])
+    _liquid_inertia_at(th, cos, sin, params, k, dJ, dJ_dot)
 
 
 @kernel
@@ -192,7 +194,7 @@ def _liquid_batch(t: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.nda
     n = t.shape[0]
     dJ, dJ_dot = np.empty((n, 3, 3)), np.empty((n, 3, 3))
     for k in range(n):
-        _liquid_inertia(t[k], params[k], dJ[k], dJ_dot[k])
+        _liquid_inertia(t[k], params, k, dJ[k], dJ_dot[k])
     return dJ, dJ_dot
 
 

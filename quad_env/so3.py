@@ -38,6 +38,11 @@ kernel = nb.njit(cache=True, error_model="numpy")
 """Decorator of the compiled kernels: cached on disk, numpy semantics for division by zero."""
 
 
+_inline_kernel = nb.njit(cache=True, error_model="numpy", inline="always")
+"""Small scalar kernels inlined where they are called: a kernel that takes arrays and calls another (that the
+compiler does not inline) pays a reference count on each array it takes, which costs more than these."""
+
+
 def kernel_twin(fn, suffix: str, *, parallel: bool = False, **calls):
     """A second compilation of a kernel's Python function, cached under its own name (``<name>_<suffix>``): numba's
     disk cache keys on the function's name, so compiling the same function object twice would load one variant's
@@ -64,7 +69,7 @@ _JR_INV_THRESHOLD = 0.1
 LOG_SYMMETRIC_THRESHOLD = np.pi / 2
 """Above this angle (rad) log takes the axis from the symmetric part of R (accurate near pi)."""
 
-_N_TERMS = 10
+_N_TERMS = 10  # (_series10 evaluates them)
 
 
 # Coefficient tuples (not arrays): compiled code keeps them in registers, with no reference counting in hot loops.
@@ -92,31 +97,40 @@ _D_SERIES = (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160)
 # -- scalar coefficients --------------------------------------------------------------------------------------
 
 
-@kernel
-def _series(x: float, c: tuple[float, ...]) -> float:
-    """sum_k c[k] x^k by Horner's rule."""
-    out = c[-1]
-    for k in range(len(c) - 2, -1, -1):
-        out = out * x + c[k]
-    return out
+# The series by Horner's rule, written out: a loop over a tuple can raise (IndexError, as far as the compiler
+# knows), and a kernel that calls one keeps reference counts of its array arguments that cost more than the
+# series; inlined, they also let the integrator's step vectorize.
 
 
-@kernel
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _series5(x: float, c: tuple[float, ...]) -> float:
+    """sum_k c[k] x^k of a 5-term series."""
+    return (((c[4] * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _series10(x: float, c: tuple[float, ...]) -> float:
+    """sum_k c[k] x^k of a 10-term series."""
+    inner = (((c[9] * x + c[8]) * x + c[7]) * x + c[6]) * x + c[5]
+    return ((((inner * x + c[4]) * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
+
+
+@_inline_kernel
 def _exp_coefficients(t2: float) -> tuple[float, float, float]:
     """A = sin t / t, B = (1 - cos t)/t^2, C = (t - sin t)/t^3 of t^2 = t2."""
     if t2 < SERIES_THRESHOLD * SERIES_THRESHOLD:
-        return _series(t2, _A_SERIES), _series(t2, _B_SERIES), _series(t2, _C_SERIES)
+        return _series10(t2, _A_SERIES), _series10(t2, _B_SERIES), _series10(t2, _C_SERIES)
     t = np.sqrt(t2)
     s = np.sin(t)
     half = np.sin(0.5 * t) / (0.5 * t)
     return s / t, 0.5 * half * half, (t - s) / (t2 * t)
 
 
-@kernel
+@_inline_kernel
 def _exp_coefficient_rates(t2: float) -> tuple[float, float]:
     """B'(t)/t and C'(t)/t, smooth at 0."""
     if t2 < SERIES_THRESHOLD * SERIES_THRESHOLD:
-        return _series(t2, _DB_SERIES), _series(t2, _DC_SERIES)
+        return _series10(t2, _DB_SERIES), _series10(t2, _DC_SERIES)
     t = np.sqrt(t2)
     s, c = np.sin(t), np.cos(t)
     return (t * s - 2.0 * (1.0 - c)) / (t2 * t2), ((1.0 - c) * t - 3.0 * (t - s)) / (t2 * t2 * t)
@@ -126,7 +140,7 @@ def _exp_coefficient_rates(t2: float) -> tuple[float, float]:
 def _jr_inv_coefficient(t2: float) -> float:
     """D = (1 - (t/2) cot(t/2)) / t^2."""
     if t2 < _JR_INV_THRESHOLD * _JR_INV_THRESHOLD:
-        return _series(t2, _D_SERIES)
+        return _series5(t2, _D_SERIES)
     t = np.sqrt(t2)
     half = 0.5 * t
     return (1.0 - half * np.cos(half) / np.sin(half)) / t2
@@ -155,7 +169,7 @@ def _quadratic_form(z: np.ndarray, a: float, b: float, out: np.ndarray) -> None:
 def _exp_ab(t2: float) -> tuple[float, float]:
     """A and B of _exp_coefficients only (all that exp needs)."""
     if t2 < SERIES_THRESHOLD * SERIES_THRESHOLD:
-        return _series(t2, _A_SERIES), _series(t2, _B_SERIES)
+        return _series10(t2, _A_SERIES), _series10(t2, _B_SERIES)
     t = np.sqrt(t2)
     half = np.sin(0.5 * t) / (0.5 * t)
     return np.sin(t) / t, 0.5 * half * half
@@ -168,7 +182,7 @@ def _exp(z: np.ndarray, out: np.ndarray) -> None:
     _quadratic_form(z, A, B, out)
 
 
-@kernel
+@_inline_kernel
 def _jr(z: np.ndarray, out: np.ndarray) -> None:
     """out = Jr(z) = I - B hat(z) + C hat(z)^2."""
     _, B, C = _exp_coefficients(z[0] * z[0] + z[1] * z[1] + z[2] * z[2])
@@ -181,7 +195,7 @@ def _jr_inv(z: np.ndarray, out: np.ndarray) -> None:
     _quadratic_form(z, 0.5, _jr_inv_coefficient(z[0] * z[0] + z[1] * z[1] + z[2] * z[2]), out)
 
 
-@kernel
+@_inline_kernel
 def _jr_dot(z: np.ndarray, zd: np.ndarray, out: np.ndarray) -> None:
     """out = d/dt Jr(z(t)) along dz/dt = zd (see right_jacobian_dot)."""
     t2 = z[0] * z[0] + z[1] * z[1] + z[2] * z[2]
