@@ -535,6 +535,11 @@ class TrackingCore:
         n = self.num_envs
         if action.shape != (n, 3):
             raise ValueError(f"action must have shape ({n}, 3), got {action.shape}")
+        return self._step_float64(action)
+
+    def _step_float64(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_step` of an action already float64, C-contiguous and of shape ``(N, 3)``."""
+        n = self.num_envs
         if self._noise_on:  # the noise of the step's observation, drawn first: only if the step will happen
             if not np.all(np.isfinite(action)):
                 self._raise_non_finite(action)
@@ -542,7 +547,7 @@ class TrackingCore:
             self._take_noise(self._all)
         out, vec = np.empty((9, n)), np.empty((3, n, 3))  # (reward (5), score (4)); torques
         flags = np.empty((3, n), dtype=np.bool_)  # terminated, saturated, truncated
-        obs = np.empty_like(self._obs)  # a new array: earlier observations handed out stay as they were
+        obs = np.empty((n, self.obs_dim), np.float32)  # new: earlier observations handed out stay as they were
         step = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
         if self._step_args is None:  # the arguments that stay the same objects from step to step
             self._step_args = (

@@ -160,13 +160,14 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         return self.core.observe()[0], {}
 
     def step(self, action: np.ndarray):
-        action = np.asarray(action, dtype=np.float64)
+        action = np.ascontiguousarray(action, dtype=np.float64)
         if action.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")  # (the core checks finiteness)
-        out, torques, flags = self.core._step(action[None])
-        values = out[:, 0].tolist()
-        terminated, saturated, _ = flags[:, 0].tolist()
-        info = step_info(values, torques[:, 0], saturated)  # the keys of TrackingCore.step, as scalars and (3,)
+        out, torques, flags = self.core._step_float64(action[None])
+        values = out.ravel().tolist()  # (out is (9, 1), flags (3, 1), torques (3, 1, 3))
+        terminated, saturated, _ = flags.ravel().tolist()
+        # the keys of TrackingCore.step, as scalars and (3,) arrays
+        info = step_info(values, (torques[0, 0], torques[1, 0], torques[2, 0]), saturated)
         self._last_error = info["error_function"]
         return self.core._obs[0], values[4], terminated, False, info
 
