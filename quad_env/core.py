@@ -423,33 +423,35 @@ class TrackingCore:
 
     def reset_envs(self, idx: np.ndarray) -> None:
         """Start new episodes in the environments ``idx``, each drawn from its own generator."""
-        for i in np.asarray(idx, dtype=np.int64).ravel():
-            ep = self.task.sample(self.rngs[i])
-            ref = ep.reference
-            k = ref.amplitude.shape[-1]
-            self.J_static[i] = ep.J_static
-            self.liquid[i] = ep.liquid
-            self.payload_centre[i] = ep.payload_centre
-            self.ref_offset[i] = ref.offset[0]
-            for arr, src in (
-                (self.ref_amplitude, ref.amplitude),
-                (self.ref_omega, ref.omega),
-                (self.ref_phase, ref.phase),
-            ):
-                arr[i] = 0.0
-                arr[i, :, :k] = src[0]
-            self.R[i], self.Omega[i] = ep.R0, ep.Omega0
-            self.time[i] = 0.0
-            self.steps[i] = 0
-            self.disturbance[i] = ep.disturbance
-            self.sensor_bias[i] = ep.sensor_bias
-            self.noise_rngs[i] = None if ep.noise_seed is None else np.random.default_rng(ep.noise_seed)
-            self.noise_pos[i] = NOISE_CHUNK  # the chunk is drawn on first use
-            self.rotor_speed[i] = self.task.actuator.hover_speed
-            self.command_queue[:, i] = 0.0
-            self.ref_terms[i] = k
-            self.has_liquid[i] = ep.liquid[0] > 0
         idx = np.asarray(idx, dtype=np.int64).ravel()
+        if idx.size == 0:
+            return
+        episodes = [self.task.sample(self.rngs[i]) for i in idx]
+        refs = [ep.reference for ep in episodes]
+        k = refs[0].amplitude.shape[-1]  # sine terms: a property of the task (concatenate checks it)
+        # One assignment per array for all the episodes (per episode and array, the indexing cost more than the
+        # sampling's arithmetic).
+        self.J_static[idx] = [ep.J_static for ep in episodes]
+        self.liquid[idx] = [ep.liquid for ep in episodes]
+        self.payload_centre[idx] = [ep.payload_centre for ep in episodes]
+        self.ref_offset[idx] = np.concatenate([ref.offset for ref in refs])
+        for arr, name in ((self.ref_amplitude, "amplitude"), (self.ref_omega, "omega"), (self.ref_phase, "phase")):
+            padded = np.zeros((idx.size, 3, MAX_TERMS))
+            padded[:, :, :k] = np.concatenate([getattr(ref, name) for ref in refs])
+            arr[idx] = padded
+        self.R[idx] = [ep.R0 for ep in episodes]
+        self.Omega[idx] = [ep.Omega0 for ep in episodes]
+        self.time[idx] = 0.0
+        self.steps[idx] = 0
+        self.disturbance[idx] = [ep.disturbance for ep in episodes]
+        self.sensor_bias[idx] = [ep.sensor_bias for ep in episodes]
+        for i, ep in zip(idx, episodes, strict=True):
+            self.noise_rngs[i] = None if ep.noise_seed is None else np.random.default_rng(ep.noise_seed)
+        self.noise_pos[idx] = NOISE_CHUNK  # the chunk is drawn on first use
+        self.rotor_speed[idx] = self.task.actuator.hover_speed
+        self.command_queue[:, idx] = 0.0
+        self.ref_terms[idx] = k
+        self.has_liquid[idx] = self.liquid[idx, 0] > 0
         self._draw_noise(idx)
         self._take_noise(idx)
         self._obs = self._obs.copy()  # never change an observation array already handed out
