@@ -90,8 +90,9 @@ def _box_inertia(a: float, b: float, c: float, d: float, e: float, f: float, m: 
     mean_sq = ((a * a + a * b + b * b) / 3, (c * c + c * d + d * d) / 3, (e * e + e * f + f * f) / 3)  # m^2
     trace = mean_sq[0] + mean_sq[1] + mean_sq[2]
     # eqs 24-26: m (<|x|^2> - <x_i^2>) on the diagonal; 27-29: -m <x_i x_j> = -m <x_i> <x_j> (independent axes)
-    return np.array([[m * (trace - mean_sq[i]) if i == j else m * -(mean[i] * mean[j]) for j in range(3)]
-                     for i in range(3)])  # fmt: skip
+    xy, xz, yz = m * -(mean[0] * mean[1]), m * -(mean[0] * mean[2]), m * -(mean[1] * mean[2])
+    return np.array(((m * (trace - mean_sq[0]), xy, xz), (xy, m * (trace - mean_sq[1]), yz),
+                     (xz, yz, m * (trace - mean_sq[2]))))  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -129,7 +129,7 @@ class SumOfSines:
         path: their arrays are valid by construction). The arrays are made read-only, not copied."""
         ref = object.__new__(cls)
         for name, arr in zip(_FIELDS, (offset, amplitude, omega, phase), strict=True):
-            arr.flags.writeable = False
+            arr.setflags(write=False)  # (half the cost of flags.writeable = False)
             object.__setattr__(ref, name, arr)
         return ref
 
@@ -300,36 +300,62 @@ def _random_smooth(
     lo: float,
     hi: float,
     scale_axis: np.ndarray,
+    time_offset: tuple[float, float] | None = None,
 ) -> SumOfSines:
-    """:func:`random_smooth` with checked arguments (see :func:`_random_smooth_args`)."""
+    """:func:`random_smooth` with checked arguments (see :func:`_random_smooth_args`). ``time_offset = (low,
+    high)`` s: also draw, after the references, one time ``t0`` uniform in it and start them ``t0`` later (as
+    ``shifted``).
+
+    The uniform draws come from one call, in the order of the distributions' description: offsets, frequencies,
+    phases, raw amplitudes (each C order), ``t0``. They are the draws of separate ``rng.uniform`` calls, and
+    :func:`_smooth_from_uniforms` maps them as ``uniform`` does (``low + (high - low) * u``): the references are
+    those of the four calls, at a fifth of their cost (this runs at every reset).
+    """
     shape = (n, 3, num_terms)
-    offset = rng.uniform(-max_angle / 2, max_angle / 2, size=(n, 3)) * scale_axis
-    omega = rng.uniform(lo, hi, size=shape)
-    phase = rng.uniform(0.0, 2.0 * np.pi, size=shape)
-    raw = rng.uniform(-1.0, 1.0, size=shape) * scale_axis[:, None]
-    amplitude = np.empty(shape)
-    _bounded_amplitudes(offset, raw, omega, max_angle, max_rate, amplitude)
+    u = rng.random(3 * n * (1 + 3 * num_terms) + (time_offset is not None))
+    t0 = 0.0 if time_offset is None else time_offset[0] + (time_offset[1] - time_offset[0]) * u[-1]
+    offset, omega, phase, amplitude = np.empty((n, 3)), np.empty(shape), np.empty(shape), np.empty(shape)
+    _smooth_from_uniforms(u, max_angle, max_rate, lo, hi, scale_axis, t0, offset, omega, phase, amplitude)
     return SumOfSines._trusted(offset, amplitude, omega, phase)
 
 
 @kernel
-def _bounded_amplitudes(offset, raw, omega, max_angle, max_rate, amplitude) -> None:
-    """amplitude = raw * s per env, s the largest scale with ``max_rate()`` <= max_rate and ``|offset_i| +
-    sum_k |amplitude_ik|`` <= max_angle (see :func:`random_smooth`). A zero rate or a zero axis allows any
-    scale (inf) for that bound."""
-    for n in range(raw.shape[0]):
+def _smooth_from_uniforms(u, max_angle, max_rate, lo, hi, scale_axis, t0, offset, omega, phase, amplitude) -> None:
+    """The references of :func:`_random_smooth` from its uniform draws ``u`` in [0, 1).
+
+    Raw amplitudes are scaled by ``s`` per env, the largest scale with ``max_rate()`` <= max_rate and
+    ``|offset_i| + sum_k |amplitude_ik|`` <= max_angle (see :func:`random_smooth`); a zero rate or a zero axis
+    allows any scale (inf) for that bound. ``t0 != 0`` shifts the phases by ``omega t0``."""
+    n, _, terms = omega.shape
+    low = -max_angle / 2
+    span = max_angle / 2 - low
+    for e in range(n):
+        for i in range(3):
+            offset[e, i] = (low + span * u[3 * e + i]) * scale_axis[i]
+    first = 3 * n  # frequencies, phases, raw amplitudes (into amplitude), t0
+    size = 3 * n * terms
+    for e in range(n):
+        for i in range(3):
+            for k in range(terms):
+                j = first + (e * 3 + i) * terms + k
+                omega[e, i, k] = lo + (hi - lo) * u[j]
+                phase[e, i, k] = 0.0 + 2.0 * np.pi * u[j + size]
+                amplitude[e, i, k] = (-1.0 + 2.0 * u[j + 2 * size]) * scale_axis[i]
+    for e in range(n):
         rate2, angle_scale = 0.0, np.inf
         for i in range(3):
             axis_rate, axis_sum = 0.0, 0.0
-            for k in range(raw.shape[2]):
-                axis_rate += abs(raw[n, i, k] * omega[n, i, k])
-                axis_sum += abs(raw[n, i, k])
+            for k in range(terms):
+                axis_rate += abs(amplitude[e, i, k] * omega[e, i, k])
+                axis_sum += abs(amplitude[e, i, k])
             rate2 += axis_rate * axis_rate
-            angle_scale = min(angle_scale, (max_angle - abs(offset[n, i])) / axis_sum)
+            angle_scale = min(angle_scale, (max_angle - abs(offset[e, i])) / axis_sum)
         scale = min(angle_scale, max_rate / np.sqrt(rate2))
         for i in range(3):
-            for k in range(raw.shape[2]):
-                amplitude[n, i, k] = raw[n, i, k] * scale
+            for k in range(terms):
+                amplitude[e, i, k] = amplitude[e, i, k] * scale
+                if t0 != 0.0:
+                    phase[e, i, k] = phase[e, i, k] + omega[e, i, k] * t0
 
 
 @kernel

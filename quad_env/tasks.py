@@ -240,9 +240,10 @@ class ReferenceDist:
     def sample(self, rng: np.random.Generator) -> references.SumOfSines:
         """One reference (N = 1), shifted by a random time offset."""
         cache = self._cache  # type: ignore[attr-defined]  (set in __post_init__)
-        ref = references._random_smooth(rng, *cache) if self.kind == "random_smooth" else cache
+        if self.kind == "random_smooth":  # (draws the time offset after the reference, as below)
+            return references._random_smooth(rng, *cache, time_offset=self.time_offset)
         t0 = _uniform(rng, self.time_offset)
-        return ref if t0 == 0.0 else ref.shifted(t0)
+        return cache if t0 == 0.0 else cache.shifted(t0)
 
 
 @dataclass(frozen=True)

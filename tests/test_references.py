@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quad_env import so3
+from quad_env import references, so3
 from quad_env.references import (
     SumOfSines,
     desired_body_rates,
@@ -132,6 +132,30 @@ def test_random_smooth_reproducible() -> None:
     for name in ("offset", "amplitude", "omega", "phase"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
         assert not np.array_equal(getattr(a, name), getattr(c, name))
+
+
+def test_random_smooth_draws_as_four_uniform_calls() -> None:
+    """The documented distributions, drawn in order: offsets, frequencies, phases, raw amplitudes."""
+    scale = np.array([1.0, 0.5, 0.2])
+    ref = random_smooth(np.random.default_rng(3), 4, num_terms=2, max_angle=0.8, omega_range=(0.2, 3.0),
+                        axis_scale=scale)  # fmt: skip
+    rng = np.random.default_rng(3)
+    np.testing.assert_array_equal(ref.offset, rng.uniform(-0.4, 0.4, size=(4, 3)) * scale)
+    np.testing.assert_array_equal(ref.omega, rng.uniform(0.2, 3.0, size=(4, 3, 2)))
+    np.testing.assert_array_equal(ref.phase, rng.uniform(0.0, 2 * np.pi, size=(4, 3, 2)))
+    raw = rng.uniform(-1.0, 1.0, size=(4, 3, 2)) * scale[:, None]
+    per_env = ref.amplitude / raw  # one scale factor per env
+    np.testing.assert_allclose(per_env, per_env[:, :1, :1] * np.ones_like(per_env), rtol=1e-14)
+
+
+def test_random_smooth_time_offset_is_the_next_draw() -> None:
+    args = references._random_smooth_args(2, 3, 0.8, 1.5, (0.2, 3.0), (1.0, 1.0, 1.0))
+    shifted = references._random_smooth(np.random.default_rng(5), *args, time_offset=(1.0, 4.0))
+    rng = np.random.default_rng(5)
+    expected = references._random_smooth(rng, *args).shifted(1.0 + 3.0 * rng.random())
+    for name in ("offset", "amplitude", "omega", "phase"):
+        np.testing.assert_array_equal(getattr(shifted, name), getattr(expected, name))
+        assert not getattr(shifted, name).flags.writeable
 
 
 @settings(max_examples=25, deadline=None)
