@@ -22,7 +22,7 @@ from quad_env import dynamics, inertia
 from quad_env.inertia import _liquid_inertia
 from quad_env.metrics import _error_function, _geodesic_angle
 from quad_env.references import _desired_body_rates, _sum_of_sines, desired_body_rates, sum_of_sines
-from quad_env.so3 import _exp, _log, kernel, kernel_twin, parallel_kernel
+from quad_env.so3 import _exp, _log, compiled_entry, kernel, kernel_twin, parallel_kernel
 from quad_env.tasks import DIST_DIM, MAX_TERMS, Task
 
 __all__ = ["TrackingCore", "RewardWeights", "OBS_LAYOUT", "PRIVILEGED_LAYOUT"]
@@ -370,12 +370,13 @@ class TrackingCore:
 
     def __getstate__(self) -> dict:
         # (a pickled view would come back as a copy, no longer part of its buffer)
-        names = {name for name, _ in STATE_FIELDS} | set(COUNTER_FIELDS)
+        names = {name for name, _ in STATE_FIELDS} | set(COUNTER_FIELDS) | {"_step_args", "_step_kernel"}
         return {k: v for k, v in self.__dict__.items() if k not in names}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self._make_views()
+        self._step_args = None  # (rebuilt from the new object's arrays)
 
     # -- configuration -------------------------------------------------------------------------------------------
 
@@ -550,15 +551,18 @@ class TrackingCore:
         out, vec = np.empty((9, n)), np.empty((3, n, 3))  # (reward (5), score (4)); torques
         flags = np.empty((3, n), dtype=np.bool_)  # terminated, saturated, truncated
         obs = np.empty((n, self.obs_dim), np.float32)  # new: earlier observations handed out stay as they were
-        step = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
         if self._step_args is None:  # the arguments that stay the same objects from step to step
             self._step_args = (
                 self._state, self._counters, self._params, self.has_liquid, self.command_queue, self._disturbance_on,
                 self._impulse_duration, self._actuator_on, self.n_substeps, self.physics_dt, self._noise_on,
                 self.privileged, self.max_rate, self._max_error_angle,
             )  # fmt: skip
-        max_steps = self.max_episode_steps or 0
-        ok = step(action, vec, obs, out, flags, self.queue_head, max_steps, *self._step_args)
+            self._step_kernel = None
+        args = (action, vec, obs, out, flags, self.queue_head, self.max_episode_steps or 0, *self._step_args)
+        if self._step_kernel is None:  # every argument keeps its type until the task changes (set_task)
+            dispatcher = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
+            self._step_kernel = compiled_entry(dispatcher, args)
+        ok = self._step_kernel(*args)
         if not ok:
             self._raise_non_finite(action)
         self._obs = obs

@@ -55,6 +55,13 @@ def kernel_twin(fn, suffix: str, *, parallel: bool = False, **calls):
     return nb.njit(cache=True, error_model="numpy", parallel=parallel)(twin)
 
 
+def compiled_entry(dispatcher, args: tuple):
+    """The compiled code ``dispatcher`` runs for arguments of the types of ``args`` (compiled, or loaded from the
+    cache, if need be), as a callable that skips the dispatcher's type resolution of every argument on each call
+    (about 30 ns per argument). It does not check the arguments: call it only with arguments of those types."""
+    return dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
+
+
 def parallel_kernel(fn):
     """The multi-threaded (``prange``) compilation of a kernel's Python function (see :func:`kernel_twin`)."""
     return kernel_twin(fn, "parallel", parallel=True)

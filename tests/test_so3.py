@@ -169,3 +169,12 @@ def test_series_and_closed_forms_agree_at_the_thresholds():
         for f in (so3.exp, so3.right_jacobian, so3.right_jacobian_inv):
             np.testing.assert_allclose(f(below), f(above), atol=1e-13)
         np.testing.assert_allclose(so3.right_jacobian_dot(below, zd), so3.right_jacobian_dot(above, zd), atol=1e-13)
+
+
+def test_compiled_entry_runs_the_dispatchers_code():
+    z = np.array([[0.3, -0.2, 0.1], [1e-9, 2.0, -0.5]])
+    expected = so3._exp_batch(z)
+    before = len(so3._exp_batch.overloads)
+    entry = so3.compiled_entry(so3._exp_batch, (z,))
+    np.testing.assert_array_equal(entry(z), expected)
+    assert len(so3._exp_batch.overloads) == before  # no second compilation for the same types
