@@ -234,6 +234,20 @@ def _angle(R: np.ndarray) -> float:
     return np.arctan2(sin, cos)
 
 
+@_inline_kernel
+def _direction(x0: float, x1: float, x2: float) -> tuple[float, float, float]:
+    """x / |x| (x itself if zero). Below 1e-150 the squares would lose digits to underflow (and the branch of
+    log nearest another vector, at theta + 2 pi k, its angle): x is scaled up first."""
+    n = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    if n < 1e-150:
+        s = max(abs(x0), abs(x1), abs(x2))
+        if s == 0.0:
+            return x0, x1, x2
+        x0, x1, x2 = x0 / s, x1 / s, x2 / s
+        n = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    return x0 / n, x1 / n, x2 / n
+
+
 @kernel
 def _log(R: np.ndarray, near: np.ndarray, use_near: bool, out: np.ndarray) -> None:
     """out = log(R), the principal value, or with use_near the branch (theta + 2 pi k) axis nearest `near`."""
@@ -249,19 +263,13 @@ def _log(R: np.ndarray, near: np.ndarray, use_near: bool, out: np.ndarray) -> No
         a0 = 0.5 * (R[0, i] + R[i, 0]) - (c if i == 0 else 0.0)
         a1 = 0.5 * (R[1, i] + R[i, 1]) - (c if i == 1 else 0.0)
         a2 = 0.5 * (R[2, i] + R[i, 2]) - (c if i == 2 else 0.0)
-        n = np.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-        n = n if n > 0.0 else 1.0
         sign = -1.0 if a0 * w0 + a1 * w1 + a2 * w2 < 0.0 else 1.0
-        a0, a1, a2 = sign * a0 / n, sign * a1 / n, sign * a2 / n
+        a0, a1, a2 = _direction(sign * a0, sign * a1, sign * a2)
     else:
-        n = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-        n = n if n > 0.0 else 1.0
-        a0, a1, a2 = w0 / n, w1 / n, w2 / n
+        a0, a1, a2 = _direction(w0, w1, w2)
     if use_near:
         if theta == 0.0:  # identity: any axis, take near's
-            m = np.sqrt(near[0] * near[0] + near[1] * near[1] + near[2] * near[2])
-            m = m if m > 0.0 else 1.0
-            a0, a1, a2 = near[0] / m, near[1] / m, near[2] / m
+            a0, a1, a2 = _direction(near[0], near[1], near[2])
         k = np.floor((a0 * near[0] + a1 * near[1] + a2 * near[2] - theta) / (2.0 * np.pi) + 0.5)  # nearest
         theta = theta + 2.0 * np.pi * k
     out[0], out[1], out[2] = theta * a0, theta * a1, theta * a2

@@ -178,3 +178,11 @@ def test_compiled_entry_runs_the_dispatchers_code():
     entry = so3.compiled_entry(so3._exp_batch, (z,))
     np.testing.assert_array_equal(entry(z), expected)
     assert len(so3._exp_batch.overloads) == before  # no second compilation for the same types
+
+
+def test_nearest_branch_of_a_tiny_rotation_is_the_same_rotation():
+    """|zeta| ~ 1e-159: the squares of the axis underflow unless it is rescaled, and a branch 2 pi away is off."""
+    z = np.full((1, 3), 2.40697176e-159)
+    zn = so3.log(so3.exp(z), near=np.full((1, 3), 2.30940108))
+    np.testing.assert_allclose(np.linalg.norm(zn), 2 * np.pi, rtol=1e-15)
+    np.testing.assert_allclose(so3.exp(zn), so3.exp(z), atol=1e-15)
