@@ -4,7 +4,8 @@
 Prints, in one run: steps/s of the single env through ``gymnasium.make`` next to Gymnasium's ``Pendulum-v1``, env
 steps/s of the vector env at several batch sizes (10 ms control, 1 ms physics, random actions, episode sampling
 and autoreset included) for each task, and physics steps/s of the simulator's hot loop alone
-(``dynamics.advance``). Each figure is the median of three timed runs of about ``S`` seconds. ``--cold-start``
+(``dynamics.advance``). Each figure is the median of three timed runs of about ``S`` seconds; the two single envs
+take five turns each, alternating, so that a slow spell of a shared machine hits both alike. ``--cold-start``
 also times, in a fresh interpreter with an empty numba cache, the first import, ``gymnasium.make``, reset and step.
 """
 
@@ -28,25 +29,40 @@ from quad_env.tasks import PRESETS
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 
-def _rate(run: Callable[[int], None], items_per_call: int, seconds: float) -> float:
-    """Median items/s over three runs, each sized to last about `seconds`."""
-    run(1)  # warm-up
+def _calls(run: Callable[[int], None], seconds: float) -> int:
+    """How many calls of `run` last about `seconds` (after a warm-up call)."""
+    run(1)
     start = time.perf_counter()
     calls = 1
     while time.perf_counter() - start < 0.2 * seconds:
         run(calls)
         calls *= 2
     per_call = (time.perf_counter() - start) / (2 * calls - 1)
-    n = max(1, int(seconds / max(per_call, 1e-9)))
-    rates = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        run(n)
-        rates.append(n * items_per_call / (time.perf_counter() - t0))
-    return float(np.median(rates))
+    return max(1, int(seconds / max(per_call, 1e-9)))
 
 
-def single_env(env_id: str, seconds: float) -> float:
+def _rate(run: Callable[[int], None], items_per_call: int, seconds: float) -> float:
+    """Median items/s over three runs, each sized to last about `seconds`."""
+    return _alternating_rates([run], [items_per_call], seconds, rounds=3)[0]
+
+
+def _alternating_rates(
+    runs: list[Callable[[int], None]], items_per_call: list[int], seconds: float, rounds: int
+) -> list[float]:
+    """Median items/s of each of `runs` over `rounds` rounds in which the runs take turns, each sized to last about
+    `seconds`: a slow spell of a shared machine then falls on all of them alike."""
+    calls = [_calls(run, seconds) for run in runs]
+    rates: list[list[float]] = [[] for _ in runs]
+    for _ in range(rounds):
+        for run, n, items, out in zip(runs, calls, items_per_call, rates, strict=True):
+            t0 = time.perf_counter()
+            run(n)
+            out.append(n * items / (time.perf_counter() - t0))
+    return [float(np.median(r)) for r in rates]
+
+
+def single_env(env_id: str) -> Callable[[int], None]:
+    """A run of `n` steps of ``gymnasium.make(env_id)`` (zero actions; reset when an episode ends)."""
     env = gym.make(env_id)
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=np.float32)
@@ -57,7 +73,7 @@ def single_env(env_id: str, seconds: float) -> float:
             if terminated or truncated:
                 env.reset()
 
-    return _rate(run, 1, seconds)
+    return run
 
 
 def vector_env(num_envs: int, seconds: float, task: str = "full") -> float:
@@ -135,8 +151,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     if args.cold_start:  # first: the worker threads of the parallel runs below would compete with the child
         print(f"{'cold start: import, make, reset, step':<44} {cold_start():11.1f} s   (empty numba cache)")
-    pendulum = single_env("Pendulum-v1", args.seconds)
-    ours = single_env("QuadSO3Track-v0", args.seconds)
+    pendulum, ours = _alternating_rates(  # five turns each: the ratio is what the target is about
+        [single_env("Pendulum-v1"), single_env("QuadSO3Track-v0")], [1, 1], args.seconds, rounds=5
+    )
     print(f"{'single env, gymnasium.make':<44} {'steps/s':>12}")
     print(f"  {'Pendulum-v1':<42} {pendulum:12,.0f}")
     print(f"  {'QuadSO3Track-v0 (10 physics steps each)':<42} {ours:12,.0f}   ({ours / pendulum:.3f} x Pendulum)")
