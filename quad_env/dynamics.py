@@ -422,11 +422,12 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 # -- the simulator's hot loop -------------------------------------------------------------------------------------
 
 
-@kernel
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv) -> None:
     """J = J_static[i] + DeltaJ_liquid of body i, its derivative and inverse, into (3, 3) outputs, at the time
     whose liquid phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``. (Whole arrays and an
-    index, not the rows: a row is a new array, whose reference count costs more than the rest in the substeps.)"""
+    index, not the rows: a row is a new array, whose reference count costs more than the rest in the substeps.
+    Inlined: a call passing six arrays cost about a tenth of a liquid body's control step.)"""
     _liquid_inertia_at(phase[0, j], phase[1, j], phase[2, j], liquid, i, J, J_dot)
     for a in range(3):
         for b in range(3):
