@@ -123,7 +123,7 @@ def _evaluate_block(
     row = np.empty(obs.shape[1])
     for j in range(lo, hi):
         i = idx[j]
-        _sum_of_sines(time[i], offset[i], amplitude[i], omega[i], phase[i], terms[i], z, zd, zdd)
+        _sum_of_sines(time[i], offset, amplitude, omega, phase, i, terms[i], z, zd, zdd)
         _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
         if noise_on:
             for k in range(3):
@@ -162,8 +162,11 @@ def _evaluate_block(
             for b in range(3):
                 finite = finite and np.isfinite(R[i, a, b])
         _exp(z, Rd)
-        e = _error_function(Rd, R[i]) if finite else 2.0
-        angle = _geodesic_angle(Rd, R[i], E) if finite else np.inf
+        for a in range(3):  # (a copy: a row passed as an array costs a reference count, more than the copy)
+            for b in range(3):
+                Rm[a, b] = R[i, a, b]
+        e = _error_function(Rd, Rm) if finite else 2.0
+        angle = _geodesic_angle(Rd, Rm, E) if finite else np.inf
         rate2 = 0.0
         rate_norm2 = 0.0
         for k in range(3):

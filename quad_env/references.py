@@ -42,22 +42,25 @@ def _sum_of_sines(
     amplitude: np.ndarray,
     omega: np.ndarray,
     phase: np.ndarray,
+    e: int,
     terms: int,
     z: np.ndarray,
     zd: np.ndarray,
     zdd: np.ndarray,
 ) -> None:
-    """One reference at time t: zeta, zeta_dot, zeta_ddot into (3,) outputs, summing the first `terms` terms."""
+    """Reference ``e`` of ``(N, 3)``, ``(N, 3, K)`` parameters at time t: zeta, zeta_dot, zeta_ddot into (3,)
+    outputs, summing the first `terms` terms. (The whole arrays and a row: rows passed as arrays cost a
+    reference count each, more than the arithmetic.)"""
     for i in range(3):
         a, b, c = 0.0, 0.0, 0.0
         for k in range(terms):
-            w = omega[i, k]
-            arg = w * t + phase[i, k]
-            a_sin, a_cos = amplitude[i, k] * np.sin(arg), amplitude[i, k] * np.cos(arg)
+            w = omega[e, i, k]
+            arg = w * t + phase[e, i, k]
+            a_sin, a_cos = amplitude[e, i, k] * np.sin(arg), amplitude[e, i, k] * np.cos(arg)
             a += a_sin
             b += a_cos * w
             c += a_sin * w * w
-        z[i], zd[i], zdd[i] = offset[i] + a, b, -c
+        z[i], zd[i], zdd[i] = offset[e, i] + a, b, -c
 
 
 @kernel
@@ -65,7 +68,7 @@ def _sum_of_sines_batch(t, offset, amplitude, omega, phase):
     n = offset.shape[0]
     z, zd, zdd = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     for k in range(n):
-        _sum_of_sines(t[k], offset[k], amplitude[k], omega[k], phase[k], amplitude.shape[2], z[k], zd[k], zdd[k])
+        _sum_of_sines(t[k], offset, amplitude, omega, phase, k, amplitude.shape[2], z[k], zd[k], zdd[k])
     return z, zd, zdd
 
 

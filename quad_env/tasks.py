@@ -400,18 +400,20 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
 
 @kernel
 def _initial_state(offset, amplitude, omega, phase, rotation, rate, at_rest, R0, Omega0) -> None:
-    """R0 = R_d(0) exp(hat(rotation)) and Omega0 = rate (+ Omega_d(0) unless at_rest) of one reference."""
+    """R0 = R_d(0) exp(hat(rotation)) and Omega0 = rate (+ Omega_d(0) unless at_rest) of each of N references
+    (``rotation``, ``rate``, ``Omega0``: ``(N, 3)``; ``R0``: ``(N, 3, 3)``)."""
     z, zd, zdd, Wd, Wdd = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     Rd, E, jr, jr_dot = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    _sum_of_sines(0.0, offset, amplitude, omega, phase, amplitude.shape[1], z, zd, zdd)
-    _exp(z, Rd)
-    _exp(rotation, E)
-    for a in range(3):
-        for b in range(3):
-            R0[a, b] = Rd[a, 0] * E[0, b] + Rd[a, 1] * E[1, b] + Rd[a, 2] * E[2, b]
-    _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
-    for k in range(3):
-        Omega0[k] = rate[k] if at_rest else rate[k] + Wd[k]
+    for e in range(offset.shape[0]):
+        _sum_of_sines(0.0, offset, amplitude, omega, phase, e, amplitude.shape[2], z, zd, zdd)
+        _exp(z, Rd)
+        _exp(rotation[e], E)
+        for a in range(3):
+            for b in range(3):
+                R0[e, a, b] = Rd[a, 0] * E[0, b] + Rd[a, 1] * E[1, b] + Rd[a, 2] * E[2, b]
+        _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
+        for k in range(3):
+            Omega0[e, k] = rate[e, k] if at_rest else rate[e, k] + Wd[k]
 
 
 @dataclass(frozen=True)
@@ -482,18 +484,18 @@ class Task:
         ref = self.reference.sample(rng)
         axis, rate_axis = _unit(rng), _unit(rng)
         angle, rate = _uniform(rng, self.initial.angle), _uniform(rng, self.initial.rate)
-        R0, Omega0 = np.empty((3, 3)), np.empty(3)
+        R0, Omega0 = np.empty((1, 3, 3)), np.empty((1, 3))
         # (writable copies of the read-only reference: the kernels are compiled for writable arrays only)
-        offset, amplitude, omega, phase = (np.array(a[0]) for a in (ref.offset, ref.amplitude, ref.omega, ref.phase))
-        at_rest = self.initial.at_rest
-        _initial_state(offset, amplitude, omega, phase, angle * axis, rate * rate_axis, at_rest, R0, Omega0)
+        offset, amplitude, omega, phase = (np.array(a) for a in (ref.offset, ref.amplitude, ref.omega, ref.phase))
+        rotation, rate_error = (angle * axis)[None], (rate * rate_axis)[None]
+        _initial_state(offset, amplitude, omega, phase, rotation, rate_error, self.initial.at_rest, R0, Omega0)
         dist = self.disturbance.sample(rng) if self.disturbance.enabled else np.zeros(DIST_DIM)
         bias = np.zeros(6)
         noise_seed = None
         if self.noise.enabled:
             bias = np.concatenate([self.noise.attitude_bias * _unit(rng), self.noise.rate_bias * _unit(rng)])
             noise_seed = int(rng.integers(2**63))
-        return Episode(scale * inertia.J0 + dJ, liquid, ref, R0, Omega0, centre, dist, bias, noise_seed)
+        return Episode(scale * inertia.J0 + dJ, liquid, ref, R0[0], Omega0[0], centre, dist, bias, noise_seed)
 
 
 _RANDOM_REF = ReferenceDist("random_smooth", {"max_angle": 0.8, "max_rate": 1.5})
