@@ -165,9 +165,11 @@ class PayloadDist:
                 x, y, z, m = self.box
                 box = inertia.BoxPayload(tuple(x), tuple(y), tuple(z), m)
             else:  # a box inside the (checked) region with a mass in the (checked) range: valid by construction
-                lows = [_uniform(rng, (lo, hi - s)) for (lo, hi), s in zip(self.region, self.size, strict=True)]
+                u = rng.random(4).tolist()  # (the draws of four _uniform calls, from one)
+                boxes = zip(self.region, self.size, u[:3], strict=True)
+                lows = [lo + (hi - s - lo) * v for (lo, hi), s, v in boxes]
                 (a, b), (c, d), (e, f) = ((lo, lo + s) for lo, s in zip(lows, self.size, strict=True))
-                mass = _uniform(rng, self.mass)
+                mass = self.mass[0] + (self.mass[1] - self.mass[0]) * u[3]
                 return inertia._box_inertia(a, b, c, d, e, f, mass), no_liquid, np.array([a + b, c + d, e + f]) / 2
             centre = np.array([np.mean(box.x), np.mean(box.y), np.mean(box.z)])
             return box.inertia(), no_liquid, centre
@@ -175,8 +177,8 @@ class PayloadDist:
         if kind == "liquid":
             params = [liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase]
         else:  # random_liquid: ranges checked in __post_init__
-            params = [_uniform(rng, r) for r in (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega)]
-            params.append(_uniform(rng, (0.0, 2 * np.pi)))
+            ranges = (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega, (0.0, 2 * np.pi))
+            params = [lo + (hi - lo) * v for (lo, hi), v in zip(ranges, rng.random(5).tolist(), strict=True)]
         return np.zeros((3, 3)), np.array([*params, liq.height, liq.radius]), np.array([0.0, 0.0, liq.height])
 
 
