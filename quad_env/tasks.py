@@ -165,12 +165,13 @@ class PayloadDist:
                 x, y, z, m = self.box
                 box = inertia.BoxPayload(tuple(x), tuple(y), tuple(z), m)
             else:  # a box inside the (checked) region with a mass in the (checked) range: valid by construction
-                u = rng.random(4).tolist()  # (the draws of four _uniform calls, from one)
-                boxes = zip(self.region, self.size, u[:3], strict=True)
-                lows = [lo + (hi - s - lo) * v for (lo, hi), s, v in boxes]
-                (a, b), (c, d), (e, f) = ((lo, lo + s) for lo, s in zip(lows, self.size, strict=True))
-                mass = self.mass[0] + (self.mass[1] - self.mass[0]) * u[3]
-                return inertia._box_inertia(a, b, c, d, e, f, mass), no_liquid, np.array([a + b, c + d, e + f]) / 2
+                ux, uy, uz, um = rng.random(4).tolist()  # (the draws of four _uniform calls, from one)
+                ((x0, x1), (y0, y1), (z0, z1)), (sx, sy, sz) = self.region, self.size
+                a, c, e = x0 + (x1 - sx - x0) * ux, y0 + (y1 - sy - y0) * uy, z0 + (z1 - sz - z0) * uz
+                b, d, f = a + sx, c + sy, e + sz
+                mass = self.mass[0] + (self.mass[1] - self.mass[0]) * um
+                centre = np.array(((a + b) / 2, (c + d) / 2, (e + f) / 2))
+                return inertia._box_inertia(a, b, c, d, e, f, mass), no_liquid, centre
             centre = np.array([np.mean(box.x), np.mean(box.y), np.mean(box.z)])
             return box.inertia(), no_liquid, centre
         liq = self.liquid
