@@ -73,7 +73,7 @@ STATE_FIELDS: tuple[tuple[str, tuple[int, ...]], ...] = (
 )
 """The per-env float64 arrays the control step reads and writes, in the order they sit in one buffer: field by
 field, each ``(N, *shape)`` and C-contiguous. One buffer is one kernel argument instead of thirteen (each array
-argument costs about 70 ns to pass: a third of a single env's step went to passing 36 arguments).
+argument costs about 70 ns to pass: a quarter of a single env's step went to passing 36 arguments).
 :func:`_state_views` is the same layout in compiled code (a test checks that they agree)."""
 
 COUNTER_FIELDS = ("steps", "_all", "ref_terms")
