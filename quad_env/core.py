@@ -22,7 +22,7 @@ from quad_env import dynamics, inertia
 from quad_env.inertia import _liquid_inertia
 from quad_env.metrics import _error_function, _geodesic_angle
 from quad_env.references import _desired_body_rates, _sum_of_sines, desired_body_rates, sum_of_sines
-from quad_env.so3 import _exp, _log, compiled_entry, kernel, kernel_twin, parallel_kernel
+from quad_env.so3 import _exp, _inline_kernel, _log, compiled_entry, kernel, kernel_twin, parallel_kernel
 from quad_env.tasks import DIST_DIM, MAX_TERMS, Task
 
 __all__ = ["TrackingCore", "RewardWeights", "OBS_LAYOUT", "PRIVILEGED_LAYOUT"]
@@ -87,11 +87,11 @@ def _field_views(state: np.ndarray, n: int) -> dict[str, np.ndarray]:
     """Named views of the state buffer of ``n`` envs (:data:`STATE_FIELDS`)."""
     return {
         name: state[start * n : end * n].reshape((n, *shape))
-        for (name, shape), start, end in zip(STATE_FIELDS, _STARTS, _STARTS[1:], strict=False)
+        for (name, shape), (start, end) in zip(STATE_FIELDS, itertools.pairwise(_STARTS), strict=True)
     }
 
 
-@nb.njit(cache=True, inline="always")
+@_inline_kernel
 def _state_views(state, n):
     """:func:`_field_views` in compiled code, as a tuple in the order of :data:`STATE_FIELDS`."""
     s = _STARTS
@@ -213,7 +213,7 @@ def _evaluate(
 _evaluate_parallel = parallel_kernel(_evaluate)
 # What the serial control step runs: the advance driver inlined (it compiles once, with the step) and one block of
 # the evaluation. _control_parallel calls the multi-threaded drivers instead (an inlined prange loop ran slower).
-_advance_batch = nb.njit(cache=True, error_model="numpy", inline="always")(dynamics._advance)
+_advance_batch = _inline_kernel(dynamics._advance)
 _evaluate_batch = _evaluate_block
 
 

@@ -32,6 +32,7 @@ from quad_env.so3 import (
     _JR_INV_THRESHOLD,
     SERIES_THRESHOLD,
     _exp_ab,
+    _inline_kernel,
     _jr_inv_coefficient,
     _series5,
     _series10,
@@ -422,7 +423,7 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 # -- the simulator's hot loop -------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@_inline_kernel
 def _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv) -> None:
     """J = J_static[i] + DeltaJ_liquid of body i, its derivative and inverse, into (3, 3) outputs, at the time
     whose liquid phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``. (Whole arrays and an

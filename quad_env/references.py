@@ -312,7 +312,7 @@ def _random_smooth(
     The uniform draws come from one call, in the order of the distributions' description: offsets, frequencies,
     phases, raw amplitudes (each C order), ``t0``. They are the draws of separate ``rng.uniform`` calls, and
     :func:`_smooth_from_uniforms` maps them as ``uniform`` does (``low + (high - low) * u``): the references are
-    those of the four calls, at a fifth of their cost (this runs at every reset).
+    those of the four calls, at a fraction of their cost (this runs at every reset).
     """
     shape = (n, 3, num_terms)
     u = rng.random(3 * n * (1 + 3 * num_terms) + (time_offset is not None))

@@ -39,8 +39,8 @@ kernel = nb.njit(cache=True, error_model="numpy")
 
 
 _inline_kernel = nb.njit(cache=True, error_model="numpy", inline="always")
-"""Small scalar kernels inlined where they are called: a kernel that takes arrays and calls another (that the
-compiler does not inline) pays a reference count on each array it takes, which costs more than these."""
+"""Decorator of small kernels inlined where they are called: a kernel that takes arrays and calls another that the
+compiler does not inline pays a reference count on each array it takes, which costs more than these."""
 
 
 def kernel_twin(fn, suffix: str, *, parallel: bool = False, **calls):
@@ -109,13 +109,13 @@ _D_SERIES = (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160)
 # series; inlined, they also let the integrator's step vectorize.
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@_inline_kernel
 def _series5(x: float, c: tuple[float, ...]) -> float:
     """sum_k c[k] x^k of a 5-term series."""
     return (((c[4] * x + c[3]) * x + c[2]) * x + c[1]) * x + c[0]
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@_inline_kernel
 def _series10(x: float, c: tuple[float, ...]) -> float:
     """sum_k c[k] x^k of a 10-term series."""
     inner = (((c[9] * x + c[8]) * x + c[7]) * x + c[6]) * x + c[5]
