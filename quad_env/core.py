@@ -430,27 +430,25 @@ class TrackingCore:
         idx = np.asarray(idx, dtype=np.int64).ravel()
         if idx.size == 0:
             return
-        episodes = [self.task.sample(self.rngs[i]) for i in idx]
-        refs = [ep.reference for ep in episodes]
-        k = refs[0].amplitude.shape[-1]  # sine terms: a property of the task (concatenate checks it)
-        # One assignment per array for all the episodes (per episode and array, the indexing cost more than the
-        # sampling's arithmetic).
-        self.J_static[idx] = [ep.J_static for ep in episodes]
-        self.liquid[idx] = [ep.liquid for ep in episodes]
-        self.payload_centre[idx] = [ep.payload_centre for ep in episodes]
-        self.ref_offset[idx] = np.concatenate([ref.offset for ref in refs])
+        episodes = self.task.sample_many([self.rngs[i] for i in idx])
+        ref = episodes.reference
+        k = ref.amplitude.shape[-1]  # sine terms: a property of the task
+        self.J_static[idx] = episodes.J_static
+        self.liquid[idx] = episodes.liquid
+        self.payload_centre[idx] = episodes.payload_centre
+        self.ref_offset[idx] = ref.offset
         for arr, name in ((self.ref_amplitude, "amplitude"), (self.ref_omega, "omega"), (self.ref_phase, "phase")):
             padded = np.zeros((idx.size, 3, MAX_TERMS))
-            padded[:, :, :k] = np.concatenate([getattr(ref, name) for ref in refs])
+            padded[:, :, :k] = getattr(ref, name)
             arr[idx] = padded
-        self.R[idx] = [ep.R0 for ep in episodes]
-        self.Omega[idx] = [ep.Omega0 for ep in episodes]
+        self.R[idx] = episodes.R0
+        self.Omega[idx] = episodes.Omega0
         self.time[idx] = 0.0
         self.steps[idx] = 0
-        self.disturbance[idx] = [ep.disturbance for ep in episodes]
-        self.sensor_bias[idx] = [ep.sensor_bias for ep in episodes]
-        for i, ep in zip(idx, episodes, strict=True):
-            self.noise_rngs[i] = None if ep.noise_seed is None else np.random.default_rng(ep.noise_seed)
+        self.disturbance[idx] = episodes.disturbance
+        self.sensor_bias[idx] = episodes.sensor_bias
+        for i, seed in zip(idx, episodes.noise_seed, strict=True):
+            self.noise_rngs[i] = None if seed is None else np.random.default_rng(seed)
         self.noise_pos[idx] = NOISE_CHUNK  # the chunk is drawn on first use
         self.rotor_speed[idx] = self.task.actuator.hover_speed
         self.command_queue[:, idx] = 0.0

@@ -81,18 +81,20 @@ def box_inertia(x: _Pair, y: _Pair, z: _Pair, mass: float) -> np.ndarray:
     which is algebraically identical and avoids cancellation for thin boxes.
     """
     (a, b), (c, d), (e, f), m = _validate_box(x, y, z, mass)
-    return _box_inertia(a, b, c, d, e, f, m)
+    return _box_inertia(np.array((a, c, e)), np.array((b, d, f)), m)
 
 
-def _box_inertia(a: float, b: float, c: float, d: float, e: float, f: float, m: float) -> np.ndarray:
-    """:func:`box_inertia` of checked values (scalar arithmetic: it runs at every episode reset)."""
-    mean = ((a + b) / 2, (c + d) / 2, (e + f) / 2)  # m
-    mean_sq = ((a * a + a * b + b * b) / 3, (c * c + c * d + d * d) / 3, (e * e + e * f + f * f) / 3)  # m^2
-    trace = mean_sq[0] + mean_sq[1] + mean_sq[2]
-    # eqs 24-26: m (<|x|^2> - <x_i^2>) on the diagonal; 27-29: -m <x_i x_j> = -m <x_i> <x_j> (independent axes)
-    xy, xz, yz = m * -(mean[0] * mean[1]), m * -(mean[0] * mean[2]), m * -(mean[1] * mean[2])
-    return np.array(((m * (trace - mean_sq[0]), xy, xz), (xy, m * (trace - mean_sq[1]), yz),
-                     (xz, yz, m * (trace - mean_sq[2]))))  # fmt: skip
+def _box_inertia(low: np.ndarray, high: np.ndarray, m: float | np.ndarray) -> np.ndarray:
+    """:func:`box_inertia` of checked values: boxes ``[low, high]`` (``(..., 3)``, m) of mass ``m`` (``(...)``,
+    kg), ``(..., 3, 3)`` kg m^2 (a batch of boxes at each reset of a vector env)."""
+    mean = (low + high) / 2  # m
+    mean_sq = (low * low + low * high + high * high) / 3  # m^2
+    trace = mean_sq[..., 0] + mean_sq[..., 1] + mean_sq[..., 2]
+    m = np.asarray(m)[..., None, None]
+    # eqs 27-29: -m <x_i x_j> = -m <x_i> <x_j> off the diagonal (independent axes); 24-26: m (<|x|^2> - <x_i^2>)
+    J = m * -(mean[..., :, None] * mean[..., None, :])
+    J[..., range(3), range(3)] = m[..., 0] * (trace[..., None] - mean_sq)
+    return J
 
 
 @dataclass(frozen=True)

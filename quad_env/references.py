@@ -265,7 +265,7 @@ def random_smooth(
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     args = _random_smooth_args(n, num_terms, max_angle, max_rate, omega_range, axis_scale)
-    return _random_smooth(rng, *args)
+    return _random_smooth([rng], *args)
 
 
 def _random_smooth_args(
@@ -295,7 +295,7 @@ def _random_smooth_params(**params: object) -> tuple:
 
 
 def _random_smooth(
-    rng: np.random.Generator,
+    rngs: Sequence[np.random.Generator],
     n: int,
     num_terms: int,
     max_angle: float,
@@ -305,60 +305,72 @@ def _random_smooth(
     scale_axis: np.ndarray,
     time_offset: tuple[float, float] | None = None,
 ) -> SumOfSines:
-    """:func:`random_smooth` with checked arguments (see :func:`_random_smooth_args`). ``time_offset = (low,
-    high)`` s: also draw, after the references, one time ``t0`` uniform in it and start them ``t0`` later (as
-    ``shifted``).
+    """:func:`random_smooth` with checked arguments (see :func:`_random_smooth_args`), ``n`` references from each
+    generator of ``rngs`` (``N = n len(rngs)``, in the order of ``rngs``). ``time_offset = (low, high)`` s: also
+    draw from each generator, after its references, one time ``t0`` uniform in it and start them ``t0`` later
+    (as ``shifted``).
 
-    The uniform draws come from one call, in the order of the distributions' description: offsets, frequencies,
-    phases, raw amplitudes (each C order), ``t0``. They are the draws of separate ``rng.uniform`` calls, and
-    :func:`_smooth_from_uniforms` maps them as ``uniform`` does (``low + (high - low) * u``): the references are
-    those of the four calls, at a fraction of their cost (this runs at every reset).
+    Each generator's uniform draws come from one call, in the order of the distributions' description: offsets,
+    frequencies, phases, raw amplitudes (each C order), ``t0``. They are the draws of separate ``rng.uniform``
+    calls, and :func:`_smooth_from_uniforms` maps them as ``uniform`` does (``low + (high - low) * u``): the
+    references are those of the four calls, at a fraction of their cost (this runs at every reset, for all the
+    episodes reset at once).
     """
-    shape = (n, 3, num_terms)
-    u = rng.random(3 * n * (1 + 3 * num_terms) + (time_offset is not None))
-    t0 = 0.0 if time_offset is None else time_offset[0] + (time_offset[1] - time_offset[0]) * u[-1]
-    offset, omega, phase, amplitude = np.empty((n, 3)), np.empty(shape), np.empty(shape), np.empty(shape)
-    _smooth_from_uniforms(u, max_angle, max_rate, lo, hi, scale_axis, t0, offset, omega, phase, amplitude)
+    u = np.empty((len(rngs), 3 * n * (1 + 3 * num_terms) + (time_offset is not None)))
+    for row, rng in zip(u, rngs, strict=True):
+        rng.random(out=row)
+    t0_low, t0_high = (0.0, 0.0) if time_offset is None else time_offset
+    shape = (u.shape[0] * n, 3, num_terms)
+    offset, omega, phase, amplitude = np.empty(shape[:2]), np.empty(shape), np.empty(shape), np.empty(shape)
+    _smooth_from_uniforms(
+        u, max_angle, max_rate, lo, hi, scale_axis, t0_low, t0_high - t0_low, offset, omega, phase, amplitude
+    )
     return SumOfSines._trusted(offset, amplitude, omega, phase)
 
 
 @kernel
-def _smooth_from_uniforms(u, max_angle, max_rate, lo, hi, scale_axis, t0, offset, omega, phase, amplitude) -> None:
-    """The references of :func:`_random_smooth` from its uniform draws ``u`` in [0, 1).
+def _smooth_from_uniforms(
+    u, max_angle, max_rate, lo, hi, scale_axis, t0_low, t0_span, offset, omega, phase, amplitude
+) -> None:
+    """The references of :func:`_random_smooth` from its uniform draws ``u`` in [0, 1), one row per generator
+    (``n = offset.shape[0] // u.shape[0]`` references each; a last column, if any, is the draw of ``t0``).
 
     Raw amplitudes are scaled by ``s`` per env, the largest scale with ``max_rate()`` <= max_rate and
     ``|offset_i| + sum_k |amplitude_ik|`` <= max_angle (see :func:`random_smooth`); a zero rate or a zero axis
-    allows any scale (inf) for that bound. ``t0 != 0`` shifts the phases by ``omega t0``."""
-    n, _, terms = omega.shape
+    allows any scale (inf) for that bound. ``t0 = t0_low + t0_span u_t0 != 0`` shifts the phases by ``omega t0``."""
+    rows, width = u.shape
+    _, _, terms = omega.shape
+    n = offset.shape[0] // rows
     low = -max_angle / 2
     span = max_angle / 2 - low
-    for e in range(n):
-        for i in range(3):
-            offset[e, i] = (low + span * u[3 * e + i]) * scale_axis[i]
-    first = 3 * n  # frequencies, phases, raw amplitudes (into amplitude), t0
+    first = 3 * n  # in a row: offsets, then frequencies, phases, raw amplitudes (into amplitude), t0
     size = 3 * n * terms
-    for e in range(n):
-        for i in range(3):
-            for k in range(terms):
-                j = first + (e * 3 + i) * terms + k
-                omega[e, i, k] = lo + (hi - lo) * u[j]
-                phase[e, i, k] = 0.0 + 2.0 * np.pi * u[j + size]
-                amplitude[e, i, k] = (-1.0 + 2.0 * u[j + 2 * size]) * scale_axis[i]
-    for e in range(n):
-        rate2, angle_scale = 0.0, np.inf
-        for i in range(3):
-            axis_rate, axis_sum = 0.0, 0.0
-            for k in range(terms):
-                axis_rate += abs(amplitude[e, i, k] * omega[e, i, k])
-                axis_sum += abs(amplitude[e, i, k])
-            rate2 += axis_rate * axis_rate
-            angle_scale = min(angle_scale, (max_angle - abs(offset[e, i])) / axis_sum)
-        scale = min(angle_scale, max_rate / np.sqrt(rate2))
-        for i in range(3):
-            for k in range(terms):
-                amplitude[e, i, k] = amplitude[e, i, k] * scale
-                if t0 != 0.0:
-                    phase[e, i, k] = phase[e, i, k] + omega[e, i, k] * t0
+    for r in range(rows):
+        t0 = t0_low + t0_span * u[r, width - 1] if width > first + 3 * size else 0.0
+        for e in range(n):
+            g = r * n + e  # the reference's index in the batch
+            for i in range(3):
+                offset[g, i] = (low + span * u[r, 3 * e + i]) * scale_axis[i]
+            for i in range(3):
+                for k in range(terms):
+                    j = first + (e * 3 + i) * terms + k
+                    omega[g, i, k] = lo + (hi - lo) * u[r, j]
+                    phase[g, i, k] = 0.0 + 2.0 * np.pi * u[r, j + size]
+                    amplitude[g, i, k] = (-1.0 + 2.0 * u[r, j + 2 * size]) * scale_axis[i]
+            rate2, angle_scale = 0.0, np.inf
+            for i in range(3):
+                axis_rate, axis_sum = 0.0, 0.0
+                for k in range(terms):
+                    axis_rate += abs(amplitude[g, i, k] * omega[g, i, k])
+                    axis_sum += abs(amplitude[g, i, k])
+                rate2 += axis_rate * axis_rate
+                angle_scale = min(angle_scale, (max_angle - abs(offset[g, i])) / axis_sum)
+            scale = min(angle_scale, max_rate / np.sqrt(rate2))
+            for i in range(3):
+                for k in range(terms):
+                    amplitude[g, i, k] = amplitude[g, i, k] * scale
+                    if t0 != 0.0:
+                        phase[g, i, k] = phase[g, i, k] + omega[g, i, k] * t0
 
 
 @kernel

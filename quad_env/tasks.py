@@ -1,7 +1,8 @@
 """Tasks: distributions over episodes (payload, modelling error, reference, initial error), and named presets.
 
 A :class:`Task` is a frozen description; :meth:`Task.sample` draws one :class:`Episode` from a
-``numpy.random.Generator``, always in the same order, so a seed fixes the episode. Nested overrides come as plain
+``numpy.random.Generator``, always in the same order, so a seed fixes the episode (:meth:`Task.sample_many` draws
+one from each of several generators at once, the same episodes). Nested overrides come as plain
 mappings (from ``reset(options=...)`` or YAML): :meth:`Task.replace` rejects unknown keys by name.
 
 Modelling error (eq 71, ``P_control = 0.8 P_quadrotor``) is split in two fields:
@@ -15,8 +16,7 @@ Modelling error (eq 71, ``P_control = 0.8 P_quadrotor``) is split in two fields:
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -146,41 +146,51 @@ class PayloadDist:
         if not 0.0 <= float(self.p_liquid) <= 1.0:
             raise ValueError(f"payload.p_liquid must lie in [0, 1], got {self.p_liquid}")
 
-    def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Draw ``(DeltaJ_static (3, 3), liquid parameters (7,), payload centre (3,))``.
+    def sample(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Draw one payload from each generator: ``(DeltaJ_static (N, 3, 3), liquid parameters (N, 7), payload
+        centre (N, 3))``, ``N = len(rngs)``.
 
         Liquid parameters are ``(mass, r_max, tau, omega, phase, height, radius)`` as in
-        :func:`inertia.liquid_inertia`; zero mass (and zero inertia) without a liquid.
+        :func:`inertia.liquid_inertia`; zero mass (and zero inertia) without a liquid. A generator draws the
+        kind (``"random"`` only), then the uniforms of its box or liquid in one call.
         """
-        kind = self.kind
-        if kind == "random":
-            kind = "random_liquid" if rng.random() < self.p_liquid else "random_box"
-        no_liquid = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])  # zero mass (tau = 1 s keeps the formula finite)
-        if kind == "none":
-            return np.zeros((3, 3)), no_liquid, np.zeros(3)
-        if kind in ("scenario", "box", "random_box"):
+        n, kind = len(rngs), self.kind
+        dJ, centre = np.zeros((n, 3, 3)), np.zeros((n, 3))
+        liquid = np.zeros((n, 7))
+        liquid[:, 2] = 1.0  # zero mass (tau = 1 s keeps the formula finite)
+        if kind in ("scenario", "box"):
             if kind == "scenario":
                 box = inertia.SCENARIOS[self.scenario]
-            elif kind == "box":
+            else:
                 x, y, z, m = self.box
                 box = inertia.BoxPayload(tuple(x), tuple(y), tuple(z), m)
-            else:  # a box inside the (checked) region with a mass in the (checked) range: valid by construction
-                ux, uy, uz, um = rng.random(4).tolist()  # (the draws of four _uniform calls, from one)
-                ((x0, x1), (y0, y1), (z0, z1)), (sx, sy, sz) = self.region, self.size
-                a, c, e = x0 + (x1 - sx - x0) * ux, y0 + (y1 - sy - y0) * uy, z0 + (z1 - sz - z0) * uz
-                b, d, f = a + sx, c + sy, e + sz
-                mass = self.mass[0] + (self.mass[1] - self.mass[0]) * um
-                centre = np.array(((a + b) / 2, (c + d) / 2, (e + f) / 2))
-                return inertia._box_inertia(a, b, c, d, e, f, mass), no_liquid, centre
-            centre = np.array([np.mean(box.x), np.mean(box.y), np.mean(box.z)])
-            return box.inertia(), no_liquid, centre
-        liq = self.liquid
-        if kind == "liquid":
-            params = [liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase]
-        else:  # random_liquid: ranges checked in __post_init__
-            ranges = (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega, (0.0, 2 * np.pi))
-            params = [lo + (hi - lo) * v for (lo, hi), v in zip(ranges, rng.random(5).tolist(), strict=True)]
-        return np.zeros((3, 3)), np.array([*params, liq.height, liq.radius]), np.array([0.0, 0.0, liq.height])
+            dJ[:], centre[:] = box.inertia(), (np.mean(box.x), np.mean(box.y), np.mean(box.z))
+            return dJ, liquid, centre
+        if kind == "none":
+            return dJ, liquid, centre
+        if kind == "random":
+            with_liquid = np.array([rng.random() < self.p_liquid for rng in rngs])
+        else:
+            with_liquid = np.full(n, kind in ("liquid", "random_liquid"))
+        if not with_liquid.all():  # boxes inside the (checked) region, masses in the (checked) range: valid
+            u = np.array([rng.random(4) for rng, wet in zip(rngs, with_liquid, strict=True) if not wet])
+            (low, high), size = np.array(self.region).T, np.array(self.size)
+            low = low + (high - size - low) * u[:, :3]  # (the draws of four _uniform calls, from one)
+            mass = self.mass[0] + (self.mass[1] - self.mass[0]) * u[:, 3]
+            dJ[~with_liquid] = inertia._box_inertia(low, low + size, mass)
+            centre[~with_liquid] = (low + (low + size)) / 2
+        if with_liquid.any():
+            liq = self.liquid
+            if kind == "liquid":
+                params = np.array([liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase])
+            else:  # random_liquid: ranges checked in __post_init__
+                ranges = (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega, (0, 2 * np.pi))
+                low, high = np.array(ranges).T
+                u = np.array([rng.random(5) for rng, wet in zip(rngs, with_liquid, strict=True) if wet])
+                params = low + (high - low) * u
+            liquid[with_liquid, :5], liquid[with_liquid, 5:] = params, (liq.height, liq.radius)
+            centre[with_liquid] = (0.0, 0.0, liq.height)
+        return dJ, liquid, centre
 
 
 @dataclass(frozen=True)
@@ -240,13 +250,16 @@ class ReferenceDist:
         except TypeError as err:  # unknown or missing keyword arguments
             raise ValueError(f"reference.params for kind {self.kind!r}: {err}") from None
 
-    def sample(self, rng: np.random.Generator) -> references.SumOfSines:
-        """One reference (N = 1), shifted by a random time offset."""
+    def sample(self, rngs: Sequence[np.random.Generator]) -> references.SumOfSines:
+        """One reference from each generator (``N = len(rngs)``), shifted by a random time offset."""
         cache = self._cache  # type: ignore[attr-defined]  (set in __post_init__)
         if self.kind == "random_smooth":  # (draws the time offset after the reference, as below)
-            return references._random_smooth(rng, *cache, time_offset=self.time_offset)
-        t0 = _uniform(rng, self.time_offset)
-        return cache if t0 == 0.0 else cache.shifted(t0)
+            return references._random_smooth(rngs, *cache, time_offset=self.time_offset)
+        t0 = np.array([_uniform(rng, self.time_offset) for rng in rngs])[:, None, None]
+        offset, amplitude, omega = (
+            np.repeat(a, len(rngs), axis=0) for a in (cache.offset, cache.amplitude, cache.omega)
+        )
+        return references.SumOfSines._trusted(offset, amplitude, omega, cache.phase + cache.omega * t0)  # shifted by t0
 
 
 @dataclass(frozen=True)
@@ -263,6 +276,17 @@ class InitialDist:
         object.__setattr__(self, "angle", _range("initial.angle", self.angle, 0.0, np.pi, "rad"))
         object.__setattr__(self, "rate", _range("initial.rate", self.rate, 0.0, 20.0, "rad/s"))
         object.__setattr__(self, "at_rest", bool(self.at_rest))
+
+    def sample(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """``(rotation, rate)`` from each generator, each ``(N, 3)``: ``angle * a`` (rad) and ``rate * b`` (rad/s).
+        A generator draws the two axes (six normals), then the angle and the rate."""
+        normals, uniforms = np.empty((len(rngs), 6)), np.empty((len(rngs), 2))
+        for g, u, rng in zip(normals, uniforms, rngs, strict=True):
+            rng.standard_normal(out=g)
+            rng.random(out=u)
+        (a_lo, a_hi), (r_lo, r_hi) = self.angle, self.rate
+        angle, rate = a_lo + (a_hi - a_lo) * uniforms[:, :1], r_lo + (r_hi - r_lo) * uniforms[:, 1:]
+        return angle * _units(normals[:, :3]), rate * _units(normals[:, 3:])
 
 
 @dataclass(frozen=True)
@@ -376,9 +400,12 @@ class Disturbance:
             or (self.impulse_rate > 0 and self.impulse_magnitude[1] > 0)
         )
 
-    def sample(self, rng: np.random.Generator) -> np.ndarray:
-        """Parameters ``(DIST_DIM,)``: constant (3), sine amplitude (3), omega (3), phase (3), impulse start times
-        (MAX_IMPULSES, s; inf = none) and torques (MAX_IMPULSES x 3)."""
+    def sample(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """Parameters ``(N, DIST_DIM)``, one row from each generator: constant (3), sine amplitude (3), omega (3),
+        phase (3), impulse start times (MAX_IMPULSES, s; inf = none) and torques (MAX_IMPULSES x 3)."""
+        return np.array([self._draw(rng) for rng in rngs]).reshape(len(rngs), DIST_DIM)
+
+    def _draw(self, rng: np.random.Generator) -> np.ndarray:
         const = _uniform(rng, self.constant) * _unit(rng)
         amp = rng.uniform(*self.sine_amplitude, size=3) * rng.choice([-1.0, 1.0], size=3)
         omega = rng.uniform(*self.sine_omega, size=3)
@@ -396,9 +423,15 @@ class Disturbance:
 DIST_DIM = 12 + 4 * MAX_IMPULSES
 
 
+def _units(v: np.ndarray) -> np.ndarray:
+    """``v / |v|`` along the last axis (of size 3), summing the squares in order: the same on every machine (a
+    BLAS dot product may fuse its multiply-adds)."""
+    return v / np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])[..., None]
+
+
 def _unit(rng: np.random.Generator) -> np.ndarray:
-    v = rng.normal(size=3)
-    return v / math.sqrt(v.dot(v))  # = np.linalg.norm(v), without its overhead
+    """A uniformly random unit vector (3,)."""
+    return _units(rng.normal(size=3))
 
 
 @kernel
@@ -421,17 +454,27 @@ def _initial_state(offset, amplitude, omega, phase, rotation, rate, at_rest, R0,
 
 @dataclass(frozen=True)
 class Episode:
-    """One sampled episode (plant and reference parameters). Arrays in SI units."""
+    """One sampled episode (plant and reference parameters), or with a leading axis ``N`` on every array, ``N``
+    of them (:meth:`Task.sample_many`). Arrays in SI units."""
 
     J_static: np.ndarray  # (3, 3) kg m^2, plant inertia without the liquid: s * J0 + DeltaJ_box
     liquid: np.ndarray  # (7,) liquid parameters (mass, r_max, tau, omega, phase, height, radius); mass 0 if none
-    reference: references.SumOfSines  # N = 1
+    reference: references.SumOfSines  # N = 1 (N for N episodes)
     R0: np.ndarray  # (3, 3) initial attitude, body -> inertial
     Omega0: np.ndarray  # (3,) rad/s initial body rates
     payload_centre: np.ndarray  # (3,) m, for rendering
     disturbance: np.ndarray  # (DIST_DIM,) see Disturbance.sample; zeros if off
     sensor_bias: np.ndarray  # (6,) attitude bias (rad) and rate bias (rad/s)
-    noise_seed: int | None  # seeds the episode's white-noise generator; None without noise
+    noise_seed: int | None  # seeds the episode's white-noise generator; None without noise (N episodes: a tuple)
+
+    def __getitem__(self, i: int) -> Episode:
+        """Episode ``i`` of ``N``."""
+        ref = self.reference
+        rows = (getattr(ref, name)[i : i + 1] for name in ("offset", "amplitude", "omega", "phase"))
+        return Episode(
+            self.J_static[i], self.liquid[i], references.SumOfSines._trusted(*rows), self.R0[i], self.Omega0[i],
+            self.payload_centre[i], self.disturbance[i], self.sensor_bias[i], self.noise_seed[i],
+        )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -480,25 +523,37 @@ class Task:
         return _replace(self, overrides, "task")
 
     def sample(self, rng: np.random.Generator) -> Episode:
-        """Draw one episode. The order of draws is fixed: payload, inertia scale, reference, initial state, then
-        only for the realism options that are on: disturbances, sensor biases, the noise generator's seed."""
-        dJ, liquid, centre = self.payload.sample(rng)
-        scale = _uniform(rng, self.inertia_scale)
-        ref = self.reference.sample(rng)
-        axis, rate_axis = _unit(rng), _unit(rng)
-        angle, rate = _uniform(rng, self.initial.angle), _uniform(rng, self.initial.rate)
-        R0, Omega0 = np.empty((1, 3, 3)), np.empty((1, 3))
+        """Draw one episode (see :meth:`sample_many`)."""
+        return self.sample_many([rng])[0]
+
+    def sample_many(self, rngs: Sequence[np.random.Generator]) -> Episode:
+        """Draw one episode from each generator, ``N = len(rngs)`` in all (they are those of :meth:`sample`).
+
+        A generator's draws come in a fixed order: payload, inertia scale, reference, initial state, then only
+        for the realism options that are on: disturbances, sensor biases, the noise generator's seed. Each
+        distribution draws from every generator in turn, then maps all the draws at once (this runs at every
+        reset of a vector env)."""
+        n = len(rngs)
+        dJ, liquid, centre = self.payload.sample(rngs)
+        scale = np.array([_uniform(rng, self.inertia_scale) for rng in rngs])
+        ref = self.reference.sample(rngs)
+        rotation, rate_error = self.initial.sample(rngs)
+        R0, Omega0 = np.empty((n, 3, 3)), np.empty((n, 3))
         # (writable copies of the read-only reference: the kernels are compiled for writable arrays only)
         offset, amplitude, omega, phase = (np.array(a) for a in (ref.offset, ref.amplitude, ref.omega, ref.phase))
-        rotation, rate_error = (angle * axis)[None], (rate * rate_axis)[None]
         _initial_state(offset, amplitude, omega, phase, rotation, rate_error, self.initial.at_rest, R0, Omega0)
-        dist = self.disturbance.sample(rng) if self.disturbance.enabled else np.zeros(DIST_DIM)
-        bias = np.zeros(6)
-        noise_seed = None
+        dist = self.disturbance.sample(rngs) if self.disturbance.enabled else np.zeros((n, DIST_DIM))
+        bias, noise_seeds = np.zeros((n, 6)), (None,) * n
         if self.noise.enabled:
-            bias = np.concatenate([self.noise.attitude_bias * _unit(rng), self.noise.rate_bias * _unit(rng)])
-            noise_seed = int(rng.integers(2**63))
-        return Episode(scale * inertia.J0 + dJ, liquid, ref, R0[0], Omega0[0], centre, dist, bias, noise_seed)
+            normals, seeds = np.empty((n, 6)), []
+            for g, rng in zip(normals, rngs, strict=True):
+                rng.standard_normal(out=g)  # the directions of the two biases
+                seeds.append(int(rng.integers(2**63)))
+            noise = self.noise
+            bias = np.hstack((noise.attitude_bias * _units(normals[:, :3]), noise.rate_bias * _units(normals[:, 3:])))
+            noise_seeds = tuple(seeds)
+        J_static = scale[:, None, None] * inertia.J0 + dJ
+        return Episode(J_static, liquid, ref, R0, Omega0, centre, dist, bias, noise_seeds)
 
 
 _RANDOM_REF = ReferenceDist("random_smooth", {"max_angle": 0.8, "max_rate": 1.5})

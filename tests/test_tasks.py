@@ -29,11 +29,26 @@ def test_sampling_is_deterministic_per_seed():
     assert not np.allclose(a.R0, c.R0)
 
 
+@pytest.mark.parametrize("name", ["full", "realistic", "singular", "sim3_scenario1", "sim4_liquid"])
+def test_a_batch_of_episodes_is_the_episodes_of_its_generators(name):
+    task = tasks.PRESETS[name]
+    batch = task.sample_many([np.random.default_rng(seed) for seed in range(12)])
+    for seed in range(12):
+        one, row = task.sample(np.random.default_rng(seed)), batch[seed]
+        for field in ("J_static", "liquid", "R0", "Omega0", "payload_centre", "disturbance", "sensor_bias"):
+            np.testing.assert_array_equal(getattr(row, field), getattr(one, field), err_msg=field)
+        for field in ("offset", "amplitude", "omega", "phase"):
+            np.testing.assert_array_equal(getattr(row.reference, field), getattr(one.reference, field))
+        assert row.noise_seed == one.noise_seed
+    if task.payload.kind == "random":  # the batch mixes boxes and liquids
+        assert 0 < np.count_nonzero(batch.liquid[:, 0]) < 12
+
+
 def test_random_box_lies_in_region_with_mass_in_range():
     dist = tasks.PayloadDist("random_box", mass=(0.1, 0.3), region=((-0.5, 0.5), (-0.3, 0.3), (0.0, 0.2)))
     rng = np.random.default_rng(1)
     for _ in range(50):
-        dJ, liquid, centre = dist.sample(rng)
+        (dJ,), (liquid,), (centre,) = dist.sample([rng])
         assert liquid[0] == 0.0
         assert np.all(np.abs(centre[:2]) <= [0.4, 0.2]) and centre[2] == pytest.approx(0.1)
         # A box's inertia about the origin is at least its mass times the distance of its centre, squared:
@@ -42,11 +57,19 @@ def test_random_box_lies_in_region_with_mass_in_range():
         assert 0.1 - 1e-9 <= m_lower <= 0.3 + 1e-9
 
 
+def test_a_batch_of_boxes_has_the_inertia_of_each_box():
+    low = np.random.default_rng(0).uniform(-0.5, 0.3, size=(5, 3))
+    high, mass = low + 0.2, np.linspace(0.1, 0.5, 5)
+    batch = inertia._box_inertia(low, high, mass)
+    for i in range(5):
+        np.testing.assert_array_equal(batch[i], inertia.box_inertia(*zip(low[i], high[i], strict=True), mass[i]))
+
+
 def test_random_liquid_parameters_in_range():
     dist = tasks.PayloadDist("random_liquid", mass=(0.2, 0.4), liquid_r_max=(0.1, 0.15))
     rng = np.random.default_rng(2)
     for _ in range(30):
-        _, liquid, _ = dist.sample(rng)
+        _, (liquid,), _ = dist.sample([rng])
         mass, r_max, tau, omega, phase = liquid[:5]
         assert 0.2 <= mass <= 0.4 and 0.1 <= r_max <= 0.15
         assert 2.0 <= tau <= 8.0 and 0.6 <= omega <= 3.0 and 0 <= phase < 2 * np.pi
@@ -74,8 +97,8 @@ def test_initial_error_has_the_sampled_magnitude():
 
 def test_time_offset_shifts_the_reference():
     dist = tasks.ReferenceDist("pitch90", time_offset=(1.0, 1.0))
-    ref = dist.sample(np.random.default_rng(0))
-    base = tasks.ReferenceDist("pitch90").sample(np.random.default_rng(0))
+    ref = dist.sample([np.random.default_rng(0)])
+    base = tasks.ReferenceDist("pitch90").sample([np.random.default_rng(0)])
     np.testing.assert_allclose(ref(0.0)[0], base(1.0)[0], atol=1e-14)
 
 
