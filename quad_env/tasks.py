@@ -402,22 +402,35 @@ class Disturbance:
 
     def sample(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
         """Parameters ``(N, DIST_DIM)``, one row from each generator: constant (3), sine amplitude (3), omega (3),
-        phase (3), impulse start times (MAX_IMPULSES, s; inf = none) and torques (MAX_IMPULSES x 3)."""
-        return np.array([self._draw(rng) for rng in rngs]).reshape(len(rngs), DIST_DIM)
+        phase (3), impulse start times (MAX_IMPULSES, s; inf = none) and torques (MAX_IMPULSES x 3).
 
-    def _draw(self, rng: np.random.Generator) -> np.ndarray:
-        const = _uniform(rng, self.constant) * _unit(rng)
-        amp = rng.uniform(*self.sine_amplitude, size=3) * rng.choice([-1.0, 1.0], size=3)
-        omega = rng.uniform(*self.sine_omega, size=3)
-        phase = rng.uniform(0.0, 2 * np.pi, size=3)
-        starts = np.full(MAX_IMPULSES, np.inf)
-        pulses = np.zeros((MAX_IMPULSES, 3))
+        A generator draws, in this order: the constant's magnitude and direction, the sines' amplitudes, signs,
+        frequencies and phases, then (impulses only) the gaps between impulses, their magnitudes and directions.
+        """
+        n, m = len(rngs), MAX_IMPULSES
+        magnitude, amplitude, sines = np.empty((n, 1)), np.empty((n, 3)), np.empty((n, 6))
+        direction, signs = np.empty((n, 3)), np.empty((n, 3), dtype=np.int64)
+        gaps, pulse_magnitude, pulse_direction = np.empty((n, m)), np.empty((n, m, 1)), np.empty((n, m, 3))
+        for i, rng in enumerate(rngs):
+            rng.random(out=magnitude[i])
+            rng.standard_normal(out=direction[i])
+            rng.random(out=amplitude[i])
+            signs[i] = rng.integers(0, 2, size=3)  # (the draws of rng.choice([-1.0, 1.0], size=3))
+            rng.random(out=sines[i])  # frequencies, then phases
+            if self.impulse_rate > 0:
+                gaps[i] = rng.exponential(1.0 / self.impulse_rate, size=m)
+                rng.random(out=pulse_magnitude[i])
+                rng.standard_normal(out=pulse_direction[i])
+        (c_lo, c_hi), (a_lo, a_hi), (w_lo, w_hi) = self.constant, self.sine_amplitude, self.sine_omega
+        const = (c_lo + (c_hi - c_lo) * magnitude) * _units(direction)
+        amplitude = (a_lo + (a_hi - a_lo) * amplitude) * np.where(signs == 1, 1.0, -1.0)
+        omega, phase = w_lo + (w_hi - w_lo) * sines[:, :3], 0.0 + 2 * np.pi * sines[:, 3:]
+        starts, pulses = np.full((n, m), np.inf), np.zeros((n, m * 3))
         if self.impulse_rate > 0:
-            starts = np.cumsum(rng.exponential(1.0 / self.impulse_rate, size=MAX_IMPULSES))
-            pulses = rng.uniform(*self.impulse_magnitude, size=(MAX_IMPULSES, 1)) * np.stack(
-                [_unit(rng) for _ in range(MAX_IMPULSES)]
-            )
-        return np.concatenate([const, amp, omega, phase, starts, pulses.ravel()])
+            (p_lo, p_hi) = self.impulse_magnitude
+            starts = np.cumsum(gaps, axis=1)
+            pulses = ((p_lo + (p_hi - p_lo) * pulse_magnitude) * _units(pulse_direction)).reshape(n, m * 3)
+        return np.hstack((const, amplitude, omega, phase, starts, pulses))
 
 
 DIST_DIM = 12 + 4 * MAX_IMPULSES
@@ -427,11 +440,6 @@ def _units(v: np.ndarray) -> np.ndarray:
     """``v / |v|`` along the last axis (of size 3), summing the squares in order: the same on every machine (a
     BLAS dot product may fuse its multiply-adds)."""
     return v / np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])[..., None]
-
-
-def _unit(rng: np.random.Generator) -> np.ndarray:
-    """A uniformly random unit vector (3,)."""
-    return _units(rng.normal(size=3))
 
 
 @kernel

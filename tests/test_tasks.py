@@ -132,3 +132,21 @@ def test_replace_is_nested_and_rejects_unknown_keys():
 def test_invalid_tasks_raise_named_errors(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_disturbance_draws_are_those_of_separate_numpy_calls():
+    dist = tasks.Disturbance(
+        constant=(0.01, 0.02), sine_amplitude=(0.0, 0.01), impulse_rate=0.2, impulse_magnitude=(0.05, 0.2)
+    )
+    (row,) = dist.sample([np.random.default_rng(9)])
+    rng = np.random.default_rng(9)
+
+    def unit(v):
+        return v / np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])[..., None]
+
+    const = rng.uniform(0.01, 0.02) * unit(rng.normal(size=3))
+    amplitude = rng.uniform(0.0, 0.01, size=3) * rng.choice([-1.0, 1.0], size=3)
+    omega, phase = rng.uniform(0.5, 5.0, size=3), rng.uniform(0.0, 2 * np.pi, size=3)
+    starts = np.cumsum(rng.exponential(1 / 0.2, size=tasks.MAX_IMPULSES))
+    pulses = rng.uniform(0.05, 0.2, size=(tasks.MAX_IMPULSES, 1)) * unit(rng.normal(size=(tasks.MAX_IMPULSES, 3)))
+    np.testing.assert_array_equal(row, np.concatenate([const, amplitude, omega, phase, starts, pulses.ravel()]))
