@@ -22,8 +22,9 @@ Entrants are named by strings and imported only when the CLI runs, so ``quad_env
 ``train``. A ``policy`` is a class with ``from_env(env, **kwargs)`` (the ``baselines`` controllers) or a factory
 ``f(env, **kwargs)`` returning a policy (anything :func:`quad_env.evaluation.rollout` runs). A ``kwargs_file`` (a YAML
 mapping laid over ``kwargs``; relative paths are relative to the repository root) that does not exist makes the
-CLI skip that entrant with a note. A trained model is a run directory (or a ``.zip`` inside one) holding
-``policy.json`` with ``{"loader": "module:attr"}``; the CLI calls ``loader(run_dir, env)`` for the policy
+CLI skip that entrant with a note. A trained model is a run directory holding ``policy.json`` with
+``{"loader": "module:attr"}``, or a ``.zip`` in it or in its ``checkpoints/``; the CLI calls ``loader(path, env)``
+with the path given (the run directory or the ``.zip``) for the policy
 (optional keys: ``"name"``, the entrant's name, default the directory's name; ``"privileged": true`` for a model
 trained on privileged observations).
 
@@ -169,8 +170,8 @@ class Entrant:
     privileged: bool = False
     description: str = ""
     source: str = "suite"  # "suite", "policy" (--policy) or "model" (--model)
-    model: str | None = None  # --model: the path given (run dir or .zip)
-    run_dir: str | None = None  # --model: the run directory passed to the loader
+    model: str | None = None  # --model: the path given (run dir or .zip), passed to the loader
+    run_dir: str | None = None  # --model: the run directory (holds policy.json)
 
 
 @dataclass(frozen=True)
@@ -425,12 +426,13 @@ def resolve(target: str, who: str) -> Any:
 
 
 def model_entrant(path: str | Path) -> Entrant:
-    """The entrant for ``--model PATH`` (a run directory or a ``.zip`` in one), from the run's ``policy.json``."""
+    """The entrant for ``--model PATH`` (a run directory, or a ``.zip`` in one or in its ``checkpoints/``), from
+    the run's ``policy.json``."""
     given = Path(path)
     if given.is_dir():
         run_dir = given
     elif given.is_file() and given.suffix == ".zip":
-        run_dir = given.parent
+        run_dir = next((d for d in given.parents[:2] if (d / "policy.json").is_file()), given.parent)
     elif not given.exists():
         raise LeaderboardError(f"--model {given}: no such file or directory")
     else:
@@ -488,8 +490,8 @@ class _Prepared:
 def _prepare(entrant: Entrant, kwargs: dict[str, Any]) -> _Prepared:
     if entrant.source == "model":
         loader = resolve(entrant.policy, f"model {entrant.model} (loader in policy.json)")
-        run_dir = Path(entrant.run_dir or ".")
-        return _Prepared(entrant, kwargs, lambda env: loader(run_dir, env))
+        model = Path(entrant.model or ".")
+        return _Prepared(entrant, kwargs, lambda env: loader(model, env))
     obj = resolve(entrant.policy, f"entrant {entrant.name!r}")
     if hasattr(obj, "from_env"):
         return _Prepared(entrant, kwargs, lambda env: obj.from_env(env, **kwargs))

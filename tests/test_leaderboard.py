@@ -340,7 +340,7 @@ def test_model_via_policy_json_and_a_failing_entrant(tiny, tmp_path, capsys):
         "--tasks", "nominal", "--out", out,
     )  # fmt: skip
     assert code == 1  # the exploding entrant failed; the others are written
-    assert CALLS and all(c == run_dir.resolve() for c in CALLS)
+    assert CALLS and all(c == (run_dir / "model.zip").resolve() for c in CALLS)  # the loader gets the .zip given
     doc = json.loads((out / "results.json").read_text())
     assert set(doc["entrants"]) == {"fake", "pd_paper"}  # the reference is evaluated too: scores need it
     assert doc["settings"]["reduced"] and doc["entrants"]["fake"]["source"] == "model"
@@ -350,6 +350,20 @@ def test_model_via_policy_json_and_a_failing_entrant(tiny, tmp_path, capsys):
         capsys.readouterr().err
     )
     assert "Reduced run" in (out / "leaderboard.md").read_text()
+
+
+def test_a_checkpoint_model_is_an_entrant_of_its_run(tmp_path):
+    run_dir = tmp_path / "run"
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "policy.json").write_text(json.dumps({"loader": "tests.test_leaderboard:fake_loader"}))
+    checkpoint = run_dir / "checkpoints" / "model_512.zip"
+    checkpoint.write_bytes(b"")
+    entrant = leaderboard.model_entrant(checkpoint)
+    assert entrant.run_dir == str(run_dir.resolve()) and entrant.model == str(checkpoint.resolve())
+    assert entrant.name == "run"
+    (run_dir / "policy.json").unlink()
+    with pytest.raises(leaderboard.LeaderboardError, match="policy.json not found"):
+        leaderboard.model_entrant(checkpoint)
 
 
 def test_kwargs_file_is_laid_over_kwargs(tmp_path):

@@ -434,6 +434,22 @@ def test_other_smoke_runs(name, algo, tiny, runs):
         pytest.skip(skipped)
 
 
+def test_load_policy_loads_the_model_it_is_given(ppo_run):
+    assert (ppo_run / "best_model.zip").is_file()  # what the run directory loads
+    assert common._model_files(ppo_run)[1:] == (ppo_run / "best_model.zip", ppo_run / "best_vecnormalize.pkl")
+    checkpoint = ppo_run / "checkpoints" / "model_512.zip"
+    assert common._model_files(checkpoint) == (ppo_run, checkpoint, ppo_run / "checkpoints" / "vecnormalize_512.pkl")
+    env = QuadSO3TrackVectorEnv(2, task="realistic")
+    for path in (ppo_run / "model.zip", checkpoint):
+        loaded = common.load_policy(path, env).model.policy.state_dict()
+        for key, value in PPO.load(path).policy.state_dict().items():
+            torch.testing.assert_close(loaded[key], value, rtol=0, atol=0)
+    first, final = PPO.load(checkpoint).policy.state_dict(), PPO.load(ppo_run / "model.zip").policy.state_dict()
+    assert any(not torch.equal(first[k], final[k]) for k in first)  # the two are different models
+    with pytest.raises(ValueError, match="a run's models are model.zip, best_model.zip"):
+        common.load_policy(ppo_run / "weights.zip", env)
+
+
 def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):
     """With a non-zero residual (random action layer), the loaded policy on raw observations applies the very
     actions the training env stack applied for the model's actions -- across episode boundaries (SAME_STEP)."""

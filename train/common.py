@@ -295,27 +295,25 @@ class ResidualPolicy:
         return (action[0] if single else action), state
 
 
-def load_policy(run_dir: str | Path, env: Any) -> ResidualPolicy:
-    """The trained policy of a run directory for ``env`` (the leaderboard's loader, named in policy.json).
+def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
+    """The trained policy of a run for ``env`` (the leaderboard's loader, named in policy.json).
 
-    Loads ``best_model.zip`` with ``best_vecnormalize.pkl`` if present, else ``model.zip`` with
-    ``vecnormalize.pkl`` (observation normalization only, never updated), and builds the residual base from the
-    saved config for ``env`` (``Base.from_env(env, **base_kwargs)``: the nominal inertia of that env's task), so
-    build one policy per env. ``env`` must give the observations the model was trained on.
+    ``path`` is a run directory, which loads ``best_model.zip`` with ``best_vecnormalize.pkl`` if present, else
+    ``model.zip`` with ``vecnormalize.pkl``; or one of the run's models, with its statistics: ``model.zip``,
+    ``best_model.zip`` or ``checkpoints/model_<steps>.zip`` (``vecnormalize_<steps>.pkl``). The statistics are
+    for observation normalization only, never updated. The residual base is built from the saved config for
+    ``env`` (``Base.from_env(env, **base_kwargs)``: the nominal inertia of that env's task), so build one policy
+    per env. ``env`` must give the observations the model was trained on.
 
     Side effect: lowers ``torch.get_num_threads()`` to the run's ``torch_threads`` (default 1). These networks are
     tiny; with 2 intra-op threads on the shared 2-core VM one step of a 32-env batch took 11 ms instead of 1.2 ms.
     """
-    run_dir = Path(run_dir)
+    run_dir, model_path, stats_path = _model_files(path)
     config = load_config(run_dir / "config.yaml")
     if torch.get_num_threads() > config.torch_threads:
         torch.set_num_threads(config.torch_threads)
-    if (run_dir / "best_model.zip").exists():
-        model_path, stats_path = run_dir / "best_model.zip", run_dir / "best_vecnormalize.pkl"
-    else:
-        model_path, stats_path = run_dir / "model.zip", run_dir / "vecnormalize.pkl"
     if not model_path.exists():
-        raise FileNotFoundError(f"{run_dir}: no best_model.zip or model.zip (training not finished?)")
+        raise FileNotFoundError(f"{model_path}: no such model (training not finished?)")
     model = algorithm_class(config.algo.name).load(model_path, device="cpu")
     normalizer = _load_vecnormalize(stats_path) if stats_path.exists() else None
     if normalizer is None and (config.normalize.obs or config.normalize.reward):
@@ -329,6 +327,17 @@ def load_policy(run_dir: str | Path, env: Any) -> ResidualPolicy:
             "(privileged)?"
         )
     return ResidualPolicy(model, normalizer, transform)
+
+
+def _model_files(path: str | Path) -> tuple[Path, Path, Path]:
+    """``(run directory, model, its VecNormalize statistics)`` that :func:`load_policy` loads for ``path``."""
+    path = Path(path)
+    if path.suffix != ".zip":  # a run directory: its best model if it has one, else its final model
+        path = path / "best_model.zip" if (path / "best_model.zip").exists() else path / "model.zip"
+    if "model" not in path.stem:
+        raise ValueError(f"{path}: a run's models are model.zip, best_model.zip and checkpoints/model_<steps>.zip")
+    run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
+    return run_dir, path, path.with_name(path.stem.replace("model", "vecnormalize", 1) + ".pkl")
 
 
 # -- evaluation, checkpoints, warm-up ---------------------------------------------------------------------------
