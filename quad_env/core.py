@@ -218,16 +218,19 @@ _evaluate_batch = _evaluate_block
 
 
 def _control_step(
-    action, torques, obs, out, flags, head, max_steps, state, counters, params, has_liquid, queue, disturbance_on,
-    impulse_duration, actuator_on, n_sub, h, noise_on, privileged, max_rate, max_error_angle,
+    action, torques, obs, out, flags, head, max_steps, moved, state, counters, params, has_liquid, queue,
+    disturbance_on, impulse_duration, actuator_on, n_sub, h, noise_on, privileged, max_rate, max_error_angle,
 ):  # fmt: skip
     """One control step of every env in one call: ``dynamics._advance`` (``torques = (command, applied,
-    disturbance)``), then :func:`_evaluate` with scores, the step counters and truncation at ``max_steps`` (0:
-    never). Few arguments, as each costs time in the call: ``state`` holds the per-env arrays (see
+    disturbance)``; skipped if ``moved``), then :func:`_evaluate` with scores, the step counters and truncation at
+    ``max_steps`` (0: never). Few arguments, as each costs time in the call: ``state`` holds the per-env arrays (see
     :data:`STATE_FIELDS`), ``counters = (steps, arange(N), ref_terms)`` and ``params = (max_torque (3), actuator
     (7), noise_std (2), weights (4), observation low, observation high)``; ``out (9, N) = (reward (5), score (3),
-    time)``, ``flags (3, N) = (terminated, saturated, truncated)``. Returns False, having changed nothing, if
-    ``action`` has a non-finite entry."""
+    time)``, ``flags (4, N) = (terminated, saturated, truncated, pending)``.
+
+    Returns 0, having changed nothing, if ``action`` has a non-finite entry; 1 when done; 2 if ``dynamics._advance``
+    left bodies pending: then ``dynamics._advance_exact`` moves them, and this call again with ``moved`` completes
+    the step (see ``TrackingCore._step_float64``)."""
     n, d = action.shape[0], obs.shape[1]
     (R, W, time, J_static, liquid, disturbance, rotor_speed, offset, amplitude, omega, phase, bias,
      noise) = _state_views(state, n)  # fmt: skip
@@ -235,23 +238,26 @@ def _control_step(
     max_torque, actuator, noise_std, weights = params[0:3], params[3:10], params[10:12], params[12:16]
     low, high = params[16 : 16 + d], params[16 + d : 16 + 2 * d]
     reward, score, terminated, truncated = out[0:5], out[5:9], flags[0], flags[2]
-    ok = _advance_batch(
-        action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
-        actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques[0], torques[1], torques[2], flags[1],
-    )  # fmt: skip
-    if not ok:
-        return False
-    # with_score = ok (True) and np.int64(0): literal constants would compile _evaluate_block a second time
+    status = 1
+    if not moved:
+        status = _advance_batch(
+            action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on,
+            impulse_duration, actuator_on, actuator, rotor_speed, queue, head, n_sub, h, torques[0], torques[1],
+            torques[2], flags[1], flags[3],
+        )  # fmt: skip
+    if status != 1:
+        return status
+    # with_score = status == 1 (True) and np.int64(0): literal constants would compile _evaluate_block a second time
     _evaluate_batch(
         np.int64(0), n, idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std,
-        privileged, J_static, liquid, low, high, obs, ok, score, action, weights, max_rate, max_error_angle, reward,
-        terminated,
+        privileged, J_static, liquid, low, high, obs, status == 1, score, action, weights, max_rate, max_error_angle,
+        reward, terminated,
     )  # fmt: skip
     for i in range(n):
         steps[i] += 1
         out[8, i] = time[i]
         truncated[i] = max_steps > 0 and steps[i] >= max_steps and not terminated[i]
-    return True
+    return 1
 
 
 _control_serial = kernel(_control_step)
@@ -534,7 +540,7 @@ class TrackingCore:
     def _step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` without the info dict: new arrays ``out (9, N)`` (the four reward terms, their sum,
         error_function, geodesic_angle, rate_error, time), ``torques (3, N, 3)`` (command, applied, disturbance) and
-        ``flags (3, N)`` (terminated, saturated, truncated); the observation is ``self._obs``."""
+        ``flags (4, N)`` (terminated, saturated, truncated, pending); the observation is ``self._obs``."""
         action = np.ascontiguousarray(action, dtype=np.float64)
         n = self.num_envs
         if action.shape != (n, 3):
@@ -550,7 +556,7 @@ class TrackingCore:
             self._draw_noise(self._all)
             self._take_noise(self._all)
         out, vec = np.empty((9, n)), np.empty((3, n, 3))  # (reward (5), score (4)); torques
-        flags = np.empty((3, n), dtype=np.bool_)  # terminated, saturated, truncated
+        flags = np.empty((4, n), dtype=np.bool_)  # terminated, saturated, truncated, pending
         obs = np.empty((n, self.obs_dim), np.float32)  # new: earlier observations handed out stay as they were
         if self._step_args is None:  # the arguments that stay the same objects from step to step
             self._step_args = (
@@ -559,13 +565,21 @@ class TrackingCore:
                 self.privileged, self.max_rate, self._max_error_angle,
             )  # fmt: skip
             self._step_kernel = None
-        args = (action, vec, obs, out, flags, self.queue_head, self.max_episode_steps or 0, *self._step_args)
+        args = (action, vec, obs, out, flags, self.queue_head, self.max_episode_steps or 0, False, *self._step_args)
         if self._step_kernel is None:  # every argument keeps its type until the task changes (set_task)
             dispatcher = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
             self._step_kernel = compiled_entry(dispatcher, args)
-        ok = self._step_kernel(*args)
-        if not ok:
+        status = self._step_kernel(*args)
+        if status == 0:
             self._raise_non_finite(action)
+        if status == 2:  # a step left the series' range (|Omega| h large): its blocks take the closed forms
+            dynamics._advance_exact(
+                flags[3], self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
+                self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self._params[3:10],
+                self.rotor_speed, self.command_queue, self.queue_head, self.n_substeps, self.physics_dt, vec[0],
+                vec[1], vec[2], flags[1],
+            )  # fmt: skip
+            self._step_kernel(*args[:7], True, *args[8:])
         self._obs = obs
         latency = self.command_queue.shape[0]
         if latency:

@@ -37,6 +37,7 @@ from quad_env.so3 import (
     _series5,
     _series10,
     kernel,
+    kernel_twin,
     parallel_kernel,
 )
 
@@ -222,9 +223,9 @@ def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
 
 
 @_fast
-def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> None:
+def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> bool:
     """Redo the bodies that :func:`_rkmk4` flagged, from their ``_OLD`` rows, with the closed-form coefficients:
-    the RKMK4 step either way."""
+    the RKMK4 step either way. Returns True (the step is done)."""
     for j in range(n):
         if ws[_WORST * BLOCK + j] >= 1.0:
             R, W, tau = _load9(ws, _at(_R_OLD, j)), _load3(ws, _at(_W_OLD, j)), _load3(ws, _at(_TAU, j))
@@ -234,6 +235,13 @@ def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> None:
             R_next, W_next, _ = _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, False)
             _store9(ws, _at(_R, j), R_next)
             _store3(ws, _at(_W, j), W_next)
+    return True
+
+
+@_inline
+def _no_redo(ws: np.ndarray, n: int, h: float) -> bool:
+    """What :func:`_advance_block` has in place of :func:`_rkmk4_redo`: the step cannot be finished here."""
+    return False
 
 
 # The control step's copies, inlined where they are called: compiled once with it, not once more on their own.
@@ -423,6 +431,34 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 # -- the simulator's hot loop -------------------------------------------------------------------------------------
 
 
+@kernel
+def _keep(rotor_speed, queue, lo, head, speeds, slots) -> None:
+    """Copy what :func:`_advance_block` changes in place, so that it can give a block back unchanged: the rotor
+    speeds of bodies ``lo, lo + 1, ...`` into ``speeds`` (``(B, 4)``, or ``(0, 4)`` without the rotor model) and
+    their entries of the queue's slots ``head, head + 1, ...`` (mod latency) into ``slots`` (``(slots, B, 3)``).
+    (Element by element: a slice assignment would compile numba's shape-error formatting, seconds of a cold
+    start; and a kernel of its own, as inlined it cost about half a second of one.)"""
+    for j in range(speeds.shape[0]):
+        for r in range(4):
+            speeds[j, r] = rotor_speed[lo + j, r]
+    for s in range(slots.shape[0]):
+        for j in range(slots.shape[1]):
+            for k in range(3):
+                slots[s, j, k] = queue[(head + s) % queue.shape[0], lo + j, k]
+
+
+@kernel
+def _give_back(rotor_speed, queue, lo, head, speeds, slots) -> None:
+    """Undo what :func:`_keep` copied."""
+    for j in range(speeds.shape[0]):
+        for r in range(4):
+            rotor_speed[lo + j, r] = speeds[j, r]
+    for s in range(slots.shape[0]):
+        for j in range(slots.shape[1]):
+            for k in range(3):
+                queue[(head + s) % queue.shape[0], lo + j, k] = slots[s, j, k]
+
+
 @_inline_kernel
 def _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv) -> None:
     """J = J_static[i] + DeltaJ_liquid of body i, its derivative and inverse, into (3, 3) outputs, at the time
@@ -441,10 +477,15 @@ def _advance_block(
     block, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration, actuator_on,
     actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean, saturated,
 ):  # fmt: skip
-    """Bodies ``block * BLOCK ...`` of :func:`_advance` (one unit of its parallel loop)."""
+    """Bodies ``block * BLOCK ...`` of :func:`_advance` (one unit of its parallel loop). Returns False if a body's
+    step left the series' range: this build (``_redo = _no_redo``) then leaves the block as it found it, for
+    :func:`_advance_exact` (``_redo = _rkmk4_redo``), which redoes such steps with the closed forms. The closed
+    forms are compiled only when first needed: they were a sixth of a cold start."""
     n, latency = R.shape[0], queue.shape[0]
     lo = block * BLOCK
     B = min(n, lo + BLOCK) - lo
+    speeds, slots = np.empty((B if actuator_on else 0, 4)), np.empty((min(n_sub, latency), B, 3))
+    _keep(rotor_speed, queue, lo, head, speeds, slots)
     ws, tau = np.empty(_ROWS * BLOCK), np.empty((3, B))  # the workspace; the torque of a substep
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     speed_sq, yaw, dist = np.empty(4), np.empty(4), np.zeros(3)
@@ -521,8 +562,9 @@ def _advance_block(
                     _put(J_dot, ws, _at(_J_DOT + 9 * stage, j))
             for k in range(3):
                 ws[(_TAU + k) * BLOCK + j] = tau[k, j]
-        if _rkmk4_inlined(ws, B, h):
-            _rkmk4_redo_inlined(ws, B, h)
+        if _rkmk4_inlined(ws, B, h) and not _redo(ws, B, h):
+            _give_back(rotor_speed, queue, lo, head, speeds, slots)
+            return False
         for j in range(B):
             t[j] += h
             if has_liquid[lo + j]:
@@ -538,21 +580,28 @@ def _advance_block(
             disturbance_mean[i, a] /= n_sub
             for b in range(3):
                 R[i, a, b] = ws[(_R + 3 * a + b) * BLOCK + j]
+    return True
+
+
+_redo = _no_redo
+_advance_block_exact = kernel_twin(_advance_block.py_func, "exact", _redo=_rkmk4_redo_inlined)
 
 
 def _advance(
     action, max_torque, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
-    actuator_on, actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean, saturated,
+    actuator_on, actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean, saturated, pending,
 ):  # fmt: skip
     """One control step of every body: ``n_sub`` physics steps of ``h`` s with the command held.
 
-    The command is ``clip(action, -1, 1) * max_torque`` (N m, written to ``command``). Returns False, having changed
-    nothing, if ``action`` has a non-finite entry. Per physics step: the command issued ``queue.shape[0]`` steps
-    earlier (the latency queue, a ring buffer at ``head``), through the rotor model (``actuator = (thrust, b, d,
-    k/b, lo^2, hi^2, lag decay per step)``), plus the disturbance torque at the step's start, held over the step;
-    the liquid's inertia at the RK4 stage times (its phase exact at the control step's start, then shifted half a
-    physics step at a time by the addition formulas, which agree with the direct evaluation to about 1e-15
-    over a control step). Writes the mean applied control torque, mean disturbance and
+    The command is ``clip(action, -1, 1) * max_torque`` (N m, written to ``command``). Returns 0, having changed
+    nothing, if ``action`` has a non-finite entry, else 1; or 2 if some blocks of bodies are left for
+    :func:`_advance_exact`, which their bodies' entries of ``pending`` mark (a body's step left the series'
+    range, ``|Omega| h`` large: never at the env's defaults). Per physics step: the command issued
+    ``queue.shape[0]`` steps earlier (the latency queue, a ring buffer at ``head``), through the rotor model
+    (``actuator = (thrust, b, d, k/b, lo^2, hi^2, lag decay per step)``), plus the disturbance torque at the step's
+    start, held over the step; the liquid's inertia at the RK4 stage times (its phase exact at the control step's
+    start, then shifted half a physics step at a time by the addition formulas, which agree with the direct
+    evaluation to about 1e-15 over a control step). Writes the mean applied control torque, mean disturbance and
     saturation flags. Bodies go through the integrator in blocks of :data:`BLOCK` (in parallel when compiled
     with ``parallel=True``).
     """
@@ -560,16 +609,37 @@ def _advance(
     for i in range(n):
         for k in range(3):
             if not np.isfinite(action[i, k]):
-                return False
+                return 0
     for i in range(n):
         for k in range(3):
             command[i, k] = min(max(action[i, k], -1.0), 1.0) * max_torque[k]
     for block in nb.prange((n + BLOCK - 1) // BLOCK):
-        _advance_block(
+        done = _advance_block(
             block, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
             actuator_on, actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean, saturated,
         )  # fmt: skip
-    return True
+        for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
+            pending[i] = not done
+    for i in range(n):
+        if pending[i]:
+            return 2
+    return 1
+
+
+@kernel
+def _advance_exact(
+    pending, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration, actuator_on,
+    actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean, saturated,
+):  # fmt: skip
+    """The blocks that :func:`_advance` left ``pending`` (the same arguments, less its first two), from their
+    start, redoing the steps that left the series' range with the closed forms."""
+    for block in range((R.shape[0] + BLOCK - 1) // BLOCK):
+        if pending[block * BLOCK]:
+            _advance_block_exact(
+                block, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration,
+                actuator_on, actuator, rotor_speed, queue, head, n_sub, h, command, applied, disturbance_mean,
+                saturated,
+            )  # fmt: skip
 
 
 _advance_serial = kernel(_advance)
@@ -577,5 +647,10 @@ _advance_parallel = parallel_kernel(_advance)
 
 
 def advance(*args) -> bool:
-    """Run the compiled control step (see ``_advance``) on one core or, for large batches, on all of them."""
-    return (_advance_parallel if args[0].shape[0] >= PARALLEL_THRESHOLD else _advance_serial)(*args)
+    """Run the compiled control step (see ``_advance``, its arguments but ``pending``) on one core or, for large
+    batches, on all of them, and :func:`_advance_exact` if need be. Returns False if the action is not finite."""
+    pending = np.empty(args[0].shape[0], dtype=np.bool_)
+    status = (_advance_parallel if args[0].shape[0] >= PARALLEL_THRESHOLD else _advance_serial)(*args, pending)
+    if status == 2:
+        _advance_exact(pending, *args[2:])
+    return status != 0

@@ -164,8 +164,8 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         if action.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")  # (the core checks finiteness)
         out, torques, flags = self.core._step_float64(action[None])
-        values = out.ravel().tolist()  # (out is (9, 1), flags (3, 1), torques (3, 1, 3))
-        terminated, saturated, _ = flags.ravel().tolist()
+        values = out.ravel().tolist()  # (out is (9, 1), flags (4, 1), torques (3, 1, 3))
+        terminated, saturated, _, _ = flags.ravel().tolist()
         # the keys of TrackingCore.step, as scalars and (3,) arrays
         info = step_info(values, (torques[0, 0], torques[1, 0], torques[2, 0]), saturated)
         self._last_error = info["error_function"]

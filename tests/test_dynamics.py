@@ -186,3 +186,57 @@ def test_bad_inertia_shape_raises():
         dynamics.step(
             np.eye(3)[None], np.zeros((1, 3)), np.zeros((1, 3)), np.eye(3)[None], 1e-3, J_dot=np.zeros((2, 3, 3))
         )
+
+
+def _advance_args(n, n_sub, h, rates, latency=0, actuator_on=False):
+    """Arguments of dynamics.advance for n bodies with constant inertia J3 and a held torque command."""
+    rng = np.random.default_rng(3)
+    R, W = so3.exp(rng.normal(size=(n, 3))), rates * so3.exp(rng.normal(size=(n, 3)))[:, 0]
+    action = rng.uniform(-1.0, 1.0, size=(n, 3))
+    actuator = np.array([4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2, np.exp(-h / 0.02)])
+    args = (
+        action, np.full(3, 2.0), R, W, np.zeros(n), np.broadcast_to(J3, (n, 3, 3)).copy(), np.zeros((n, 7)),
+        np.zeros(n, dtype=bool), np.zeros((n, 12)), False, 0.02, actuator_on, actuator, np.full((n, 4), 515.0),
+        rng.normal(size=(latency, n, 3)), 0, n_sub, h, np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)),
+        np.empty(n, dtype=bool),
+    )  # fmt: skip
+    return args
+
+
+@pytest.mark.parametrize("n", [5, 300])  # one block on one core; several blocks in parallel
+def test_advance_takes_the_closed_forms_where_the_series_do_not_hold(n):
+    """|Omega| h up to 0.3 rad: most steps leave the series' range (0.1 rad). _advance leaves their blocks pending
+    and _advance_exact (compiled only then) takes them: the steps of dynamics.step, to rounding (it lets the
+    compiler fuse multiply-adds)."""
+    args = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
+    R, W, J = args[2].copy(), args[3].copy(), args[5]
+    torque = np.clip(args[0], -1.0, 1.0) * 2.0
+    assert np.mean(np.linalg.norm(W, axis=1) * 1e-2 > 0.1) > 0.5
+    pending = np.zeros(n, dtype=bool)
+    assert (dynamics._advance_parallel if n >= dynamics.PARALLEL_THRESHOLD else dynamics._advance_serial)(
+        *args, pending
+    ) == 2
+    assert pending.all()  # every block has a fast body
+    dynamics._advance_exact(pending, *args[2:])
+    for _ in range(4):
+        R, W = dynamics.step(R, W, torque, J, 1e-2)
+    np.testing.assert_allclose(args[2], R, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(args[3], W, rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(args[18], torque)  # the command
+    again = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
+    assert dynamics.advance(*again)  # the public entry does both
+    np.testing.assert_array_equal(again[2], args[2])
+
+
+def test_a_block_given_back_is_unchanged():
+    """Without the closed forms, a block whose step leaves the series' range is left as it was found, rotor
+    speeds and latency queue included, for dynamics._advance_exact."""
+    args = _advance_args(8, n_sub=3, h=1e-2, rates=30.0, latency=5, actuator_on=True)
+    np.copyto(args[18], np.clip(args[0], -1.0, 1.0) * 2.0)  # the command, as _advance computes it first
+    before = [a.copy() for a in args[2:4] + args[13:15]]  # R, Omega, rotor speeds, queue
+    block_args = (0, *args[2:])
+    assert not dynamics._advance_block(*block_args)
+    for a, b in zip(args[2:4] + args[13:15], before, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert dynamics._advance_block_exact(*block_args)  # the exact build finishes it
+    assert not np.array_equal(args[2], before[0]) and not np.array_equal(args[14], before[3])

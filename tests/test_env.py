@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode
 
 import quad_env
 from quad_env import core as core_module
-from quad_env import inertia, so3
+from quad_env import dynamics, inertia, so3
 from quad_env.core import COUNTER_FIELDS, OBS_LAYOUT, PRIVILEGED_LAYOUT, STATE_FIELDS
 from quad_env.env import QuadSO3TrackEnv
 from quad_env.metrics import error_function, geodesic_angle
@@ -314,3 +314,25 @@ def test_state_buffer_layout_is_the_kernels():
     )
     for row, name in enumerate(COUNTER_FIELDS):
         assert np.shares_memory(getattr(core, name), core._counters[row]), name
+
+
+@pytest.mark.parametrize("num_envs", [3, 300])
+def test_fast_bodies_take_the_closed_forms_through_the_env(num_envs):
+    """A physics step of 10 ms at 15-20 rad/s leaves the series' range: the control step hands those blocks to
+    the closed-form path and then completes. The bodies move as dynamics.step moves them (zero torque, constant
+    inertia), time and counters advance once."""
+    task = {"initial": {"rate": (15.0, 20.0), "at_rest": False}}
+    env = QuadSO3TrackVectorEnv(
+        num_envs, task=task, physics_dt=1e-2, control_dt=5e-2, max_rate=100.0, max_error_angle=None
+    )
+    env.reset(seed=11)
+    core = env.core
+    R, W, J = core.R.copy(), core.Omega.copy(), core.J_static.copy()
+    for _ in range(3):
+        obs, _, _, _, info = env.step(np.zeros((num_envs, 3), dtype=np.float32))
+        for _ in range(5):
+            R, W = dynamics.step(R, W, np.zeros((num_envs, 3)), J, 1e-2)
+    np.testing.assert_allclose(core.R, R, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(core.Omega, W, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(info["time"], 0.15, rtol=1e-15)
+    assert (core.steps == 3).all() and np.isfinite(obs).all()
