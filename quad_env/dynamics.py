@@ -435,9 +435,10 @@ def disturbance_torque(t: np.ndarray, params: np.ndarray, impulse_duration: floa
 def _keep(rotor_speed, queue, lo, head, speeds, slots) -> None:
     """Copy what :func:`_advance_block` changes in place, so that it can give a block back unchanged: the rotor
     speeds of bodies ``lo, lo + 1, ...`` into ``speeds`` (``(B, 4)``, or ``(0, 4)`` without the rotor model) and
-    their entries of the queue's slots ``head, head + 1, ...`` (mod latency) into ``slots`` (``(slots, B, 3)``).
-    (Element by element: a slice assignment would compile numba's shape-error formatting, seconds of a cold
-    start; and a kernel of its own, as inlined it cost about half a second of one.)"""
+    their entries of the queue's slots ``head, head + 1, ...`` (mod latency) into ``slots`` (``(count, B, 3)``,
+    the slots a control step uses). Element by element: a slice assignment would compile numba's shape-error
+    formatting, seconds of a cold start. A kernel of its own: inlined, these loops cost about half a second of
+    one."""
     for j in range(speeds.shape[0]):
         for r in range(4):
             speeds[j, r] = rotor_speed[lo + j, r]
