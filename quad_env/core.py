@@ -575,7 +575,7 @@ class TrackingCore:
         if status == 2:  # a step left the series' range (|Omega| h large): its blocks take the closed forms
             dynamics._advance_exact(
                 flags[3], self.R, self.Omega, self.time, self.J_static, self.liquid, self.has_liquid,
-                self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self._params[3:10],
+                self.disturbance, self._disturbance_on, self._impulse_duration, self._actuator_on, self._actuator,
                 self.rotor_speed, self.command_queue, self.queue_head, self.n_substeps, self.physics_dt, vec[0],
                 vec[1], vec[2], flags[1],
             )  # fmt: skip
