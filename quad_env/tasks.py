@@ -65,11 +65,17 @@ def _range(name: str, value: Any, low: float, high: float, unit: str) -> tuple[f
     return lo, hi
 
 
-def _uniform(rng: np.random.Generator, pair: tuple[float, float]) -> float:
-    """``rng.uniform(*pair)``: the same draw (numpy computes ``low + (high - low) * random()``), at a third of the
-    cost of its argument handling (episodes are sampled at every reset)."""
+def _within(pair: tuple[float, float], u: float | np.ndarray) -> float | np.ndarray:
+    """Uniform draws ``u`` in [0, 1) mapped into ``pair = (low, high)`` as numpy's ``uniform`` maps them:
+    ``low + (high - low) * u``, the same numbers."""
     lo, hi = pair
-    return lo + (hi - lo) * rng.random()
+    return lo + (hi - lo) * u
+
+
+def _uniform(rng: np.random.Generator, pair: tuple[float, float]) -> float:
+    """``rng.uniform(*pair)``: the same draw, at a third of the cost of its argument handling (episodes are
+    sampled at every reset)."""
+    return _within(pair, rng.random())
 
 
 def _replace(obj: Any, overrides: Mapping[str, Any], where: str) -> Any:
@@ -176,7 +182,7 @@ class PayloadDist:
             u = np.array([rng.random(4) for rng, wet in zip(rngs, with_liquid, strict=True) if not wet])
             (low, high), size = np.array(self.region).T, np.array(self.size)
             low = low + (high - size - low) * u[:, :3]  # (the draws of four _uniform calls, from one)
-            mass = self.mass[0] + (self.mass[1] - self.mass[0]) * u[:, 3]
+            mass = _within(self.mass, u[:, 3])
             dJ[~with_liquid] = inertia._box_inertia(low, low + size, mass)
             centre[~with_liquid] = (low + (low + size)) / 2
         if with_liquid.any():
@@ -185,9 +191,8 @@ class PayloadDist:
                 params = np.array([liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase])
             else:  # random_liquid: ranges checked in __post_init__
                 ranges = (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega, (0, 2 * np.pi))
-                low, high = np.array(ranges).T
                 u = np.array([rng.random(5) for rng, wet in zip(rngs, with_liquid, strict=True) if wet])
-                params = low + (high - low) * u
+                params = _within(np.array(ranges).T, u)
             liquid[with_liquid, :5], liquid[with_liquid, 5:] = params, (liq.height, liq.radius)
             centre[with_liquid] = (0.0, 0.0, liq.height)
         return dJ, liquid, centre
@@ -284,8 +289,7 @@ class InitialDist:
         for g, u, rng in zip(normals, uniforms, rngs, strict=True):
             rng.standard_normal(out=g)
             rng.random(out=u)
-        (a_lo, a_hi), (r_lo, r_hi) = self.angle, self.rate
-        angle, rate = a_lo + (a_hi - a_lo) * uniforms[:, :1], r_lo + (r_hi - r_lo) * uniforms[:, 1:]
+        angle, rate = _within(self.angle, uniforms[:, :1]), _within(self.rate, uniforms[:, 1:])
         return angle * _units(normals[:, :3]), rate * _units(normals[:, 3:])
 
 
@@ -421,15 +425,13 @@ class Disturbance:
                 gaps[i] = rng.exponential(1.0 / self.impulse_rate, size=m)
                 rng.random(out=pulse_magnitude[i])
                 rng.standard_normal(out=pulse_direction[i])
-        (c_lo, c_hi), (a_lo, a_hi), (w_lo, w_hi) = self.constant, self.sine_amplitude, self.sine_omega
-        const = (c_lo + (c_hi - c_lo) * magnitude) * _units(direction)
-        amplitude = (a_lo + (a_hi - a_lo) * amplitude) * np.where(signs == 1, 1.0, -1.0)
-        omega, phase = w_lo + (w_hi - w_lo) * sines[:, :3], 0.0 + 2 * np.pi * sines[:, 3:]
+        const = _within(self.constant, magnitude) * _units(direction)
+        amplitude = _within(self.sine_amplitude, amplitude) * np.where(signs == 1, 1.0, -1.0)
+        omega, phase = _within(self.sine_omega, sines[:, :3]), _within((0.0, 2 * np.pi), sines[:, 3:])
         starts, pulses = np.full((n, m), np.inf), np.zeros((n, m * 3))
         if self.impulse_rate > 0:
-            (p_lo, p_hi) = self.impulse_magnitude
             starts = np.cumsum(gaps, axis=1)
-            pulses = ((p_lo + (p_hi - p_lo) * pulse_magnitude) * _units(pulse_direction)).reshape(n, m * 3)
+            pulses = (_within(self.impulse_magnitude, pulse_magnitude) * _units(pulse_direction)).reshape(n, m * 3)
         return np.hstack((const, amplitude, omega, phase, starts, pulses))
 
 
