@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.so3 import _jr, _jr_dot, kernel
+from quad_env.so3 import _jr_dot, kernel
 
 __all__ = [
     "SumOfSines",
@@ -378,8 +378,7 @@ def _desired_body_rates(
     z: np.ndarray, zd: np.ndarray, zdd: np.ndarray, W: np.ndarray, Wd: np.ndarray, jr: np.ndarray, jr_dot: np.ndarray
 ) -> None:
     """Omega_d = Jr zd (eq 41) and dOmega_d/dt = Jr_dot zd + Jr zdd into (3,) outputs; jr, jr_dot: (3, 3) scratch."""
-    _jr(z, jr)
-    _jr_dot(z, zd, jr_dot)
+    _jr_dot(z, zd, jr_dot, jr)
     for i in range(3):
         W[i] = jr[i, 0] * zd[0] + jr[i, 1] * zd[1] + jr[i, 2] * zd[2]
         Wd[i] = (jr_dot[i, 0] * zd[0] + jr_dot[i, 1] * zd[1] + jr_dot[i, 2] * zd[2]) + (

@@ -203,10 +203,12 @@ def _jr_inv(z: np.ndarray, out: np.ndarray) -> None:
 
 
 @_inline_kernel
-def _jr_dot(z: np.ndarray, zd: np.ndarray, out: np.ndarray) -> None:
-    """out = d/dt Jr(z(t)) along dz/dt = zd (see right_jacobian_dot)."""
+def _jr_dot(z: np.ndarray, zd: np.ndarray, out: np.ndarray, jr: np.ndarray) -> None:
+    """out = d/dt Jr(z(t)) along dz/dt = zd (see right_jacobian_dot), and jr = Jr(z) (as :func:`_jr`) from the
+    same coefficients."""
     t2 = z[0] * z[0] + z[1] * z[1] + z[2] * z[2]
     _, B, C = _exp_coefficients(t2)
+    _quadratic_form(z, -B, C, jr)
     dB, dC = _exp_coefficient_rates(t2)
     s = z[0] * zd[0] + z[1] * zd[1] + z[2] * zd[2]
     # -(dB s) Z - B Zd + (dC s) Z^2 + C (Zd Z + Z Zd), with Z^2 = z z^T - |z|^2 I and
@@ -264,12 +266,13 @@ def _log(R: np.ndarray, near: np.ndarray, use_near: bool, out: np.ndarray) -> No
         a1 = 0.5 * (R[1, i] + R[i, 1]) - (c if i == 1 else 0.0)
         a2 = 0.5 * (R[2, i] + R[i, 2]) - (c if i == 2 else 0.0)
         sign = -1.0 if a0 * w0 + a1 * w1 + a2 * w2 < 0.0 else 1.0
-        a0, a1, a2 = _direction(sign * a0, sign * a1, sign * a2)
+        a0, a1, a2 = sign * a0, sign * a1, sign * a2
+    elif use_near and theta == 0.0:  # identity: any axis, take near's
+        a0, a1, a2 = near[0], near[1], near[2]
     else:
-        a0, a1, a2 = _direction(w0, w1, w2)
+        a0, a1, a2 = w0, w1, w2
+    a0, a1, a2 = _direction(a0, a1, a2)  # (one call: it is inlined)
     if use_near:
-        if theta == 0.0:  # identity: any axis, take near's
-            a0, a1, a2 = _direction(near[0], near[1], near[2])
         k = np.floor((a0 * near[0] + a1 * near[1] + a2 * near[2] - theta) / (2.0 * np.pi) + 0.5)  # nearest
         theta = theta + 2.0 * np.pi * k
     out[0], out[1], out[2] = theta * a0, theta * a1, theta * a2
@@ -299,9 +302,9 @@ def _jr_batch(z: np.ndarray, which: int) -> np.ndarray:
 
 @kernel
 def _jr_dot_batch(z: np.ndarray, zd: np.ndarray) -> np.ndarray:
-    out = np.empty((z.shape[0], 3, 3))
+    out, jr = np.empty((z.shape[0], 3, 3)), np.empty((3, 3))
     for n in range(z.shape[0]):
-        _jr_dot(z[n], zd[n], out[n])
+        _jr_dot(z[n], zd[n], out[n], jr)
     return out
 
 
