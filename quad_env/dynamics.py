@@ -246,6 +246,10 @@ def _no_redo(ws: np.ndarray, n: int, h: float) -> bool:
     return False
 
 
+# The control step's copies, inlined where they are called: compiled once with it, not once more on their own.
+_rkmk4_inlined, _rkmk4_redo_inlined = _inline_kernel(_rkmk4.py_func), _inline_kernel(_rkmk4_redo.py_func)
+
+
 @kernel
 def _put(M: np.ndarray, ws: np.ndarray, o: int) -> None:
     """Nine rows of a workspace from flat index ``o`` (see :func:`_at`) <- the entries of the (3, 3) matrix M."""
@@ -561,7 +565,7 @@ def _advance_block(
                     _put(J_dot, ws, _at(_J_DOT + 9 * stage, j))
             for k in range(3):
                 ws[(_TAU + k) * BLOCK + j] = tau[k, j]
-        if _rkmk4(ws, B, h) and not _redo(ws, B, h):  # (dynamics.step's kernels: IR-inlined, they compiled slower)
+        if _rkmk4_inlined(ws, B, h) and not _redo(ws, B, h):
             _give_back(rotor_speed, queue, lo, head, speeds, slots)
             return False
         for j in range(B):
@@ -583,7 +587,7 @@ def _advance_block(
 
 
 _redo = _no_redo
-_advance_block_exact = kernel_twin(_advance_block.py_func, "exact", _redo=_rkmk4_redo)
+_advance_block_exact = kernel_twin(_advance_block.py_func, "exact", _redo=_rkmk4_redo_inlined)
 
 
 def _advance(
