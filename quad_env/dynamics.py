@@ -73,6 +73,9 @@ def _inv3(J: np.ndarray, out: np.ndarray) -> None:
     out[2, 0], out[2, 1], out[2, 2] = C * s, (b * g - a * h) * s, (a * e - b * d) * s
 
 
+_fast = nb.njit(cache=True, error_model="numpy", fastmath={"contract"})  # fused multiply-adds allowed
+_inline = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+
 # The integrator works on blocks of up to BLOCK bodies in a flat workspace ``ws``: row r of body j is
 # ``ws[r * BLOCK + j]``. A row stride known at compile time, and array accesses only in the loop itself or in
 # small plain kernels that LLVM inlines (an IR-inlined function that takes an array brings reference counting
@@ -87,42 +90,37 @@ threshold^2 (see :func:`_rkmk4_step`)."""
 _ROWS = 109
 
 
-@_inline_kernel
+@_inline
 def _at(row: int, j: int) -> int:
     """Flat index of row ``row`` of body j. The helpers below take it, not the row: a row constant passed to a
     compiled function would compile it once more for each value."""
     return row * BLOCK + j
 
 
-@kernel
+@_fast
 def _load3(ws: np.ndarray, o: int) -> tuple[float, float, float]:
     """Three rows of a workspace from flat index ``o`` (see :func:`_at`)."""
     return ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK]
 
 
-@kernel
+@_fast
 def _load9(ws: np.ndarray, o: int) -> tuple:
     return (ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK], ws[o + 5 * BLOCK],
             ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK])  # fmt: skip
 
 
-@kernel
+@_fast
 def _store3(ws: np.ndarray, o: int, v: tuple) -> None:
     ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK] = v[0], v[1], v[2]
 
 
-@kernel
+@_fast
 def _store9(ws: np.ndarray, o: int, v: tuple) -> None:
     ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK] = v[0], v[1], v[2], v[3], v[4]
     ws[o + 5 * BLOCK], ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK] = v[5], v[6], v[7], v[8]
 
 
-# The stages' two formulas below are plain kernels, compiled once: LLVM inlines them at their call sites (four and
-# three per step). They take no arrays, so no reference counts come with them; IR-inlined at each site, as before,
-# they made the step's compile about 0.7 s longer.
-
-
-@kernel
+@_inline
 def _accel(J, J_inv, J_dot, x0, x1, x2, t) -> tuple[float, float, float]:
     """dOmega/dt = J^-1 (tau - Omega x J Omega - Jdot Omega) at Omega = x; J, J_inv, J_dot: 9-tuples, t = tau."""
     h0 = J[0] * x0 + J[1] * x1 + J[2] * x2
@@ -138,7 +136,7 @@ def _accel(J, J_inv, J_dot, x0, x1, x2, t) -> tuple[float, float, float]:
     return a0, a1, a2
 
 
-@kernel
+@_inline
 def _chart_rate(c, k0, k1, k2, x0, x1, x2, series_only) -> tuple[float, float, float, float]:
     """du/ds = Jr^-1(u) x at the chart coordinate u = c k; also returns |u|^2."""
     u0, u1, u2 = c * k0, c * k1, c * k2
@@ -149,7 +147,7 @@ def _chart_rate(c, k0, k1, k2, x0, x1, x2, series_only) -> tuple[float, float, f
     return x0 + 0.5 * p0 + D * q0, x1 + 0.5 * p1 + D * q1, x2 + 0.5 * p2 + D * q2, uu
 
 
-@_inline_kernel
+@_inline
 def _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, series_only) -> tuple:
     """One RKMK4 step of one body: ``(R_next, W_next, worst)`` from R (9-tuple, row-major), W (3-tuple), the
     torque tau (3-tuple) and J, J_inv, J_dot (3-tuples of 9-tuples: values at the step's start, midpoint and end).
@@ -201,7 +199,7 @@ def _rkmk4_step(R, W, tau, J, J_inv, J_dot, h, series_only) -> tuple:
     return R_next, W_next, worst
 
 
-@kernel
+@_fast
 def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
     """One RKMK4 step of bodies 0 ... n - 1 of a workspace, in place, with the series coefficients, in one
     branch-free (vectorized) loop; R and Omega before the step go to their ``_OLD`` rows. Returns whether a body's
@@ -224,7 +222,7 @@ def _rkmk4(ws: np.ndarray, n: int, h: float) -> bool:
     return worst >= 1.0
 
 
-@kernel
+@_fast
 def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> bool:
     """Redo the bodies that :func:`_rkmk4` flagged, from their ``_OLD`` rows, with the closed-form coefficients:
     the RKMK4 step either way. Returns True (the step is done)."""
@@ -240,14 +238,14 @@ def _rkmk4_redo(ws: np.ndarray, n: int, h: float) -> bool:
     return True
 
 
-@_inline_kernel
+@_inline
 def _no_redo(ws: np.ndarray, n: int, h: float) -> bool:
     """What :func:`_advance_block` has in place of :func:`_rkmk4_redo`: the step cannot be finished here."""
     return False
 
 
 # The control step's copies, inlined where they are called: compiled once with it, not once more on their own.
-_rkmk4_inlined, _rkmk4_redo_inlined = _inline_kernel(_rkmk4.py_func), _inline_kernel(_rkmk4_redo.py_func)
+_rkmk4_inlined, _rkmk4_redo_inlined = _inline(_rkmk4.py_func), _inline(_rkmk4_redo.py_func)
 
 
 @kernel

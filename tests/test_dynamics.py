@@ -206,7 +206,8 @@ def _advance_args(n, n_sub, h, rates, latency=0, actuator_on=False):
 @pytest.mark.parametrize("n", [5, 300])  # one block on one core; several blocks in parallel
 def test_advance_takes_the_closed_forms_where_the_series_do_not_hold(n):
     """|Omega| h up to 0.3 rad: most steps leave the series' range (0.1 rad). _advance leaves their blocks pending
-    and _advance_exact (compiled only then) takes them: exactly the steps of dynamics.step (the same kernels)."""
+    and _advance_exact (compiled only then) takes them: the steps of dynamics.step, to rounding (it lets the
+    compiler fuse multiply-adds)."""
     args = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
     R, W, J = args[2].copy(), args[3].copy(), args[5]
     torque = np.clip(args[0], -1.0, 1.0) * 2.0
@@ -219,8 +220,8 @@ def test_advance_takes_the_closed_forms_where_the_series_do_not_hold(n):
     dynamics._advance_exact(pending, *args[2:])
     for _ in range(4):
         R, W = dynamics.step(R, W, torque, J, 1e-2)
-    np.testing.assert_array_equal(args[2], R)
-    np.testing.assert_array_equal(args[3], W)
+    np.testing.assert_allclose(args[2], R, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(args[3], W, rtol=1e-14, atol=1e-14)
     np.testing.assert_array_equal(args[18], torque)  # the command
     again = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
     assert dynamics.advance(*again)  # the public entry does both

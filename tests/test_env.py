@@ -319,8 +319,8 @@ def test_state_buffer_layout_is_the_kernels():
 @pytest.mark.parametrize("num_envs", [3, 300])
 def test_fast_bodies_take_the_closed_forms_through_the_env(num_envs):
     """A physics step of 10 ms at 15-20 rad/s leaves the series' range: the control step hands those blocks to
-    the closed-form path and then completes. The bodies move exactly as dynamics.step moves them (zero torque,
-    constant inertia), time and counters advance once."""
+    the closed-form path and then completes. The bodies move as dynamics.step moves them (zero torque, constant
+    inertia), time and counters advance once."""
     task = {"initial": {"rate": (15.0, 20.0), "at_rest": False}}
     env = QuadSO3TrackVectorEnv(
         num_envs, task=task, physics_dt=1e-2, control_dt=5e-2, max_rate=100.0, max_error_angle=None
@@ -332,7 +332,7 @@ def test_fast_bodies_take_the_closed_forms_through_the_env(num_envs):
         obs, _, _, _, info = env.step(np.zeros((num_envs, 3), dtype=np.float32))
         for _ in range(5):
             R, W = dynamics.step(R, W, np.zeros((num_envs, 3)), J, 1e-2)
-    np.testing.assert_array_equal(core.R, R)
-    np.testing.assert_array_equal(core.Omega, W)
+    np.testing.assert_allclose(core.R, R, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(core.Omega, W, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(info["time"], 0.15, rtol=1e-15)
     assert (core.steps == 3).all() and np.isfinite(obs).all()
