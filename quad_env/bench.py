@@ -3,10 +3,11 @@
 
 Prints, in one run: steps/s of the single env through ``gymnasium.make`` next to Gymnasium's ``Pendulum-v1``, env
 steps/s of the vector env at several batch sizes (10 ms control, 1 ms physics, random actions, episode sampling
-and autoreset included) for each task, and physics steps/s of the simulator's hot loop alone
-(``dynamics.advance``). Each figure is the median of three timed runs of about ``S`` seconds; the two single envs
-take five turns each, alternating, so that a slow spell of a shared machine hits both alike. ``--cold-start``
-also times, in a fresh interpreter with an empty numba cache, the first import, ``gymnasium.make``, reset and step.
+and autoreset included) for each task, physics steps/s of the simulator's hot loop alone (``dynamics.advance``)
+and of the standalone integrator (``dynamics.step``). Each figure is the median of three timed runs of about ``S``
+seconds; the two single envs take five turns each, alternating, so that a slow spell of a shared machine hits both
+alike. ``--cold-start`` also times, in a fresh interpreter with an empty numba cache, the first import,
+``gymnasium.make``, reset and step.
 """
 
 from __future__ import annotations
@@ -88,15 +89,19 @@ def vector_env(num_envs: int, seconds: float, task: str = "full") -> float:
     return _rate(run, num_envs, seconds)
 
 
-def physics_core(num_envs: int, seconds: float) -> float:
-    """Physics steps/s of the simulator's hot loop, ``dynamics.advance``: 10 steps of 1 ms per call, payload
-    inertia, no actuator model, latency or disturbance. Zero torque from random rates (|Omega| ~ 1.6 rad/s): the
-    bodies tumble freely at bounded rates however long the run (a held torque would spin them up)."""
+def _bodies(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R, Omega, J of n bodies with a payload's inertia and random rates (|Omega| ~ 1.6 rad/s): with zero torque
+    they tumble freely at bounded rates however long the run (a held torque would spin them up)."""
     rng = np.random.default_rng(0)
+    R, Omega = so3.exp(rng.normal(size=(n, 3))), rng.normal(size=(n, 3))
+    return R, Omega, np.broadcast_to(inertia.J0 + inertia.SCENARIOS["scenario2"].inertia(), (n, 3, 3)).copy()
+
+
+def physics_core(num_envs: int, seconds: float) -> float:
+    """Physics steps/s of the simulator's hot loop, ``dynamics.advance``: 10 steps of 1 ms per call, zero torque,
+    no actuator model, latency or disturbance (see :func:`_bodies`)."""
     n = num_envs
-    R = so3.exp(rng.normal(size=(n, 3)))
-    Omega = rng.normal(size=(n, 3))
-    J = np.broadcast_to(inertia.J0 + inertia.SCENARIOS["scenario2"].inertia(), (n, 3, 3)).copy()
+    R, Omega, J = _bodies(n)
     action = np.zeros((n, 3))
     args = (
         action, np.full(3, 2.0), R, Omega, np.zeros(n), J, np.zeros((n, 7)), np.zeros(n, dtype=bool),
@@ -109,6 +114,20 @@ def physics_core(num_envs: int, seconds: float) -> float:
             dynamics.advance(*args)
 
     return _rate(run, 10 * n, seconds)
+
+
+def physics_step(num_envs: int, seconds: float) -> float:
+    """Physics steps/s of ``dynamics.step``, the standalone integrator that the physics tests use: one step of
+    1 ms per call, from the same state each time (see :func:`_bodies`), its arrays checked and copied per call. Its
+    loop is compiled apart from the env's, so a change that leaves it unvectorized shows here only."""
+    R, Omega, J = _bodies(num_envs)
+    torque = np.zeros((num_envs, 3))
+
+    def run(calls: int) -> None:
+        for _ in range(calls):
+            dynamics.step(R, Omega, torque, J, 1e-3)
+
+    return _rate(run, num_envs, seconds)
 
 
 _COLD_START = """
@@ -165,6 +184,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'physics core, dynamics.advance':<44} {'':>12} {'physics steps/s':>16}")
     for n in args.sizes:
         print(f"  {'N = ' + str(n):<42} {'':>12} {physics_core(n, args.seconds):16,.0f}")
+    print(f"{'physics step alone, dynamics.step':<44} {'':>12} {'physics steps/s':>16}")
+    for n in args.sizes:
+        print(f"  {'N = ' + str(n):<42} {'':>12} {physics_step(n, args.seconds):16,.0f}")
 
 
 if __name__ == "__main__":

@@ -9,10 +9,10 @@ def test_bench_prints_every_section(capsys):
     bench.main(["--seconds", "0.01", "--sizes", "1", "3", "--tasks", "nominal", "realistic"])
     out = capsys.readouterr().out
     for line in ("Pendulum-v1", "x Pendulum", "vector env, task nominal", "vector env, task realistic",
-                 "physics core", "N = 3"):  # fmt: skip
+                 "physics core", "dynamics.step", "N = 3"):  # fmt: skip
         assert line in out
     rates = [float(row.split()[-1].replace(",", "")) for row in out.splitlines() if row.strip().startswith("N = ")]
-    assert len(rates) == 3 * 2 and all(r > 0 for r in rates)
+    assert len(rates) == 4 * 2 and all(r > 0 for r in rates)
 
 
 @pytest.mark.parametrize("argv", [["--seconds", "0"], ["--sizes", "0"], ["--tasks", "no_such_task"]])
