@@ -106,6 +106,11 @@ def _state_views(state, n):
     )  # fmt: skip
 
 
+_ALL_MODELS = True
+"""Whether the evaluation is compiled with sensor noise and privileged observations; False in its ``lean`` twins
+(as ``dynamics._ALL_MODELS`` for the plant models), which the tasks that use no optional model run."""
+
+
 @kernel
 def _evaluate_block(
     lo, hi, idx, time, offset, amplitude, omega, phase, terms, R, W, noise_on, bias, noise, noise_std, privileged,
@@ -125,7 +130,7 @@ def _evaluate_block(
         i = idx[j]
         _sum_of_sines(time[i], offset, amplitude, omega, phase, i, terms[i], z, zd, zdd)
         _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
-        if noise_on:
+        if _ALL_MODELS and noise_on:
             for k in range(3):
                 v[k] = bias[i, k] + noise_std[0] * noise[i, k]
             _exp(v, E)
@@ -142,7 +147,7 @@ def _evaluate_block(
         _log(Rm, z, True, zeta)
         for k in range(3):
             row[k], row[6 + k], row[9 + k], row[12 + k] = zeta[k], z[k], Wd[k], Wdd[k]
-        if privileged:
+        if _ALL_MODELS and privileged:
             _liquid_inertia(time[i], liquid, i, J, J_dot)
             for a in range(3):
                 for b in range(3):
@@ -211,8 +216,13 @@ def _evaluate(
 
 
 _evaluate_parallel = parallel_kernel(_evaluate)
+_evaluate_block_lean = kernel_twin(_evaluate_block.py_func, "lean", _ALL_MODELS=False)
+_evaluate_parallel_lean = kernel_twin(_evaluate, "parallel_lean", parallel=True, _evaluate_block=_evaluate_block_lean)
+_EVALUATE = ((_evaluate_block, _evaluate_parallel), (_evaluate_block_lean, _evaluate_parallel_lean))
+"""The evaluations by ``[lean][parallel]``."""
+
 # What the serial control step runs: the advance driver inlined (it compiles once, with the step) and one block of
-# the evaluation. _control_parallel calls the multi-threaded drivers instead (an inlined prange loop ran slower).
+# the evaluation. The parallel twins call the multi-threaded drivers instead (an inlined prange loop ran slower).
 _advance_batch = _inline_kernel(dynamics._advance)
 _evaluate_batch = _evaluate_block
 
@@ -264,6 +274,21 @@ _control_serial = kernel(_control_step)
 _control_parallel = kernel_twin(  # (the parallel loops are in the functions it calls)
     _control_step, "parallel", _advance_batch=dynamics._advance_parallel, _evaluate_batch=_evaluate_parallel
 )
+_control_serial_lean = kernel_twin(
+    _control_step,
+    "lean",
+    _advance_batch=kernel_twin(dynamics._advance, "lean", inline=True, _advance_block=dynamics._advance_block_lean),
+    _evaluate_batch=_evaluate_block_lean,
+)
+_control_parallel_lean = kernel_twin(
+    _control_step,
+    "parallel_lean",
+    _advance_batch=dynamics._advance_parallel_lean,
+    _evaluate_batch=_evaluate_parallel_lean,
+)
+_CONTROL = ((_control_serial, _control_parallel), (_control_serial_lean, _control_parallel_lean))
+"""The control steps by ``[lean][parallel]``: a task that uses no optional model (rotor model, latency,
+disturbance, sensor noise, privileged observations) runs the lean ones, compiled without them."""
 
 
 @dataclass(frozen=True)
@@ -412,6 +437,11 @@ class TrackingCore:
         self._params = np.concatenate([self.max_torque, self._actuator, self._noise_std, self._weights,
                                        self.obs_low, self.obs_high])  # fmt: skip
         self._low, self._high = self._params[16 : 16 + self.obs_dim], self._params[16 + self.obs_dim :]
+        self._lean = not (
+            self._noise_on
+            or self.privileged
+            or dynamics.uses_optional_models(self._actuator_on, self._disturbance_on, task.latency)
+        )
         self._step_args: tuple | None = None  # rebuilt on the next step (arrays are assigned only here and in init)
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -515,8 +545,7 @@ class TrackingCore:
             self.J_static, self.liquid, self._low, self._high, self._obs, False, score, action, self._weights,
             self.max_rate, self._max_error_angle, reward, terminated,
         )  # fmt: skip
-        evaluate = _evaluate_parallel if idx.shape[0] >= dynamics.PARALLEL_THRESHOLD else _evaluate_block
-        evaluate(0, idx.shape[0], *args)
+        _EVALUATE[self._lean][idx.shape[0] >= dynamics.PARALLEL_THRESHOLD](0, idx.shape[0], *args)
 
     # -- dynamics ------------------------------------------------------------------------------------------------
 
@@ -567,8 +596,7 @@ class TrackingCore:
             self._step_kernel = None
         args = (action, vec, obs, out, flags, self.queue_head, self.max_episode_steps or 0, False, *self._step_args)
         if self._step_kernel is None:  # every argument keeps its type until the task changes (set_task)
-            dispatcher = _control_parallel if n >= dynamics.PARALLEL_THRESHOLD else _control_serial
-            self._step_kernel = compiled_entry(dispatcher, args)
+            self._step_kernel = compiled_entry(_CONTROL[self._lean][n >= dynamics.PARALLEL_THRESHOLD], args)
         status = self._step_kernel(*args)
         if status == 0:
             self._raise_non_finite(action)

@@ -473,6 +473,13 @@ def _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv) -> None:
     _inv3(J, J_inv)
 
 
+_ALL_MODELS = True
+"""Whether the hot loop is compiled with the optional plant models (rotor model, latency, disturbance). The
+``lean`` twins set it False: numba prunes the branches on this constant before typing, so that the kernels only
+they call are not compiled. A task that uses none of the models runs the lean twins (``uses_optional_models``);
+with them, a cold start was a fifth shorter."""
+
+
 @kernel
 def _advance_block(
     block, R, W, time, J_static, liquid, has_liquid, disturbance, disturbance_on, impulse_duration, actuator_on,
@@ -486,7 +493,8 @@ def _advance_block(
     lo = block * BLOCK
     B = min(n, lo + BLOCK) - lo
     speeds, slots = np.empty((B if actuator_on else 0, 4)), np.empty((min(n_sub, latency), B, 3))
-    _keep(rotor_speed, queue, lo, head, speeds, slots)
+    if _ALL_MODELS:
+        _keep(rotor_speed, queue, lo, head, speeds, slots)
     ws, tau = np.empty(_ROWS * BLOCK), np.empty((3, B))  # the workspace; the torque of a substep
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     speed_sq, yaw, dist = np.empty(4), np.empty(4), np.zeros(3)
@@ -517,14 +525,14 @@ def _advance_block(
     for s in range(n_sub):
         for j in range(B):
             i = lo + j
-            if latency > 0:
+            if _ALL_MODELS and latency > 0:
                 slot = (head + s) % latency
                 for k in range(3):
                     tau[k, j], queue[slot, i, k] = queue[slot, i, k], command[i, k]
             else:
                 for k in range(3):
                     tau[k, j] = command[i, k]
-            if actuator_on:
+            if _ALL_MODELS and actuator_on:
                 saturated[i] |= _allocate(
                     tau[0, j],
                     tau[1, j],
@@ -547,7 +555,7 @@ def _advance_block(
                     tau[k, j] = dist[k]
             for k in range(3):
                 applied[i, k] += tau[k, j]
-            if disturbance_on:
+            if _ALL_MODELS and disturbance_on:
                 _disturbance(t[j], disturbance[i], impulse_duration, dist)
                 for k in range(3):
                     disturbance_mean[i, k] += dist[k]
@@ -564,7 +572,8 @@ def _advance_block(
             for k in range(3):
                 ws[(_TAU + k) * BLOCK + j] = tau[k, j]
         if _rkmk4_inlined(ws, B, h) and not _redo(ws, B, h):
-            _give_back(rotor_speed, queue, lo, head, speeds, slots)
+            if _ALL_MODELS:
+                _give_back(rotor_speed, queue, lo, head, speeds, slots)
             return False
         for j in range(B):
             t[j] += h
@@ -586,6 +595,7 @@ def _advance_block(
 
 _redo = _no_redo
 _advance_block_exact = kernel_twin(_advance_block.py_func, "exact", _redo=_rkmk4_redo_inlined)
+_advance_block_lean = kernel_twin(_advance_block.py_func, "lean", _ALL_MODELS=False)
 
 
 def _advance(
@@ -645,13 +655,25 @@ def _advance_exact(
 
 _advance_serial = kernel(_advance)
 _advance_parallel = parallel_kernel(_advance)
+_advance_serial_lean = kernel_twin(_advance, "lean", _advance_block=_advance_block_lean)
+_advance_parallel_lean = kernel_twin(_advance, "parallel_lean", parallel=True, _advance_block=_advance_block_lean)
+_ADVANCE = ((_advance_serial, _advance_parallel), (_advance_serial_lean, _advance_parallel_lean))
+"""The drivers by ``[lean][parallel]``."""
+
+
+def uses_optional_models(actuator_on: bool, disturbance_on: bool, latency: int) -> bool:
+    """Whether a control step needs the hot loop's full build (the rotor model, the disturbance or a latency
+    queue), or can run the ``lean`` one (see :data:`_ALL_MODELS`)."""
+    return bool(actuator_on or disturbance_on or latency > 0)
 
 
 def advance(*args) -> bool:
     """Run the compiled control step (see ``_advance``, its arguments but ``pending``) on one core or, for large
     batches, on all of them, and :func:`_advance_exact` if need be. Returns False if the action is not finite."""
-    pending = np.empty(args[0].shape[0], dtype=np.bool_)
-    status = (_advance_parallel if args[0].shape[0] >= PARALLEL_THRESHOLD else _advance_serial)(*args, pending)
+    n, disturbance_on, actuator_on, latency = args[0].shape[0], args[9], args[11], args[14].shape[0]
+    lean = not uses_optional_models(actuator_on, disturbance_on, latency)
+    pending = np.empty(n, dtype=np.bool_)
+    status = _ADVANCE[lean][n >= PARALLEL_THRESHOLD](*args, pending)
     if status == 2:
         _advance_exact(pending, *args[2:])
     return status != 0

@@ -43,16 +43,18 @@ _inline_kernel = nb.njit(cache=True, error_model="numpy", inline="always")
 compiler does not inline pays a reference count on each array it takes, which costs more than these."""
 
 
-def kernel_twin(fn, suffix: str, *, parallel: bool = False, **calls):
+def kernel_twin(fn, suffix: str, *, parallel: bool = False, inline: bool = False, **names):
     """A second compilation of a kernel's Python function, cached under its own name (``<name>_<suffix>``): numba's
     disk cache keys on the function's name, so compiling the same function object twice would load one variant's
-    machine code for the other. ``parallel``: multi-threaded (``prange``); ``calls`` rebinds global names of
-    ``fn`` (the compiled functions it calls) for this variant."""
-    namespace = {**fn.__globals__, **calls} if calls else fn.__globals__
+    machine code for the other. ``parallel``: multi-threaded (``prange``); ``inline``: IR-inlined where it is
+    called, like :data:`_inline_kernel`; ``names`` rebinds global names of ``fn`` for this variant: the compiled
+    functions it calls, or constants (numba reads a global as a constant when it compiles, and prunes a branch on
+    one before typing what the branch calls)."""
+    namespace = {**fn.__globals__, **names} if names else fn.__globals__
     twin = types.FunctionType(fn.__code__, namespace, f"{fn.__name__}_{suffix}", fn.__defaults__, fn.__closure__)
     twin.__qualname__ = f"{fn.__qualname__}_{suffix}"
     twin.__doc__ = fn.__doc__
-    return nb.njit(cache=True, error_model="numpy", parallel=parallel)(twin)
+    return nb.njit(cache=True, error_model="numpy", parallel=parallel, inline="always" if inline else "never")(twin)
 
 
 def compiled_entry(dispatcher, args: tuple):
