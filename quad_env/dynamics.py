@@ -476,8 +476,8 @@ def _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv) -> None:
 _ALL_MODELS = True
 """Whether the hot loop is compiled with the optional plant models (rotor model, latency, disturbance). The
 ``lean`` twins set it False: numba prunes the branches on this constant before typing, so that the kernels only
-they call are not compiled. A task that uses none of the models runs the lean twins (``uses_optional_models``);
-with them, a cold start was a fifth shorter."""
+they call are not compiled. A task that uses none of the models runs the lean twins (``uses_optional_models``),
+which shortens its cold start by 10-20%."""
 
 
 @kernel
