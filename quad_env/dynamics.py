@@ -24,7 +24,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from quad_env.inertia import _liquid_inertia_at, _liquid_phase, _liquid_phase_shift
+from quad_env.inertia import _liquid_inertia_at, _liquid_inertia_terms, _liquid_phase, _liquid_phase_shift
 from quad_env.so3 import (
     _A_SERIES,
     _B_SERIES,
@@ -60,17 +60,23 @@ PARALLEL_THRESHOLD = 256
 # -- rigid body ----------------------------------------------------------------------------------------------------
 
 
+@_inline_kernel
+def _inv3_terms(a, b, c, d, e, f, g, h, i) -> tuple:
+    """The inverse (a 9-tuple, row-major) of the 3 x 3 matrix with rows (a, b, c), (d, e, f), (g, h, i), by the
+    adjugate."""
+    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
+    s = 1.0 / (a * A + b * B + c * C)
+    return (A * s, (c * h - b * i) * s, (b * f - c * e) * s,
+            B * s, (a * i - c * g) * s, (c * d - a * f) * s,
+            C * s, (b * g - a * h) * s, (a * e - b * d) * s)  # fmt: skip
+
+
 @kernel
 def _inv3(J: np.ndarray, out: np.ndarray) -> None:
     """out = J^-1 of a 3 x 3 matrix by the adjugate."""
-    a, b, c = J[0, 0], J[0, 1], J[0, 2]
-    d, e, f = J[1, 0], J[1, 1], J[1, 2]
-    g, h, i = J[2, 0], J[2, 1], J[2, 2]
-    A, B, C = e * i - f * h, f * g - d * i, d * h - e * g
-    s = 1.0 / (a * A + b * B + c * C)
-    out[0, 0], out[0, 1], out[0, 2] = A * s, (c * h - b * i) * s, (b * f - c * e) * s
-    out[1, 0], out[1, 1], out[1, 2] = B * s, (a * i - c * g) * s, (c * d - a * f) * s
-    out[2, 0], out[2, 1], out[2, 2] = C * s, (b * g - a * h) * s, (a * e - b * d) * s
+    v = _inv3_terms(J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2])
+    out[0, 0], out[0, 1], out[0, 2], out[1, 0], out[1, 1], out[1, 2] = v[0], v[1], v[2], v[3], v[4], v[5]
+    out[2, 0], out[2, 1], out[2, 2] = v[6], v[7], v[8]
 
 
 _fast = nb.njit(cache=True, error_model="numpy", fastmath={"contract"})  # fused multiply-adds allowed
@@ -118,6 +124,15 @@ def _store3(ws: np.ndarray, o: int, v: tuple) -> None:
 def _store9(ws: np.ndarray, o: int, v: tuple) -> None:
     ws[o], ws[o + BLOCK], ws[o + 2 * BLOCK], ws[o + 3 * BLOCK], ws[o + 4 * BLOCK] = v[0], v[1], v[2], v[3], v[4]
     ws[o + 5 * BLOCK], ws[o + 6 * BLOCK], ws[o + 7 * BLOCK], ws[o + 8 * BLOCK] = v[5], v[6], v[7], v[8]
+
+
+@_fast
+def _store9_where(ws: np.ndarray, o: int, v: tuple, on: bool) -> None:
+    """:func:`_store9` where ``on``; else the rows keep their values (a select, not a branch around the stores)."""
+    w = _load9(ws, o)
+    _store9(ws, o, (v[0] if on else w[0], v[1] if on else w[1], v[2] if on else w[2], v[3] if on else w[3],
+                    v[4] if on else w[4], v[5] if on else w[5], v[6] if on else w[6], v[7] if on else w[7],
+                    v[8] if on else w[8]))  # fmt: skip
 
 
 @_inline
@@ -460,17 +475,34 @@ def _give_back(rotor_speed, queue, lo, head, speeds, slots) -> None:
                 queue[(head + s) % queue.shape[0], lo + j, k] = slots[s, j, k]
 
 
+_PHASE, _LIQUID, _J_STATIC, _LIQUID_ROWS = 0, 6, 12, 21
+"""Rows of the liquid workspace of a block (row r of body j at ``r * BLOCK + j``): the liquid's phase at the last
+stage time (``inertia._liquid_phase``: tanh, cos, sin) and over h / 2, its parameters (mass, r_max, tau, omega,
+height, radius) and J_static. Bodies without a liquid hold a constant phase and zero mass."""
+
+
 @_inline_kernel
-def _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv) -> None:
-    """J = J_static[i] + DeltaJ_liquid of body i, its derivative and inverse, into (3, 3) outputs, at the time
-    whose liquid phase (``inertia._liquid_phase``) is column j of rows 0-2 of ``phase``. (Whole arrays and an
-    index, not the rows: a row is a new array, whose reference count costs more than the rest in the substeps.
-    Inlined: a call passing six arrays cost about a tenth of a liquid body's control step.)"""
-    _liquid_inertia_at(phase[0, j], phase[1, j], phase[2, j], liquid, i, J, J_dot)
-    for a in range(3):
-        for b in range(3):
-            J[a, b] += J_static[i, a, b]
-    _inv3(J, J_inv)
+def _stage_inertias(lq: np.ndarray, ws: np.ndarray, has_liquid: np.ndarray, lo: int, B: int, stage: int) -> None:
+    """J = J_static + DeltaJ_liquid, its inverse and derivative at the RK4 stage time ``stage`` (1, 2) into the
+    workspace rows of the bodies of the block that carry a liquid, from the phase half a step before (which it
+    moves on: the addition formulas, no trigonometry in the substeps). One loop over the block that the compiler
+    vectorizes: the other bodies compute alongside and keep their rows."""
+    for j in range(B):
+        th, c, s = _load3(lq, _PHASE * BLOCK + j)
+        th_d, c_d, s_d = _load3(lq, (_PHASE + 3) * BLOCK + j)
+        th, c, s = _liquid_phase_shift(th, c, s, th_d, c_d, s_d)
+        _store3(lq, _PHASE * BLOCK + j, (th, c, s))
+        m, r_max, tau = _load3(lq, _LIQUID * BLOCK + j)
+        omega, height, radius = _load3(lq, (_LIQUID + 3) * BLOCK + j)
+        dJ, dJ_dot = _liquid_inertia_terms(th, c, s, m, r_max, tau, omega, height, radius)
+        Js = _load9(lq, _J_STATIC * BLOCK + j)
+        J = (dJ[0] + Js[0], dJ[1] + Js[1], dJ[2] + Js[2], dJ[3] + Js[3], dJ[4] + Js[4], dJ[5] + Js[5],
+             dJ[6] + Js[6], dJ[7] + Js[7], dJ[8] + Js[8])  # fmt: skip
+        on = has_liquid[lo + j]
+        _store9_where(ws, (_J + 9 * stage) * BLOCK + j, J, on)
+        J_inv = _inv3_terms(J[0], J[1], J[2], J[3], J[4], J[5], J[6], J[7], J[8])
+        _store9_where(ws, (_J_INV + 9 * stage) * BLOCK + j, J_inv, on)
+        _store9_where(ws, (_J_DOT + 9 * stage) * BLOCK + j, dJ_dot, on)
 
 
 _ALL_MODELS = True
@@ -498,23 +530,36 @@ def _advance_block(
     ws, tau = np.empty(_ROWS * BLOCK), np.empty((3, B))  # the workspace; the torque of a substep
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     speed_sq, yaw, dist = np.empty(4), np.empty(4), np.zeros(3)
-    phase = np.empty((6, B))  # the liquid's phase at the last stage time (rows 0-2) and over h / 2 (rows 3-5)
+    lq = np.empty(_LIQUID_ROWS * BLOCK)  # the liquid workspace
     t = time[lo : lo + B].copy()
+    any_liquid = False
     for j in range(B):
         i = lo + j
         _put(R[i], ws, _at(_R, j))
         for k in range(3):
             ws[(_W + k) * BLOCK + j] = W[i, k]
+        _put(J_static[i], lq, _at(_J_STATIC, j))
         if has_liquid[i]:
+            any_liquid = True
             q = liquid[i]
-            phase[0, j], phase[1, j], phase[2, j] = _liquid_phase(t[j], q[2], q[3], q[4])
-            phase[3, j], phase[4, j], phase[5, j] = _liquid_phase(0.5 * h, q[2], q[3], 0.0)
-            _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv)
+            ph = _liquid_phase(t[j], q[2], q[3], q[4])
+            _store3(lq, _at(_PHASE, j), ph)
+            _store3(lq, _at(_PHASE + 3, j), _liquid_phase(0.5 * h, q[2], q[3], 0.0))
+            _store3(lq, _at(_LIQUID, j), (q[0], q[1], q[2]))
+            _store3(lq, _at(_LIQUID + 3, j), (q[3], q[5], q[6]))
+            _liquid_inertia_at(ph[0], ph[1], ph[2], liquid, i, J, J_dot)
+            for a in range(3):
+                for b in range(3):
+                    J[a, b] += J_static[i, a, b]
         else:
+            _store3(lq, _at(_PHASE, j), (0.0, 1.0, 0.0))
+            _store3(lq, _at(_PHASE + 3, j), (0.0, 1.0, 0.0))
+            _store3(lq, _at(_LIQUID, j), (0.0, 0.0, 1.0))
+            _store3(lq, _at(_LIQUID + 3, j), (0.0, 0.0, 0.0))
             for a in range(3):
                 for b in range(3):
                     J[a, b], J_dot[a, b] = J_static[i, a, b], 0.0
-            _inv3(J, J_inv)
+        _inv3(J, J_inv)
         for stage in range(3):
             _put(J, ws, _at(_J + 9 * stage, j))
             _put(J_inv, ws, _at(_J_INV + 9 * stage, j))
@@ -560,26 +605,21 @@ def _advance_block(
                 for k in range(3):
                     disturbance_mean[i, k] += dist[k]
                     tau[k, j] += dist[k]
-            if has_liquid[i]:  # the step's start is the previous step's end (stage 2, kept below)
-                for stage in range(1, 3):  # the phase half a step on: no trigonometry in the substeps
-                    phase[0, j], phase[1, j], phase[2, j] = _liquid_phase_shift(
-                        phase[0, j], phase[1, j], phase[2, j], phase[3, j], phase[4, j], phase[5, j]
-                    )
-                    _stage_inertia(phase, j, liquid, J_static, i, J, J_dot, J_inv)
-                    _put(J, ws, _at(_J + 9 * stage, j))
-                    _put(J_inv, ws, _at(_J_INV + 9 * stage, j))
-                    _put(J_dot, ws, _at(_J_DOT + 9 * stage, j))
             for k in range(3):
                 ws[(_TAU + k) * BLOCK + j] = tau[k, j]
+        if any_liquid:  # the step's start is the previous step's end (stage 2, kept below)
+            for stage in range(1, 3):
+                _stage_inertias(lq, ws, has_liquid, lo, B, stage)
         if _rkmk4_inlined(ws, B, h) and not _redo(ws, B, h):
             if _ALL_MODELS:
                 _give_back(rotor_speed, queue, lo, head, speeds, slots)
             return False
         for j in range(B):
             t[j] += h
-            if has_liquid[lo + j]:
-                for e in range(9):
-                    for first, last in ((_J, _J + 18), (_J_INV, _J_INV + 18), (_J_DOT, _J_DOT + 18)):
+        if any_liquid:  # (the stages of the bodies without a liquid are all the same)
+            for e in range(9):
+                for first, last in ((_J, _J + 18), (_J_INV, _J_INV + 18), (_J_DOT, _J_DOT + 18)):
+                    for j in range(B):
                         ws[(first + e) * BLOCK + j] = ws[(last + e) * BLOCK + j]
     for j in range(B):
         i = lo + j

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.so3 import kernel
+from quad_env.so3 import _inline_kernel, kernel
 
 J0: np.ndarray = np.diag([0.082, 0.0845, 0.1377])  # kg m^2, nominal inertia (Sec. V)
 J0.flags.writeable = False
@@ -145,14 +145,14 @@ def _liquid_phase(t: float, tau: float, omega: float, phase: float) -> tuple[flo
     return np.tanh(t / tau), np.cos(ang), np.sin(ang)
 
 
-@kernel
+@_inline_kernel
 def _liquid_phase_shift(th, cos, sin, th_d, cos_d, sin_d) -> tuple[float, float, float]:
     """The phase at ``t + d`` from the phase at ``t`` and ``_liquid_phase(d, tau, omega, 0)``, by the addition
     formulas of tanh, cos and sin: arithmetic only, for the integrator's stage times."""
     return (th + th_d) / (1.0 + th * th_d), cos * cos_d - sin * sin_d, sin * cos_d + cos * sin_d
 
 
-@kernel
+@_inline_kernel
 def _liquid_state(th, cos, sin, r_max, tau, omega, height) -> tuple:
     """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), from the phase at t."""
     r, r_dot = r_max * th, r_max / tau * (1.0 - th * th)  # m, m/s
@@ -166,22 +166,37 @@ def _liquid_position(t, r_max, tau, omega, phase, height) -> tuple:
     return _liquid_state(th, cos, sin, r_max, tau, omega, height)
 
 
+@_inline_kernel
+def _liquid_inertia_terms(th, cos, sin, m, r_max, tau, omega, height, radius) -> tuple:
+    """DeltaJ and DeltaJdot (9-tuples, row-major) of a liquid (mass m, spiral r_max, tau, omega, CoG height,
+    sphere radius) at the time whose phase (see _liquid_phase) is (th, cos, sin): DeltaJ = 2/5 m radius^2 I +
+    m (|p|^2 I - p p^T) and its derivative. Arithmetic only: the integrator evaluates it for a block of bodies in
+    one vectorized loop."""
+    p0, p1, p2, v0, v1, v2 = _liquid_state(th, cos, sin, r_max, tau, omega, height)
+    pp = p0 * p0 + p1 * p1 + p2 * p2
+    pv = p0 * v0 + p1 * v1 + p2 * v2
+    sphere = 0.4 * m * radius * radius
+    d, d_dot = sphere + m * pp, 2.0 * m * pv
+    dJ = (-m * p0 * p0 + d, -m * p0 * p1, -m * p0 * p2,
+          -m * p1 * p0, -m * p1 * p1 + d, -m * p1 * p2,
+          -m * p2 * p0, -m * p2 * p1, -m * p2 * p2 + d)  # fmt: skip
+    dJ_dot = (-m * (v0 * p0 + p0 * v0) + d_dot, -m * (v0 * p1 + p0 * v1), -m * (v0 * p2 + p0 * v2),
+              -m * (v1 * p0 + p1 * v0), -m * (v1 * p1 + p1 * v1) + d_dot, -m * (v1 * p2 + p1 * v2),
+              -m * (v2 * p0 + p2 * v0), -m * (v2 * p1 + p2 * v1), -m * (v2 * p2 + p2 * v2) + d_dot)  # fmt: skip
+    return dJ, dJ_dot
+
+
 @kernel
 def _liquid_inertia_at(th, cos, sin, params: np.ndarray, k, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
     """DeltaJ, DeltaJdot of the liquid ``params[k]`` into (3, 3) outputs at the time whose phase (see
     _liquid_phase) is (th, cos, sin)."""
-    m, radius = params[k, 0], params[k, 6]
-    p0, p1, p2, v0, v1, v2 = _liquid_state(th, cos, sin, params[k, 1], params[k, 2], params[k, 3], params[k, 5])
-    p, v = (p0, p1, p2), (v0, v1, v2)
-    pp = p0 * p0 + p1 * p1 + p2 * p2
-    pv = p0 * v0 + p1 * v1 + p2 * v2
-    sphere = 0.4 * m * radius * radius
-    for i in range(3):
-        for j in range(3):
-            dJ[i, j] = -m * p[i] * p[j]
-            dJ_dot[i, j] = -m * (v[i] * p[j] + p[i] * v[j])
-        dJ[i, i] += sphere + m * pp
-        dJ_dot[i, i] += 2.0 * m * pv
+    q = params
+    v, v_dot = _liquid_inertia_terms(th, cos, sin, q[k, 0], q[k, 1], q[k, 2], q[k, 3], q[k, 5], q[k, 6])
+    dJ[0, 0], dJ[0, 1], dJ[0, 2], dJ[1, 0], dJ[1, 1], dJ[1, 2] = v[0], v[1], v[2], v[3], v[4], v[5]
+    dJ[2, 0], dJ[2, 1], dJ[2, 2] = v[6], v[7], v[8]
+    dJ_dot[0, 0], dJ_dot[0, 1], dJ_dot[0, 2] = v_dot[0], v_dot[1], v_dot[2]
+    dJ_dot[1, 0], dJ_dot[1, 1], dJ_dot[1, 2] = v_dot[3], v_dot[4], v_dot[5]
+    dJ_dot[2, 0], dJ_dot[2, 1], dJ_dot[2, 2] = v_dot[6], v_dot[7], v_dot[8]
 
 
 @kernel
