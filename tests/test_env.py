@@ -336,3 +336,25 @@ def test_fast_bodies_take_the_closed_forms_through_the_env(num_envs):
     np.testing.assert_allclose(core.Omega, W, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(info["time"], 0.15, rtol=1e-15)
     assert (core.steps == 3).all() and np.isfinite(obs).all()
+
+
+@pytest.mark.parametrize("num_envs", [70, 300])  # a partial block; the multi-threaded kernels
+def test_liquid_bodies_move_as_the_step_with_the_liquid_inertia(num_envs):
+    """About half of the `full` task's bodies carry a liquid, mixed within each block of the integrator. The
+    control step's inertia at the RK4 stage times (one loop over a block, the phase moved on by the addition
+    formulas) gives the motion of dynamics.step with J(t) and Jdot(t) from the liquid's formulas at those times,
+    and the bodies with a box their constant inertia."""
+    env = QuadSO3TrackVectorEnv(num_envs, task="full", max_rate=100.0, max_error_angle=None)
+    env.reset(seed=5)
+    core, h = env.core, env.core.physics_dt
+    assert 0 < core.has_liquid.sum() < num_envs
+    actions = np.random.default_rng(2).uniform(-0.5, 0.5, size=(3, num_envs, 3)).astype(np.float32)
+    R, W = core.R.copy(), core.Omega.copy()
+    for action in actions:
+        t0, torque = core.time.copy(), core.torque(action)
+        env.step(action)
+        for k in range(core.n_substeps):
+            J, J_dot = core.inertia(t0 + k * h + np.array([0.0, 0.5 * h, h])[:, None])  # (3, N, 3, 3)
+            R, W = dynamics.step(R, W, torque, J, h, J_dot)
+    np.testing.assert_allclose(core.R, R, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(core.Omega, W, rtol=1e-12, atol=1e-12)
