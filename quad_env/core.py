@@ -277,7 +277,9 @@ _control_parallel = kernel_twin(  # (the parallel loops are in the functions it 
 _control_serial_lean = kernel_twin(
     _control_step,
     "lean",
-    _advance_batch=kernel_twin(dynamics._advance, "lean", inline=True, _advance_block=dynamics._advance_block_lean),
+    _advance_batch=kernel_twin(
+        dynamics._advance, "inlined_lean", inline=True, _advance_block=dynamics._advance_block_lean
+    ),  # (a name of its own: dynamics._advance_serial_lean is cached as _advance_lean)
     _evaluate_batch=_evaluate_block_lean,
 )
 _control_parallel_lean = kernel_twin(

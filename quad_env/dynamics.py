@@ -524,8 +524,8 @@ def _advance_block(
     n, latency = R.shape[0], queue.shape[0]
     lo = block * BLOCK
     B = min(n, lo + BLOCK) - lo
-    speeds, slots = np.empty((B if actuator_on else 0, 4)), np.empty((min(n_sub, latency), B, 3))
-    if _ALL_MODELS:
+    if _ALL_MODELS:  # what the models change in place, kept to give the block back unchanged
+        speeds, slots = np.empty((B if actuator_on else 0, 4)), np.empty((min(n_sub, latency), B, 3))
         _keep(rotor_speed, queue, lo, head, speeds, slots)
     ws, tau = np.empty(_ROWS * BLOCK), np.empty((3, B))  # the workspace; the torque of a substep
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
@@ -710,8 +710,8 @@ def uses_optional_models(actuator_on: bool, disturbance_on: bool, latency: int) 
 def advance(*args) -> bool:
     """Run the compiled control step (see ``_advance``, its arguments but ``pending``) on one core or, for large
     batches, on all of them, and :func:`_advance_exact` if need be. Returns False if the action is not finite."""
-    n, disturbance_on, actuator_on, latency = args[0].shape[0], args[9], args[11], args[14].shape[0]
-    lean = not uses_optional_models(actuator_on, disturbance_on, latency)
+    n, disturbance_on, actuator_on, queue = args[0].shape[0], args[9], args[11], args[14]  # (_advance's order)
+    lean = not uses_optional_models(actuator_on, disturbance_on, queue.shape[0])
     pending = np.empty(n, dtype=np.bool_)
     status = _ADVANCE[lean][n >= PARALLEL_THRESHOLD](*args, pending)
     if status == 2:
