@@ -1,0 +1,142 @@
+"""Validated YAML files: one loader and one model base for every config and suite file of the project.
+
+Training configs (``train.config``) and benchmark suites (``quad_env.benchmark``) are pydantic models derived from
+:class:`StrictModel` and read with :func:`load_yaml`, so that both follow the same rules:
+
+- YAML 1.2 numbers: ``1e-4`` is a float (PyYAML's YAML 1.1 resolver reads it as the string ``"1e-4"``);
+- a key given twice in one mapping is an error (PyYAML keeps the last one silently);
+- unknown keys are errors, and types are strict: no ``"no"`` read as ``True``, no ``"3"`` read as ``3``
+  (an integer is accepted where a float is expected);
+- every error is one :class:`ConfigError` (a ``ValueError``) whose lines name each bad key by its dotted path.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import pydantic
+import yaml
+
+__all__ = ["ConfigError", "StrictModel", "load_yaml", "parse_yaml", "validate"]
+
+
+class ConfigError(ValueError):
+    """A config or suite file (or mapping) that does not validate; the message names every bad key."""
+
+
+class StrictModel(pydantic.BaseModel):
+    """Base of every config model: unknown keys rejected, strict types, immutable after validation."""
+
+    model_config = pydantic.ConfigDict(extra="forbid", strict=True, frozen=True, validate_default=True)
+
+
+Model = TypeVar("Model", bound=pydantic.BaseModel)
+
+
+def _dotted(loc: tuple[Any, ...]) -> str:
+    """``("algo", "kwargs", 0)`` -> ``"algo.kwargs[0]"``."""
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(top level)"
+
+
+def _message(error: Mapping[str, Any]) -> str:
+    where = _dotted(tuple(error["loc"]))
+    if error["type"] == "extra_forbidden":
+        return f"{where}: unknown key"
+    if error["type"] == "missing":
+        return f"{where}: required key is missing"
+    return f"{where}: {error['msg']} (got {error['input']!r})"
+
+
+def validate(model: type[Model], data: Any, what: str) -> Model:
+    """``model`` validated from ``data``; a :class:`ConfigError` headed by ``what`` lists every problem by its
+    dotted key (and, for an unknown key, the valid keys of its section)."""
+    try:
+        return model.model_validate(data)
+    except pydantic.ValidationError as err:
+        lines = []
+        for e in err.errors(include_url=False):
+            line = _message(e)
+            if e["type"] == "extra_forbidden":
+                section = _section(model, tuple(e["loc"])[:-1])
+                if section is not None:
+                    line += f"; valid keys: {', '.join(section.model_fields)}"
+            lines.append(line)
+        text = "; ".join(lines) if len(lines) == 1 else "\n  " + "\n  ".join(lines)
+        raise ConfigError(f"{what}: {text}") from None
+    except ValueError as err:  # a model's own check that ran outside pydantic's error collection
+        raise ConfigError(f"{what}: {err}") from None
+
+
+def _section(model: type[pydantic.BaseModel], loc: tuple[Any, ...]) -> type[pydantic.BaseModel] | None:
+    """The model class at ``loc`` inside ``model`` (for naming the valid keys), if it can be told."""
+    for part in loc:
+        field = model.model_fields.get(part) if isinstance(part, str) else None
+        if field is None:
+            return None
+        annotation = field.annotation
+        candidates = [annotation, *getattr(annotation, "__args__", ())]
+        found = [c for c in candidates if isinstance(c, type) and issubclass(c, pydantic.BaseModel)]
+        if not found:
+            return None
+        model = found[0]
+    return model
+
+
+# -- YAML -------------------------------------------------------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader with YAML 1.2 floats and duplicate keys rejected."""
+
+
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
+_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+for _first in "-+0123456789.":
+    _Loader.yaml_implicit_resolvers[_first] = [
+        r for r in _Loader.yaml_implicit_resolvers.get(_first, []) if r[0] != "tag:yaml.org,2002:float"
+    ]
+    _Loader.yaml_implicit_resolvers[_first].insert(0, ("tag:yaml.org,2002:float", _FLOAT))
+
+
+def _construct_mapping(loader: _Loader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def parse_yaml(text: str, what: str = "YAML") -> Any:
+    """The data of YAML ``text`` (safe loader, YAML 1.2 floats, duplicate keys are errors)."""
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{what} is not valid YAML: {err}") from None
+
+
+def load_yaml(path: str | Path, what: str = "file") -> Any:
+    """The data of the YAML file at ``path``; an unreadable or invalid file is a :class:`ConfigError`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"cannot read {what} {path}: {err.strerror or err}") from None
+    return parse_yaml(text, f"{what} {path}")

@@ -1,0 +1,44 @@
+"""The shared YAML loader and strict model base: YAML 1.2 floats, duplicate keys, strict types, dotted errors."""
+
+from typing import Annotated
+
+import pydantic
+import pytest
+
+from quad_env.schema import ConfigError, StrictModel, parse_yaml, validate
+
+
+class Inner(StrictModel):
+    lr: float = 3e-4
+    n: Annotated[int, pydantic.Field(ge=1)] = 4
+
+
+class Top(StrictModel):
+    algo: Inner = Inner()
+    flag: bool = False
+
+
+def test_yaml_12_floats_and_defaults():
+    assert parse_yaml("x: 1e-4")["x"] == 1e-4
+    top = validate(Top, parse_yaml("algo: {lr: 1e-4}"), "cfg")
+    assert top.algo.lr == 1e-4 and top.algo.n == 4 and top.flag is False
+
+
+def test_duplicate_key_is_an_error():
+    with pytest.raises(ConfigError, match="duplicate key 'a'"):
+        parse_yaml("a: 1\na: 2")
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("algo: {lr: '1e-4'}", "algo.lr: Input should be a valid number"),
+        ("flag: 'no'", "flag: Input should be a valid boolean"),
+        ("algo: {n: '3'}", "algo.n: Input should be a valid integer"),
+        ("algo: {n: 0}", "algo.n: Input should be greater than or equal to 1"),
+        ("algo: {bogus: 1}", "algo.bogus: unknown key; valid keys: lr, n"),
+    ],
+)
+def test_errors_name_the_dotted_key(text, message):
+    with pytest.raises(ConfigError, match=message):
+        validate(Top, parse_yaml(text), "cfg")
