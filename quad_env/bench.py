@@ -26,6 +26,7 @@ import numpy as np
 
 import quad_env  # noqa: F401  (registers the environments)
 from quad_env import dynamics, inertia, so3
+from quad_env.sim import layout
 from quad_env.tasks import PRESETS
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
@@ -101,13 +102,17 @@ def physics_core(num_envs: int, seconds: float) -> float:
     """Physics steps/s of the simulator's hot loop, ``dynamics.advance``: 10 steps of 1 ms per call, zero torque,
     no actuator model, latency or disturbance (see :func:`_bodies`)."""
     n = num_envs
-    R, Omega, J = _bodies(n)
-    action = np.zeros((n, 3))
-    args = (
-        action, np.full(3, 2.0), R, Omega, np.zeros(n), J, np.zeros((n, 7)), np.zeros(n, dtype=bool),
-        np.zeros((n, 12)), False, 0.02, False, np.zeros(7), np.zeros((n, 4)), np.zeros((0, n, 3)), 0, 10, 1e-3,
-        np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty(n, dtype=bool),
+    state = np.zeros(layout.size(layout.STATE) * n)
+    bodies = layout.views(state, n, layout.STATE)
+    bodies["R"][:], bodies["Omega"][:], bodies["J_static"][:] = _bodies(n)
+    params = np.zeros(layout.size(layout.PARAMS))
+    params[layout.PARAMS.max_torque.start : layout.PARAMS.max_torque.stop] = 2.0
+    config = layout.StepConfig(
+        n_sub=10, h=1e-3, actuator_on=False, disturbance_on=False, impulse_duration=0.02, noise_on=False,
+        privileged=False, max_rate=30.0, max_error_angle=np.inf,
     )  # fmt: skip
+    torques, flags = np.empty((len(layout.TORQUES), n, 3)), np.empty((len(layout.FLAGS), n), dtype=bool)
+    args = (np.zeros((n, 3)), state, params, np.zeros(n, dtype=bool), np.zeros((0, n, 3)), 0, config, torques, flags)
 
     def run(calls: int) -> None:
         for _ in range(calls):

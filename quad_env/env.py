@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from quad_env import so3
 from quad_env.core import RewardWeights, TrackingCore, step_info
+from quad_env.sim.layout import FLAGS, STEP_OUT
 from quad_env.tasks import Task, get_task
 
 __all__ = ["QuadSO3TrackEnv", "CoreShell", "make_core", "apply_reset_options"]
@@ -163,13 +164,11 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         action = np.ascontiguousarray(action, dtype=np.float64)
         if action.shape != (3,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")  # (the core checks finiteness)
-        out, torques, flags = self.core._step_float64(action[None])
-        values = out.ravel().tolist()  # (out is (9, 1), flags (4, 1), torques (3, 1, 3))
-        terminated, saturated, _, _ = flags.ravel().tolist()
-        # the keys of TrackingCore.step, as scalars and (3,) arrays
-        info = step_info(values, (torques[0, 0], torques[1, 0], torques[2, 0]), saturated)
+        out, torques, flags = self.core.step_results(action[None])
+        values, switches = out[:, 0].tolist(), flags[:, 0].tolist()  # (one env's: scalars, and (3,) torques)
+        info = step_info(values, torques[:, 0], switches)
         self._last_error = info["error_function"]
-        return self.core._obs[0], values[4], terminated, False, info
+        return self.core.last_observation[0], values[STEP_OUT.reward], switches[FLAGS.terminated], False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.so3 import _inline_kernel, kernel
+from quad_env.sim.inertia import liquid_inertia_batch, liquid_position_batch
 
 J0: np.ndarray = np.diag([0.082, 0.0845, 0.1377])  # kg m^2, nominal inertia (Sec. V)
 J0.flags.writeable = False
@@ -81,10 +81,10 @@ def box_inertia(x: _Pair, y: _Pair, z: _Pair, mass: float) -> np.ndarray:
     which is algebraically identical and avoids cancellation for thin boxes.
     """
     (a, b), (c, d), (e, f), m = _validate_box(x, y, z, mass)
-    return _box_inertia(np.array((a, c, e)), np.array((b, d, f)), m)
+    return box_inertia_batch(np.array((a, c, e)), np.array((b, d, f)), m)
 
 
-def _box_inertia(low: np.ndarray, high: np.ndarray, m: float | np.ndarray) -> np.ndarray:
+def box_inertia_batch(low: np.ndarray, high: np.ndarray, m: float | np.ndarray) -> np.ndarray:
     """:func:`box_inertia` of checked values: boxes ``[low, high]`` (``(..., 3)``, m) of mass ``m`` (``(...)``,
     kg), ``(..., 3, 3)`` kg m^2 (a batch of boxes at each reset of a vector env)."""
     mean = (low + high) / 2  # m
@@ -137,97 +137,6 @@ PRINTED_DELTA_J: dict[str, np.ndarray] = {  # kg m^2, as published (4 decimals),
 }
 
 
-@kernel
-def _liquid_phase(t: float, tau: float, omega: float, phase: float) -> tuple[float, float, float]:
-    """The transcendental part of the liquid's motion at time t: ``(tanh(t / tau), cos(th), sin(th))``,
-    ``th = omega t + phase``."""
-    ang = omega * t + phase  # rad
-    return np.tanh(t / tau), np.cos(ang), np.sin(ang)
-
-
-@_inline_kernel
-def _liquid_phase_shift(th, cos, sin, th_d, cos_d, sin_d) -> tuple[float, float, float]:
-    """The phase at ``t + d`` from the phase at ``t`` and ``_liquid_phase(d, tau, omega, 0)``, by the addition
-    formulas of tanh, cos and sin: arithmetic only, for the integrator's stage times."""
-    return (th + th_d) / (1.0 + th * th_d), cos * cos_d - sin * sin_d, sin * cos_d + cos * sin_d
-
-
-@_inline_kernel
-def _liquid_state(th, cos, sin, r_max, tau, omega, height) -> tuple:
-    """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), from the phase at t."""
-    r, r_dot = r_max * th, r_max / tau * (1.0 - th * th)  # m, m/s
-    return r * cos, r * sin, height, r_dot * cos - r * omega * sin, r_dot * sin + r * omega * cos, 0.0
-
-
-@kernel
-def _liquid_position(t, r_max, tau, omega, phase, height) -> tuple:
-    """p = [r cos(th), r sin(th), height] and its derivative, r = r_max tanh(t / tau), th = omega t + phase."""
-    th, cos, sin = _liquid_phase(t, tau, omega, phase)
-    return _liquid_state(th, cos, sin, r_max, tau, omega, height)
-
-
-@_inline_kernel
-def _liquid_inertia_terms(th, cos, sin, m, r_max, tau, omega, height, radius) -> tuple:
-    """DeltaJ and DeltaJdot (9-tuples, row-major) of a liquid (mass m, spiral r_max, tau, omega, CoG height,
-    sphere radius) at the time whose phase (see _liquid_phase) is (th, cos, sin): DeltaJ = 2/5 m radius^2 I +
-    m (|p|^2 I - p p^T) and its derivative. Arithmetic only: the integrator evaluates it for a block of bodies in
-    one vectorized loop."""
-    p0, p1, p2, v0, v1, v2 = _liquid_state(th, cos, sin, r_max, tau, omega, height)
-    pp = p0 * p0 + p1 * p1 + p2 * p2
-    pv = p0 * v0 + p1 * v1 + p2 * v2
-    sphere = 0.4 * m * radius * radius
-    d, d_dot = sphere + m * pp, 2.0 * m * pv
-    dJ = (-m * p0 * p0 + d, -m * p0 * p1, -m * p0 * p2,
-          -m * p1 * p0, -m * p1 * p1 + d, -m * p1 * p2,
-          -m * p2 * p0, -m * p2 * p1, -m * p2 * p2 + d)  # fmt: skip
-    dJ_dot = (-m * (v0 * p0 + p0 * v0) + d_dot, -m * (v0 * p1 + p0 * v1), -m * (v0 * p2 + p0 * v2),
-              -m * (v1 * p0 + p1 * v0), -m * (v1 * p1 + p1 * v1) + d_dot, -m * (v1 * p2 + p1 * v2),
-              -m * (v2 * p0 + p2 * v0), -m * (v2 * p1 + p2 * v1), -m * (v2 * p2 + p2 * v2) + d_dot)  # fmt: skip
-    return dJ, dJ_dot
-
-
-@kernel
-def _liquid_inertia_at(th, cos, sin, params: np.ndarray, k, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
-    """DeltaJ, DeltaJdot of the liquid ``params[k]`` into (3, 3) outputs at the time whose phase (see
-    _liquid_phase) is (th, cos, sin)."""
-    q = params
-    v, v_dot = _liquid_inertia_terms(th, cos, sin, q[k, 0], q[k, 1], q[k, 2], q[k, 3], q[k, 5], q[k, 6])
-    dJ[0, 0], dJ[0, 1], dJ[0, 2], dJ[1, 0], dJ[1, 1], dJ[1, 2] = v[0], v[1], v[2], v[3], v[4], v[5]
-    dJ[2, 0], dJ[2, 1], dJ[2, 2] = v[6], v[7], v[8]
-    dJ_dot[0, 0], dJ_dot[0, 1], dJ_dot[0, 2] = v_dot[0], v_dot[1], v_dot[2]
-    dJ_dot[1, 0], dJ_dot[1, 1], dJ_dot[1, 2] = v_dot[3], v_dot[4], v_dot[5]
-    dJ_dot[2, 0], dJ_dot[2, 1], dJ_dot[2, 2] = v_dot[6], v_dot[7], v_dot[8]
-
-
-@kernel
-def _liquid_inertia(t: float, params: np.ndarray, k, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
-    """DeltaJ(t), DeltaJdot(t) of the liquid ``params[k] = (mass, r_max, tau, omega, phase, height, radius)`` into
-    (3, 3) outputs."""
-    th, cos, sin = _liquid_phase(t, params[k, 2], params[k, 3], params[k, 4])
-    _liquid_inertia_at(th, cos, sin, params, k, dJ, dJ_dot)
-
-
-@kernel
-def _liquid_batch(t: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = t.shape[0]
-    dJ, dJ_dot = np.empty((n, 3, 3)), np.empty((n, 3, 3))
-    for k in range(n):
-        _liquid_inertia(t[k], params, k, dJ[k], dJ_dot[k])
-    return dJ, dJ_dot
-
-
-@kernel
-def _liquid_position_batch(t: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = t.shape[0]
-    p, p_dot = np.empty((n, 3)), np.empty((n, 3))
-    for k in range(n):
-        q = params[k]
-        p[k, 0], p[k, 1], p[k, 2], p_dot[k, 0], p_dot[k, 1], p_dot[k, 2] = _liquid_position(
-            t[k], q[0], q[1], q[2], q[3], q[4]
-        )
-    return p, p_dot
-
-
 def _broadcast_params(*args: np.ndarray | float) -> tuple[tuple[int, ...], np.ndarray, np.ndarray]:
     """(shape, t (M,), params (M, len(args) - 1)) of broadcast (t, *params)."""
     arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in args))
@@ -250,7 +159,7 @@ def liquid_position(
     p = [r cos(th), r sin(th), height], r = r_max tanh(t / tau), th = omega t + phase (t >= 0 in s).
     """
     shape, t, params = _broadcast_params(t, r_max, tau, omega, phase, height)
-    p, p_dot = _liquid_position_batch(t, params)
+    p, p_dot = liquid_position_batch(t, params)
     return p.reshape(shape + (3,)), p_dot.reshape(shape + (3,))
 
 
@@ -271,7 +180,7 @@ def liquid_inertia(
     DeltaJdot = m (2 (p . pdot) I - pdot p^T - p pdot^T).
     """
     shape, t, params = _broadcast_params(t, mass, r_max, tau, omega, phase, height, radius)
-    dJ, dJ_dot = _liquid_batch(t, params)
+    dJ, dJ_dot = liquid_inertia_batch(t, params)
     return dJ.reshape(shape + (3, 3)), dJ_dot.reshape(shape + (3, 3))
 
 

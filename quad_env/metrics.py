@@ -1,51 +1,24 @@
 """Tracking metrics of the seed paper (Sec. V): the error function (eq 69), its IAE (eq 70), geodesic angle.
 
-As in :mod:`quad_env.so3`, each metric is one compiled kernel on a pair of rotations, looped over the batch by
-the public function; the compiled simulator calls the kernels directly.
+As in :mod:`quad_env.so3`, each metric is one compiled kernel on a pair of rotations (:mod:`quad_env.sim.metrics`),
+looped over the batch by the public function; the simulator calls the kernels directly.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from quad_env.so3 import _angle, _flat, kernel
+from quad_env.sim.metrics import pair_batch
+from quad_env.so3 import flat
 
 __all__ = ["error_function", "iae", "geodesic_angle"]
-
-
-@kernel
-def _error_function(R_d: np.ndarray, R: np.ndarray) -> float:
-    """2 - sqrt(1 + tr(R_d^T R)) with the root's argument clipped to [0, 4]."""
-    trace = 0.0
-    for i in range(3):
-        for j in range(3):
-            trace += R_d[i, j] * R[i, j]
-    return 2.0 - np.sqrt(min(max(1.0 + trace, 0.0), 4.0))
-
-
-@kernel
-def _geodesic_angle(R_d: np.ndarray, R: np.ndarray, scratch: np.ndarray) -> float:
-    """Rotation angle of R_d^T R; scratch: (3, 3)."""
-    for i in range(3):
-        for j in range(3):
-            scratch[i, j] = R_d[0, i] * R[0, j] + R_d[1, i] * R[1, j] + R_d[2, i] * R[2, j]
-    return _angle(scratch)
-
-
-@kernel
-def _pair_batch(R_d: np.ndarray, R: np.ndarray, which: int) -> np.ndarray:
-    out = np.empty(R.shape[0])
-    scratch = np.empty((3, 3))
-    for n in range(R.shape[0]):
-        out[n] = _error_function(R_d[n], R[n]) if which == 0 else _geodesic_angle(R_d[n], R[n], scratch)
-    return out
 
 
 def _pairwise(R_d: np.ndarray, R: np.ndarray, which: int) -> np.ndarray:
     R_d, R = np.asarray(R_d, dtype=np.float64), np.asarray(R, dtype=np.float64)
     shape = np.broadcast_shapes(R_d.shape[:-2], R.shape[:-2])
-    flat = (_flat(np.broadcast_to(a, shape + (3, 3)), (3, 3)) for a in (R_d, R))
-    return _pair_batch(*flat, which).reshape(shape)
+    pairs = (flat(np.broadcast_to(a, shape + (3, 3)), (3, 3)) for a in (R_d, R))
+    return pair_batch(*pairs, which).reshape(shape)
 
 
 def error_function(R_d: np.ndarray, R: np.ndarray) -> np.ndarray:

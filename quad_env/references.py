@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_env.so3 import _jr_dot, kernel
+from quad_env.sim.references import desired_body_rates_batch, smooth_from_uniforms, sum_of_sines_batch
 
 __all__ = [
     "SumOfSines",
@@ -28,48 +28,13 @@ __all__ = [
     "pitch_through_90",
     "through_pi",
     "random_smooth",
+    "random_smooth_many",
+    "random_smooth_arguments",
     "desired_body_rates",
 ]
 
 _Vec = float | Sequence[float] | np.ndarray
 _FIELDS = ("offset", "amplitude", "omega", "phase")
-
-
-@kernel
-def _sum_of_sines(
-    t: float,
-    offset: np.ndarray,
-    amplitude: np.ndarray,
-    omega: np.ndarray,
-    phase: np.ndarray,
-    e: int,
-    terms: int,
-    z: np.ndarray,
-    zd: np.ndarray,
-    zdd: np.ndarray,
-) -> None:
-    """Reference ``e`` of ``(N, 3)``, ``(N, 3, K)`` parameters at time t: zeta, zeta_dot, zeta_ddot into (3,)
-    outputs, summing the first `terms` terms. (The whole arrays and a row: rows passed as arrays cost a
-    reference count each, more than the arithmetic.)"""
-    for i in range(3):
-        a, b, c = 0.0, 0.0, 0.0
-        for k in range(terms):
-            w = omega[e, i, k]
-            arg = w * t + phase[e, i, k]
-            a_sin, a_cos = amplitude[e, i, k] * np.sin(arg), amplitude[e, i, k] * np.cos(arg)
-            a += a_sin
-            b += a_cos * w
-            c += a_sin * w * w
-        z[i], zd[i], zdd[i] = offset[e, i] + a, b, -c
-
-
-@kernel
-def _sum_of_sines_batch(t, offset, amplitude, omega, phase):
-    n = offset.shape[0]
-    z, zd, zdd = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    for k in range(n):
-        _sum_of_sines(t[k], offset, amplitude, omega, phase, k, amplitude.shape[2], z[k], zd[k], zdd[k])
-    return z, zd, zdd
 
 
 def sum_of_sines(
@@ -88,7 +53,7 @@ def sum_of_sines(
     t = np.ascontiguousarray(np.broadcast_to(t, (n,)))
     offset = np.ascontiguousarray(np.broadcast_to(offset, (n, 3)))
     amplitude, omega, phase = (np.ascontiguousarray(np.broadcast_to(a, (n, 3, k))) for a in (amplitude, omega, phase))
-    return _sum_of_sines_batch(t, offset, amplitude, omega, phase)
+    return sum_of_sines_batch(t, offset, amplitude, omega, phase)
 
 
 @dataclass(frozen=True)
@@ -265,7 +230,7 @@ def random_smooth(
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     args = _random_smooth_args(n, num_terms, max_angle, max_rate, omega_range, axis_scale)
-    return _random_smooth([rng], *args)
+    return random_smooth_many([rng], *args)
 
 
 def _random_smooth_args(
@@ -287,14 +252,14 @@ def _random_smooth_args(
     return n, num_terms, float(max_angle), float(max_rate), lo, hi, scale_axis
 
 
-def _random_smooth_params(**params: object) -> tuple:
+def random_smooth_arguments(**params: object) -> tuple:
     """:func:`_random_smooth_args` of one env for keyword arguments of :func:`random_smooth` (its defaults apply)."""
     bound = inspect.signature(random_smooth).bind(None, 1, **params)
     bound.apply_defaults()
     return _random_smooth_args(*tuple(bound.arguments.values())[1:])
 
 
-def _random_smooth(
+def random_smooth_many(
     rngs: Sequence[np.random.Generator],
     n: int,
     num_terms: int,
@@ -312,9 +277,9 @@ def _random_smooth(
 
     Each generator's uniform draws come from one call, in the order of the distributions' description: offsets,
     frequencies, phases, raw amplitudes (each C order), ``t0``. They are the draws of separate ``rng.uniform``
-    calls, and :func:`_smooth_from_uniforms` maps them as ``uniform`` does (``low + (high - low) * u``): the
-    references are those of the four calls, at a fraction of their cost (this runs at every reset, for all the
-    episodes reset at once).
+    calls, and ``quad_env.sim.references.smooth_from_uniforms`` maps them as ``uniform`` does
+    (``low + (high - low) * u``): the references are those of the four calls, at a fraction of their cost (this
+    runs at every reset, for all the episodes reset at once).
     """
     u = np.empty((len(rngs), 3 * n * (1 + 3 * num_terms) + (time_offset is not None)))
     for row, rng in zip(u, rngs, strict=True):
@@ -322,78 +287,10 @@ def _random_smooth(
     t0_low, t0_high = (0.0, 0.0) if time_offset is None else time_offset
     shape = (u.shape[0] * n, 3, num_terms)
     offset, omega, phase, amplitude = np.empty(shape[:2]), np.empty(shape), np.empty(shape), np.empty(shape)
-    _smooth_from_uniforms(
+    smooth_from_uniforms(
         u, max_angle, max_rate, lo, hi, scale_axis, t0_low, t0_high - t0_low, offset, omega, phase, amplitude
     )
     return SumOfSines._trusted(offset, amplitude, omega, phase)
-
-
-@kernel
-def _smooth_from_uniforms(
-    u, max_angle, max_rate, lo, hi, scale_axis, t0_low, t0_span, offset, omega, phase, amplitude
-) -> None:
-    """The references of :func:`_random_smooth` from its uniform draws ``u`` in [0, 1), one row per generator
-    (``n = offset.shape[0] // u.shape[0]`` references each; a last column, if any, is the draw of ``t0``).
-
-    Raw amplitudes are scaled by ``s`` per env, the largest scale with ``max_rate()`` <= max_rate and
-    ``|offset_i| + sum_k |amplitude_ik|`` <= max_angle (see :func:`random_smooth`); a zero rate or a zero axis
-    allows any scale (inf) for that bound. ``t0 = t0_low + t0_span u_t0 != 0`` shifts the phases by ``omega t0``."""
-    rows, width = u.shape
-    _, _, terms = omega.shape
-    n = offset.shape[0] // rows
-    low = -max_angle / 2
-    span = max_angle / 2 - low
-    first = 3 * n  # in a row: offsets, then frequencies, phases, raw amplitudes (into amplitude), t0
-    size = 3 * n * terms
-    for r in range(rows):
-        t0 = t0_low + t0_span * u[r, width - 1] if width > first + 3 * size else 0.0
-        for e in range(n):
-            g = r * n + e  # the reference's index in the batch
-            for i in range(3):
-                offset[g, i] = (low + span * u[r, 3 * e + i]) * scale_axis[i]
-            for i in range(3):
-                for k in range(terms):
-                    j = first + (e * 3 + i) * terms + k
-                    omega[g, i, k] = lo + (hi - lo) * u[r, j]
-                    phase[g, i, k] = 0.0 + 2.0 * np.pi * u[r, j + size]
-                    amplitude[g, i, k] = (-1.0 + 2.0 * u[r, j + 2 * size]) * scale_axis[i]
-            rate2, angle_scale = 0.0, np.inf
-            for i in range(3):
-                axis_rate, axis_sum = 0.0, 0.0
-                for k in range(terms):
-                    axis_rate += abs(amplitude[g, i, k] * omega[g, i, k])
-                    axis_sum += abs(amplitude[g, i, k])
-                rate2 += axis_rate * axis_rate
-                angle_scale = min(angle_scale, (max_angle - abs(offset[g, i])) / axis_sum)
-            scale = min(angle_scale, max_rate / np.sqrt(rate2))
-            for i in range(3):
-                for k in range(terms):
-                    amplitude[g, i, k] = amplitude[g, i, k] * scale
-                    if t0 != 0.0:
-                        phase[g, i, k] = phase[g, i, k] + omega[g, i, k] * t0
-
-
-@kernel
-def _desired_body_rates(
-    z: np.ndarray, zd: np.ndarray, zdd: np.ndarray, W: np.ndarray, Wd: np.ndarray, jr: np.ndarray, jr_dot: np.ndarray
-) -> None:
-    """Omega_d = Jr zd (eq 41) and dOmega_d/dt = Jr_dot zd + Jr zdd into (3,) outputs; jr, jr_dot: (3, 3) scratch."""
-    _jr_dot(z, zd, jr_dot, jr)
-    for i in range(3):
-        W[i] = jr[i, 0] * zd[0] + jr[i, 1] * zd[1] + jr[i, 2] * zd[2]
-        Wd[i] = (jr_dot[i, 0] * zd[0] + jr_dot[i, 1] * zd[1] + jr_dot[i, 2] * zd[2]) + (
-            jr[i, 0] * zdd[0] + jr[i, 1] * zdd[1] + jr[i, 2] * zdd[2]
-        )
-
-
-@kernel
-def _desired_body_rates_batch(z, zd, zdd):
-    n = z.shape[0]
-    W, Wd = np.empty((n, 3)), np.empty((n, 3))
-    jr, jr_dot = np.empty((3, 3)), np.empty((3, 3))
-    for k in range(n):
-        _desired_body_rates(z[k], zd[k], zdd[k], W[k], Wd[k], jr, jr_dot)
-    return W, Wd
 
 
 def desired_body_rates(
@@ -407,5 +304,5 @@ def desired_body_rates(
     """
     z, zd, zdd = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (zeta_d, zeta_d_dot, zeta_d_ddot)))
     shape = z.shape
-    W, Wd = _desired_body_rates_batch(*(np.ascontiguousarray(a.reshape(-1, 3)) for a in (z, zd, zdd)))
+    W, Wd = desired_body_rates_batch(*(np.ascontiguousarray(a.reshape(-1, 3)) for a in (z, zd, zdd)))
     return W.reshape(shape), Wd.reshape(shape)

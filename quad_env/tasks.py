@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from quad_env import inertia, references
-from quad_env.references import _desired_body_rates, _sum_of_sines
-from quad_env.so3 import _exp, kernel
+from quad_env.sim import layout
+from quad_env.sim.layout import MAX_IMPULSES, MAX_TERMS
+from quad_env.sim.references import initial_state
 
 __all__ = [
     "PayloadDist",
@@ -40,9 +41,6 @@ __all__ = [
     "MAX_TERMS",
     "MAX_REFERENCE_RATE",
 ]
-
-MAX_TERMS = 6
-"""Sinusoid terms per axis that an episode's reference may have (arrays are padded to this)."""
 
 MAX_REFERENCE_RATE = 10.0
 """Upper bound on |dzeta_d/dt| (rad/s) that a task's reference may have."""
@@ -183,7 +181,7 @@ class PayloadDist:
             (low, high), size = np.array(self.region).T, np.array(self.size)
             low = low + (high - size - low) * u[:, :3]  # (the draws of four _uniform calls, from one)
             mass = _within(self.mass, u[:, 3])
-            dJ[~with_liquid] = inertia._box_inertia(low, low + size, mass)
+            dJ[~with_liquid] = inertia.box_inertia_batch(low, low + size, mass)
             centre[~with_liquid] = (low + (low + size)) / 2
         if with_liquid.any():
             liq = self.liquid
@@ -251,7 +249,7 @@ class ReferenceDist:
                 if unknown:
                     raise TypeError(f"unexpected keyword argument {sorted(unknown)[0]!r}")
                 return references.sinusoid(p.get("offset", 0.0), 0.0, 0.0)
-            return references._random_smooth_params(**p)
+            return references.random_smooth_arguments(**p)
         except TypeError as err:  # unknown or missing keyword arguments
             raise ValueError(f"reference.params for kind {self.kind!r}: {err}") from None
 
@@ -259,7 +257,7 @@ class ReferenceDist:
         """One reference from each generator (``N = len(rngs)``), shifted by a random time offset."""
         cache = self._cache  # type: ignore[attr-defined]  (set in __post_init__)
         if self.kind == "random_smooth":  # (draws the time offset after the reference, as below)
-            return references._random_smooth(rngs, *cache, time_offset=self.time_offset)
+            return references.random_smooth_many(rngs, *cache, time_offset=self.time_offset)
         t0 = np.array([_uniform(rng, self.time_offset) for rng in rngs])[:, None, None]
         offset, amplitude, omega = (
             np.repeat(a, len(rngs), axis=0) for a in (cache.offset, cache.amplitude, cache.omega)
@@ -365,10 +363,6 @@ class SensorNoise:
         return self.attitude_std > 0 or self.rate_std > 0 or self.attitude_bias > 0 or self.rate_bias > 0
 
 
-MAX_IMPULSES = 8
-"""Random impulses an episode may have (drawn at reset as a Poisson process, the first MAX_IMPULSES kept)."""
-
-
 @dataclass(frozen=True)
 class Disturbance:
     """External torques on the plant, drawn per episode (N m; each in a uniformly random direction).
@@ -435,31 +429,14 @@ class Disturbance:
         return np.hstack((const, amplitude, omega, phase, starts, pulses))
 
 
-DIST_DIM = 12 + 4 * MAX_IMPULSES
+DIST_DIM = layout.size(layout.DISTURBANCE)
+"""Disturbance parameters per episode (``quad_env.sim.layout.DISTURBANCE``)."""
 
 
 def _units(v: np.ndarray) -> np.ndarray:
     """``v / |v|`` along the last axis (of size 3), summing the squares in order: the same on every machine (a
     BLAS dot product may fuse its multiply-adds)."""
     return v / np.sqrt(v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2])[..., None]
-
-
-@kernel
-def _initial_state(offset, amplitude, omega, phase, rotation, rate, at_rest, R0, Omega0) -> None:
-    """R0 = R_d(0) exp(hat(rotation)) and Omega0 = rate (+ Omega_d(0) unless at_rest) of each of N references
-    (``rotation``, ``rate``, ``Omega0``: ``(N, 3)``; ``R0``: ``(N, 3, 3)``)."""
-    z, zd, zdd, Wd, Wdd = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    Rd, E, jr, jr_dot = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    for e in range(offset.shape[0]):
-        _sum_of_sines(0.0, offset, amplitude, omega, phase, e, amplitude.shape[2], z, zd, zdd)
-        _exp(z, Rd)
-        _exp(rotation[e], E)
-        for a in range(3):
-            for b in range(3):
-                R0[e, a, b] = Rd[a, 0] * E[0, b] + Rd[a, 1] * E[1, b] + Rd[a, 2] * E[2, b]
-        _desired_body_rates(z, zd, zdd, Wd, Wdd, jr, jr_dot)
-        for k in range(3):
-            Omega0[e, k] = rate[e, k] if at_rest else rate[e, k] + Wd[k]
 
 
 @dataclass(frozen=True)
@@ -551,7 +528,7 @@ class Task:
         R0, Omega0 = np.empty((n, 3, 3)), np.empty((n, 3))
         # (writable copies of the read-only reference: the kernels are compiled for writable arrays only)
         offset, amplitude, omega, phase = (np.array(a) for a in (ref.offset, ref.amplitude, ref.omega, ref.phase))
-        _initial_state(offset, amplitude, omega, phase, rotation, rate_error, self.initial.at_rest, R0, Omega0)
+        initial_state(offset, amplitude, omega, phase, rotation, rate_error, self.initial.at_rest, R0, Omega0)
         dist = self.disturbance.sample(rngs) if self.disturbance.enabled else np.zeros((n, DIST_DIM))
         bias, noise_seeds = np.zeros((n, 6)), (None,) * n
         if self.noise.enabled:

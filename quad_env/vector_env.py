@@ -93,7 +93,7 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
             idx = np.flatnonzero(self._autoreset)
             if idx.size:
                 self.core.reset_envs(idx)
-                obs = self.core._obs  # (new in reset_envs; the core never changes it after)
+                obs = self.core.last_observation  # (new in reset_envs; the core never changes it after)
                 reward[idx], terminated[idx], truncated[idx] = 0.0, False, False
                 mask[idx] = False
             self._autoreset = terminated | truncated
@@ -110,7 +110,7 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
             infos["final_obs"], infos["_final_obs"] = final_obs, done_mask
             infos["final_info"], infos["_final_info"] = _with_masks(info, done_mask), done_mask.copy()
             self.core.reset_envs(done)
-            obs = self.core._obs
+            obs = self.core.last_observation
         return obs, reward, terminated, truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -6,6 +6,7 @@ from scipy.integrate import solve_ivp
 
 from quad_env import dynamics, inertia, so3
 from quad_env.metrics import geodesic_angle
+from quad_env.sim import integrator, layout
 
 J3 = inertia.J0 + inertia.SCENARIOS["scenario3_printed"].inertia()
 LIQUID = inertia.SIM4_LIQUID
@@ -189,54 +190,64 @@ def test_bad_inertia_shape_raises():
 
 
 def _advance_args(n, n_sub, h, rates, latency=0, actuator_on=False):
-    """Arguments of dynamics.advance for n bodies with constant inertia J3 and a held torque command."""
+    """Arguments of dynamics.advance for n bodies with constant inertia J3 and a held torque command: ``(action,
+    state, params, has_liquid, queue, head, config, torques, flags)``, and named views of the state."""
     rng = np.random.default_rng(3)
-    R, W = so3.exp(rng.normal(size=(n, 3))), rates * so3.exp(rng.normal(size=(n, 3)))[:, 0]
+    state = np.zeros(layout.size(layout.STATE) * n)
+    bodies = layout.views(state, n, layout.STATE)
+    bodies["R"][:] = so3.exp(rng.normal(size=(n, 3)))
+    bodies["Omega"][:] = rates * so3.exp(rng.normal(size=(n, 3)))[:, 0]
+    bodies["J_static"][:], bodies["rotor_speed"][:] = J3, 515.0
     action = rng.uniform(-1.0, 1.0, size=(n, 3))
-    actuator = np.array([4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2, np.exp(-h / 0.02)])
-    args = (
-        action, np.full(3, 2.0), R, W, np.zeros(n), np.broadcast_to(J3, (n, 3, 3)).copy(), np.zeros((n, 7)),
-        np.zeros(n, dtype=bool), np.zeros((n, 12)), False, 0.02, actuator_on, actuator, np.full((n, 4), 515.0),
-        rng.normal(size=(latency, n, 3)), 0, n_sub, h, np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)),
-        np.empty(n, dtype=bool),
+    params = np.zeros(layout.size(layout.PARAMS))
+    P = layout.PARAMS
+    params[P.max_torque.start : P.max_torque.stop] = 2.0
+    actuator = [4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2, np.exp(-h / 0.02)]  # layout.ACTUATOR
+    params[P.actuator.start : P.actuator.stop] = actuator
+    config = layout.StepConfig(
+        n_sub=n_sub, h=h, actuator_on=actuator_on, disturbance_on=False, impulse_duration=0.02, noise_on=False,
+        privileged=False, max_rate=30.0, max_error_angle=np.inf,
     )  # fmt: skip
-    return args
+    torques, flags = np.empty((3, n, 3)), np.zeros((4, n), dtype=bool)
+    queue = rng.normal(size=(latency, n, 3))
+    return (action, state, params, np.zeros(n, dtype=bool), queue, 0, config, torques, flags), bodies
 
 
 @pytest.mark.parametrize("n", [5, 300])  # one block on one core; several blocks in parallel
 def test_advance_takes_the_closed_forms_where_the_series_do_not_hold(n):
-    """|Omega| h up to 0.3 rad: most steps leave the series' range (0.1 rad). _advance leaves their blocks pending
-    and _advance_exact (compiled only then) takes them: the steps of dynamics.step, to rounding (it lets the
+    """|Omega| h up to 0.3 rad: most steps leave the series' range (0.1 rad). The drivers leave their blocks
+    pending and advance_exact (compiled only then) takes them: the steps of dynamics.step, to rounding (it lets the
     compiler fuse multiply-adds)."""
-    args = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
-    R, W, J = args[2].copy(), args[3].copy(), args[5]
+    args, bodies = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
+    R, W, J = bodies["R"].copy(), bodies["Omega"].copy(), bodies["J_static"].copy()
     torque = np.clip(args[0], -1.0, 1.0) * 2.0
     assert np.mean(np.linalg.norm(W, axis=1) * 1e-2 > 0.1) > 0.5
-    pending = np.zeros(n, dtype=bool)
-    assert (dynamics._advance_parallel if n >= dynamics.PARALLEL_THRESHOLD else dynamics._advance_serial)(
-        *args, pending
-    ) == 2
-    assert pending.all()  # every block has a fast body
-    dynamics._advance_exact(pending, *args[2:])
+    driver = integrator.advance_parallel if n >= dynamics.PARALLEL_THRESHOLD else integrator.advance_serial
+    assert driver(*args) == 2
+    flags = args[-1]
+    assert flags[layout.FLAGS.pending].all()  # every block has a fast body
+    integrator.advance_exact(*args[1:])
     for _ in range(4):
         R, W = dynamics.step(R, W, torque, J, 1e-2)
-    np.testing.assert_allclose(args[2], R, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(args[3], W, rtol=1e-14, atol=1e-14)
-    np.testing.assert_array_equal(args[18], torque)  # the command
-    again = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
+    np.testing.assert_allclose(bodies["R"], R, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(bodies["Omega"], W, rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(args[7][layout.TORQUES.torque_command], torque)  # the command
+    again, again_bodies = _advance_args(n, n_sub=4, h=1e-2, rates=30.0)
     assert dynamics.advance(*again)  # the public entry does both
-    np.testing.assert_array_equal(again[2], args[2])
+    np.testing.assert_array_equal(again_bodies["R"], bodies["R"])
 
 
 def test_a_block_given_back_is_unchanged():
     """Without the closed forms, a block whose step leaves the series' range is left as it was found, rotor
-    speeds and latency queue included, for dynamics._advance_exact."""
-    args = _advance_args(8, n_sub=3, h=1e-2, rates=30.0, latency=5, actuator_on=True)
-    np.copyto(args[18], np.clip(args[0], -1.0, 1.0) * 2.0)  # the command, as _advance computes it first
-    before = [a.copy() for a in args[2:4] + args[13:15]]  # R, Omega, rotor speeds, queue
-    block_args = (0, *args[2:])
-    assert not dynamics._advance_block(*block_args)
-    for a, b in zip(args[2:4] + args[13:15], before, strict=True):
+    speeds and latency queue included, for integrator.advance_exact."""
+    args, bodies = _advance_args(8, n_sub=3, h=1e-2, rates=30.0, latency=5, actuator_on=True)
+    action, state, params, has_liquid, queue, head, config, torques, flags = args
+    np.copyto(torques[layout.TORQUES.torque_command], np.clip(action, -1.0, 1.0) * 2.0)  # as the driver does first
+    moved = [bodies["R"], bodies["Omega"], bodies["rotor_speed"], queue]
+    before = [a.copy() for a in moved]
+    block_args = (0, *args[1:])
+    assert not integrator._advance_block(*block_args)
+    for a, b in zip(moved, before, strict=True):
         np.testing.assert_array_equal(a, b)
-    assert dynamics._advance_block_exact(*block_args)  # the exact build finishes it
-    assert not np.array_equal(args[2], before[0]) and not np.array_equal(args[14], before[3])
+    assert integrator._advance_block_exact(*block_args)  # the exact build finishes it
+    assert not np.array_equal(bodies["R"], before[0]) and not np.array_equal(queue, before[3])

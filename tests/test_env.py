@@ -11,11 +11,11 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import quad_env
-from quad_env import core as core_module
 from quad_env import dynamics, inertia, so3
-from quad_env.core import COUNTER_FIELDS, OBS_LAYOUT, PRIVILEGED_LAYOUT, STATE_FIELDS
+from quad_env.core import OBS_LAYOUT, PRIVILEGED_LAYOUT
 from quad_env.env import QuadSO3TrackEnv
 from quad_env.metrics import error_function, geodesic_angle
+from quad_env.sim import layout
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 
@@ -300,19 +300,18 @@ def test_env_pickles_and_copies():
 
 
 def test_state_buffer_layout_is_the_kernels():
-    """The named state arrays and the views the control step takes of the same buffer are the same memory."""
+    """The named state arrays and the views the compiled code takes of the same buffer (``layout.view``) are the
+    same memory, and the fields tile the buffer."""
     core = QuadSO3TrackVectorEnv(num_envs=3, task="realistic").core
-    views = core_module._state_views.py_func(core._state, 3)
-    assert len(views) == len(STATE_FIELDS)
-    for (name, shape), view in zip(STATE_FIELDS, views, strict=True):
-        named = getattr(core, name)
-        assert view.shape == named.shape == (3, *shape), name
-        assert view.__array_interface__["data"][0] == named.__array_interface__["data"][0], name
+    end = core._state.__array_interface__["data"][0]
+    for name, field in layout.STATE._asdict().items():
+        named, view = getattr(core, name), layout.view(core._state, 3, field)
+        assert view.shape == named.shape == (3, *field.shape), name
+        assert view.__array_interface__["data"][0] == named.__array_interface__["data"][0] == end, name
         assert np.shares_memory(named, core._state), name
-    assert views[-1].__array_interface__["data"][0] + views[-1].nbytes == (
-        core._state.__array_interface__["data"][0] + core._state.nbytes
-    )
-    for row, name in enumerate(COUNTER_FIELDS):
+        end += named.nbytes
+    assert end == core._state.__array_interface__["data"][0] + core._state.nbytes
+    for name, row in layout.COUNTERS._asdict().items():
         assert np.shares_memory(getattr(core, name), core._counters[row]), name
 
 

@@ -20,12 +20,11 @@ from quad_env.inertia import (
     SIM4_LIQUID,
     BoxPayload,
     LiquidPayload,
-    _liquid_phase,
-    _liquid_phase_shift,
     box_inertia,
     check_physical,
     liquid_inertia,
 )
+from quad_env.sim.inertia import liquid_phase, liquid_phase_shift
 
 
 def assert_physical(J: np.ndarray) -> None:
@@ -191,11 +190,11 @@ def test_liquid_phase_shift_agrees_with_direct_evaluation(t0: float) -> None:
     instead of evaluating tanh, cos and sin at each stage time: both give the same phase to round-off (the direct
     one's argument omega t + phase alone is rounded to about 1e-14 rad at t = 10 s)."""
     tau, omega, phase, d = 0.7, 5.0, 2.1, 5e-4
-    shift = _liquid_phase(d, tau, omega, 0.0)
-    state = _liquid_phase(t0, tau, omega, phase)
+    shift = liquid_phase(d, tau, omega, 0.0)
+    state = liquid_phase(t0, tau, omega, phase)
     for k in range(1, 21):
-        state = _liquid_phase_shift(*state, *shift)
-        np.testing.assert_allclose(state, _liquid_phase(t0 + k * d, tau, omega, phase), rtol=0, atol=1e-14)
+        state = liquid_phase_shift(*state, *shift)
+        np.testing.assert_allclose(state, liquid_phase(t0 + k * d, tau, omega, phase), rtol=0, atol=1e-14)
 
 
 def test_liquid_radius_monotone_and_bounded() -> None:

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quad_env import core, dynamics
+from quad_env import dynamics
+from quad_env.sim import integrator, step
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 N = dynamics.PARALLEL_THRESHOLD
@@ -26,7 +27,8 @@ def _run(task: str | dict, steps: int = 40, num_envs: int = N) -> list[tuple]:
 @pytest.mark.parametrize("task", ["full", "realistic"])
 def test_parallel_kernels_equal_serial(task, monkeypatch):
     parallel = _run(task)
-    monkeypatch.setattr(dynamics, "PARALLEL_THRESHOLD", 10**9)  # the same batch through the serial kernels
+    for module in (step, integrator):  # the same batch through the serial kernels
+        monkeypatch.setattr(module, "PARALLEL_THRESHOLD", 10**9)
     serial = _run(task)
     _assert_equal(parallel, serial)
     assert sum(step[3].sum() for step in parallel[1:]) == N  # each env truncated once
@@ -44,8 +46,8 @@ def _assert_equal(run: list[tuple], other: list[tuple]) -> None:
 def test_lean_kernels_equal_the_full_build(task, num_envs, monkeypatch):
     assert QuadSO3TrackVectorEnv(num_envs=2, task=task).core._lean
     lean = _run(task, num_envs=num_envs)
-    monkeypatch.setattr(core, "_CONTROL", (core._CONTROL[0],) * 2)  # the same task through the full build
-    monkeypatch.setattr(core, "_EVALUATE", (core._EVALUATE[0],) * 2)
+    monkeypatch.setattr(step, "_CONTROL", (step._CONTROL[0],) * 2)  # the same task through the full build
+    monkeypatch.setattr(step, "_EVALUATE", (step._EVALUATE[0],) * 2)
     _assert_equal(lean, _run(task, num_envs=num_envs))
 
 

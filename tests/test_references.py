@@ -150,9 +150,9 @@ def test_random_smooth_draws_as_four_uniform_calls() -> None:
 
 def test_random_smooth_time_offset_is_the_next_draw() -> None:
     args = references._random_smooth_args(2, 3, 0.8, 1.5, (0.2, 3.0), (1.0, 1.0, 1.0))
-    shifted = references._random_smooth([np.random.default_rng(5)], *args, time_offset=(1.0, 4.0))
+    shifted = references.random_smooth_many([np.random.default_rng(5)], *args, time_offset=(1.0, 4.0))
     rng = np.random.default_rng(5)
-    expected = references._random_smooth([rng], *args).shifted(1.0 + 3.0 * rng.random())
+    expected = references.random_smooth_many([rng], *args).shifted(1.0 + 3.0 * rng.random())
     for name in ("offset", "amplitude", "omega", "phase"):
         np.testing.assert_array_equal(getattr(shifted, name), getattr(expected, name))
         assert not getattr(shifted, name).flags.writeable

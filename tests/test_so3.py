@@ -8,6 +8,8 @@ from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
 
 from quad_env import so3
+from quad_env.sim import so3 as sim_so3
+from quad_env.sim.jit import compiled_entry
 
 BATCH_SHAPES = [(), (1,), (3, 2)]
 settings.register_profile("quad_env", max_examples=60, deadline=None)
@@ -173,11 +175,11 @@ def test_series_and_closed_forms_agree_at_the_thresholds():
 
 def test_compiled_entry_runs_the_dispatchers_code():
     z = np.array([[0.3, -0.2, 0.1], [1e-9, 2.0, -0.5]])
-    expected = so3._exp_batch(z)
-    before = len(so3._exp_batch.overloads)
-    entry = so3.compiled_entry(so3._exp_batch, (z,))
+    expected = sim_so3.exp_batch(z)
+    before = len(sim_so3.exp_batch.overloads)
+    entry = compiled_entry(sim_so3.exp_batch, (z,))
     np.testing.assert_array_equal(entry(z), expected)
-    assert len(so3._exp_batch.overloads) == before  # no second compilation for the same types
+    assert len(sim_so3.exp_batch.overloads) == before  # no second compilation for the same types
 
 
 def test_nearest_branch_of_a_tiny_rotation_is_the_same_rotation():

@@ -60,7 +60,7 @@ def test_random_box_lies_in_region_with_mass_in_range():
 def test_a_batch_of_boxes_has_the_inertia_of_each_box():
     low = np.random.default_rng(0).uniform(-0.5, 0.3, size=(5, 3))
     high, mass = low + 0.2, np.linspace(0.1, 0.5, 5)
-    batch = inertia._box_inertia(low, high, mass)
+    batch = inertia.box_inertia_batch(low, high, mass)
     for i in range(5):
         np.testing.assert_array_equal(batch[i], inertia.box_inertia(*zip(low[i], high[i], strict=True), mass[i]))
 
