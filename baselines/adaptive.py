@@ -2,7 +2,10 @@ r"""Inertia-adaptive attitude tracking on SO(3): Slotine-Li control with geometr
 
 A controller built for the inertia the env does not tell: it starts from the nominal inertia ``J0 = self.J`` (the
 env's ``nominal_inertia``) and estimates the plant's full symmetric inertia ``J``, six parameters
-``theta = (Jxx, Jyy, Jzz, Jxy, Jxz, Jyz)``, one row of estimates per env.
+``theta = (Jxx, Jyy, Jzz, Jxy, Jxz, Jyz)`` (kg m^2), one row of estimates per env. Why: a payload (eqs 24-30) and
+the modelling error of eq 71 make the PD compensator's feedforward ``J0 dOmega_d/dt + Omega x J0 Omega`` wrong by
+``(J - J0)(...)``, which its fixed feedback turns into a persistent tracking error, and lower its bandwidth to
+``eta sqrt(J0 / J)``; an estimate of ``J`` removes both.
 
 References
 ----------
@@ -18,9 +21,9 @@ References
   (and Lee, Leok & McClamroch, CDC 2010): the attitude and rate errors ``e_R``, ``e_W`` on SO(3), the composite
   error ``e_W + c e_R`` and ``d e_R/dt = E(R_e) e_W``.
 
-Equations (frames: ``R`` body -> inertial; all vectors below are in the body frame)
-----------------------------------------------------------------------------------
-From the observation (``quad_env.core.OBS_LAYOUT``): ``R = exp(zeta)``, ``R_d = exp(zeta_d)``, ``Omega``,
+Control law (frames: ``R`` body -> inertial; all vectors in the body frame)
+---------------------------------------------------------------------------
+From the observation (:func:`baselines.base.split_obs`): ``R = exp(zeta)``, ``R_d = exp(zeta_d)``, ``Omega``,
 ``Omega_d``, ``dOmega_d/dt``::
 
     R_e   = R_d^T R                                       attitude error (body frame)
@@ -49,29 +52,24 @@ Adaptation law, integrated once per control step ``dt`` (explicit Euler) and pro
     W theta = J (Omega_k - Omega_{k-m}) + sum_j 1/2 (Omega_j x J Omega_j + Omega_{j+1} x J Omega_{j+1}) dt
     y       = sum_j tau_j dt                           (j = k-m .. k-1, window T = m dt)
 
-* The first term is Slotine-Li's ``-Gamma Y^T s``. It is gated by ``rho``: while ``|s|`` is large (the initial
+* The first term is Slotine-Li's ``-Gamma Y^T s``, gated by ``rho``: while ``|s|`` is large (the initial
   transient, torque saturation, an actuator that cannot deliver the command) the tracking error says little about
-  the inertia, and integrating it winds the estimate up (measured with the gate off: 1.7x the PD's mean IAE at a
-  0.3 N m torque limit, 1.9x on references up to 5 rad/s, 5 instead of 2 failures in 32 episodes starting 0.8-1.2
-  rad off at 0.5 N m). The gate gives up the strict decrease of ``V`` while ``|s|`` is large; boundedness still
-  follows from the projection.
-* The second term is the composite (prediction-error) term: the momentum balance ``d(J Omega)/dt = tau - Omega x
-  J Omega`` over a sliding window of ``T = window`` seconds, trapezoidal in the gyroscopic term (exact to
-  ``O(dt^2)`` for constant ``J``), with the torques this controller applied (its own output, clipped to
-  ``max_torque`` and rounded to float32 exactly as the env does). It is a normalized gradient: each step moves
-  ``theta_hat`` by at most ``kappa dt`` (here 0.5) of the way to the window's least-squares solution, so it
-  cannot overshoot. The window form integrates instead of differentiating rates: measured rate noise enters
-  ``W`` once per window rather than divided by ``dt``, and the correlation of that noise with the feedback torque
-  (which biases a differentiated regressor towards zero inertia) is divided by the window length.
+  the inertia, and integrating it would wind the estimate up. The gate gives up the strict decrease of ``V`` while
+  ``|s|`` is large; boundedness still follows from the projection.
+* The second term is the composite (prediction-error) term: a normalized gradient of the momentum balance
+  ``d(J Omega)/dt = tau - Omega x J Omega`` over a sliding window of ``T = window`` seconds (trapezoidal in the
+  gyroscopic term), with the torques this controller applied (its output clipped to ``max_torque`` and rounded to
+  float32 as the env does). Each step moves ``theta_hat`` at most ``kappa dt`` of the way to the window's
+  least-squares solution, so it cannot overshoot. Integrating over the window instead of differentiating rates
+  keeps rate noise from being divided by ``dt`` and from biasing the estimate towards zero inertia.
 * ``Pi`` clips the eigenvalues of ``J(theta_hat)`` to ``[b_lo lambda_min(J0), b_hi lambda_max(J0)]``
-  (``eig_bounds``), so the estimate is always symmetric positive definite and within a physical range (the
-  heaviest payload of the tasks, 0.5 kg at 0.5 m on a 1.3 J0 plant, stays below 4 lambda_max(J0); 0.8 J0 nominal
-  covers the plant from below). Eigenvalue clipping is the nearest point in the Frobenius norm, ``|J|_F^2 =
-  theta^T M^-1 theta``, which is the ``Gamma^-1`` metric for ``Gamma = gamma M``; the set is convex, so when the
-  true ``J`` lies in it the projection never increases ``|theta_tilde|_{Gamma^-1}``.
+  (``eig_bounds``): the estimate stays symmetric positive definite and physical (the heaviest payload of the tasks
+  on a 1.3 J0 plant stays below 4 lambda_max(J0)). Eigenvalue clipping is the nearest point in the Frobenius norm,
+  the ``Gamma^-1`` metric for ``Gamma = gamma M``; the set is convex, so when the true ``J`` lies in it the
+  projection never increases ``|theta_tilde|_{Gamma^-1}``.
 
-Gains (defaults; tuned on seeds 0-131 of the leaderboard's task families, none of its held-out seeds)
-------------------------------------------------------------------------------------------------------
+Parameters (defaults tuned on tuning seeds, none of the leaderboard's held-out seeds)
+--------------------------------------------------------------------------------------
 ==============  ==================  =========  =================================================================
 argument        default             unit       meaning
 ==============  ==================  =========  =================================================================
@@ -86,45 +84,24 @@ argument        default             unit       meaning
 ==============  ==================  =========  =================================================================
 
 ``c = k_s = 8`` puts the linearized error poles at ``-8, -8``, the same as the paper's controller with ``eta = 8``,
-``xi = 1`` (``baselines.pd_compensator``): with ``gamma = kappa = 0`` this law matches the PD compensator's IAE to
-within 1-2 % on the randomized tasks, so what the defaults gain over it is the adaptation, not bandwidth. Higher
-``c``, ``k_s`` lower the IAE of every controller (the first second, recovery from the initial error, dominates
-the IAE); the leaderboard's ``adaptive_tuned`` entrant is where bandwidth is tuned. The torque stays within the
-env's 2 N m in the randomized tasks except for a few steps of the initial transient; the 10 ms step gives
-``(c + k_s) dt = 0.16``.
-
-What is adapted, and why it helps
----------------------------------
-A payload (eqs 24-30) adds diagonal and product-of-inertia terms, the modelling error of eq 71 (``nominal_factor
-0.8``) and ``inertia_scale`` scale ``J``: the PD compensator's feedforward ``J0 dOmega_d/dt + Omega x J0 Omega`` is
-then wrong by ``(J - J0)(...)``, which its fixed feedback turns into a persistent tracking error along the whole
-reference, and its effective bandwidth drops to ``eta sqrt(J0 / J)``. The estimate converges within a few seconds
-on the idealized tasks (relative Frobenius error of ``J_hat`` after 10 s: 0.20 -> 0.03 on "payload", 0.35 -> 0.06
-with ``nominal_factor`` 0.8, 0.22 -> 0.05 on "full", 0.23 -> 0.06 on "liquid"), and the IAE after the first second
-drops 20-80x. The total IAE over 10 s falls less, because the first second of recovery from the initial error
-dominates it and is mostly a matter of bandwidth: mean IAE / PD's over ten blocks of 32 episodes (seeds 60,000
--69,999) 0.66-0.86 on "payload" with ``nominal_factor`` 0.8, 0.88-0.93 on "liquid", 0.85-0.95 on "full"; 0.29 on
-the paper's Sim 3 scenario-3 box and 0.79 on its Sim 4 liquid. On the exact nominal plant the estimate wanders a
-little from ``J0`` (tracking error after the first second 1.6x the PD's, at 3e-7 IAE), while the total IAE is
-0.92x the PD's.
+``xi = 1`` (``baselines.pd_compensator``), so what the defaults add to it is the adaptation, not bandwidth; the
+leaderboard's ``adaptive_tuned`` entrant is where bandwidth is tuned. ``max_torque`` (N m) and ``dt`` (s, the
+control step) come from the env (``from_env``).
 
 Limitations
 -----------
 * Time-varying inertia (the liquid, ``quad_env.inertia.LiquidPayload``): the estimator assumes a constant ``J``
   over its window and neither the control law nor the regressor has the ``Jdot Omega`` term. It follows the slow
-  drift of the liquid's CoG with a lag of about the window, and the fast slosh part of ``J(t)`` is not tracked.
-  On the liquid tasks it still wins (most of the error there is the static 0.8 modelling error), by less than on
-  static payloads (tracking error after the first second ~1/25 of the PD's instead of ~1/50-1/80).
-* Heavy saturation with large initial errors: the law itself (even with ``gamma = kappa = 0``) is a little worse
-  than the PD compensator at 0.5 N m from 0.8-1.2 rad initial errors (3 failures in 32 episodes against 2).
+  drift of the liquid's CoG with a lag of about the window; the fast slosh part of ``J(t)`` is not tracked.
 * The identification term assumes that the torque this controller commands (clipped to ``max_torque``) is the
-  torque applied. Rotor-speed limits and lag (``ActuatorModel``: about 0.034 N m of yaw authority), latency and
-  disturbance torques break that and bias the estimate (on the "realistic" task ``J_hat`` ends far from ``J``,
-  inside the projection box); the gate keeps the tracking term from winding up, and the IAE there stays about the
-  PD's or lower (IQM ratio 0.90-0.99 on "realistic", its 0.5 N m variant and its liquid variant, three blocks of
-  32 seeds), but the estimate is not meaningful.
+  torque applied. Rotor-speed limits and lag (``ActuatorModel``), latency and disturbance torques break that and
+  bias the estimate, which then stays inside the projection box but is not meaningful; the gate keeps the tracking
+  term from winding up.
 * ``torque()`` advances the estimator by one control step: call it once per step, on the observation the env
   returned, with the action actually sent to the env (``__call__``/``predict`` do exactly that).
+
+Measurements (convergence of the estimate, IAE against the PD compensator, the gate's effect, the limitations
+above in numbers): ``docs/results/adaptive.md``; scores on the benchmark suite: ``docs/results/leaderboard-v1.md``.
 """
 
 from __future__ import annotations
