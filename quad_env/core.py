@@ -12,18 +12,21 @@ is what makes a vector env equal to N single envs seeded ``seed, seed + 1, ...``
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from quad_env import inertia
 from quad_env.references import desired_body_rates, sum_of_sines
+from quad_env.schema import flag, real
 from quad_env.sim import layout, step
 from quad_env.sim.integrator import advance_exact
 from quad_env.sim.layout import COUNTERS, FLAGS, OBS, PARAMS, STATE, STEP_OUT, TORQUES, StepConfig
 from quad_env.tasks import MAX_TERMS, Task
 
-__all__ = ["TrackingCore", "RewardWeights", "step_info", "OBS_LAYOUT", "PRIVILEGED_LAYOUT"]
+__all__ = ["TrackingCore", "RewardWeights", "as_action", "step_info", "OBS_LAYOUT", "PRIVILEGED_LAYOUT"]
 
 ZETA_BOUND = 3 * np.pi
 """Bound (rad) on each component of zeta and zeta_d in the observation (|zeta_d| < 2 pi, |zeta - zeta_d| <= pi)."""
@@ -54,6 +57,12 @@ NOISE_CHUNK = 128
 
 GRAVITY = 9.81  # m/s^2
 
+MAX_TORQUE = 100.0
+"""Largest torque limit (N m per axis) an env accepts: far above any quadrotor's (the default is 2 N m)."""
+
+MAX_REWARD_WEIGHT = 1e6
+"""Largest reward weight accepted."""
+
 
 @dataclass(frozen=True)
 class RewardWeights:
@@ -64,13 +73,31 @@ class RewardWeights:
     effort: float = 0.01  # per unit of |action|^2 (normalized action)
     termination: float = 100.0  # once, on the step that terminates
 
+    @classmethod
+    def from_mapping(cls, weights: Mapping[str, Any]) -> RewardWeights:
+        """Weights from a mapping of some of the names (the others keep their defaults); unknown names raise."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(weights) - set(names))
+        if unknown:
+            raise ValueError(f"unknown reward weight {unknown[0]!r}; valid: {', '.join(names)}")
+        return cls(**weights)
+
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):  # (the order of quad_env.sim.layout.REWARD_WEIGHTS)
-            name = field.name
-            value = float(getattr(self, name))
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"reward weight {name} must be finite and >= 0, got {value}")
-            object.__setattr__(self, name, value)
+            weight = real(f"reward_weights.{field.name}", getattr(self, field.name), 0.0, MAX_REWARD_WEIGHT)
+            object.__setattr__(self, field.name, weight)
+
+
+def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``action`` as the C-contiguous float64 array of ``shape`` that the control step takes; a ValueError for
+    another shape or a complex action (its imaginary part would be dropped). Non-finite entries are the control
+    step's to refuse."""
+    if np.iscomplexobj(action):
+        raise ValueError(f"action must be real, got complex values {np.asarray(action).ravel()[:3]}")
+    action = np.ascontiguousarray(action, dtype=np.float64)
+    if action.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {action.shape}")
+    return action
 
 
 def step_info(out, torques, flags) -> dict:
@@ -101,30 +128,39 @@ class TrackingCore:
     ) -> None:
         if not (isinstance(num_envs, int | np.integer) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if not (np.isfinite(physics_dt) and 1e-5 <= physics_dt <= 1e-2):
-            raise ValueError(f"physics_dt must lie in [1e-5, 1e-2] s, got {physics_dt}")
-        n_sub = round(control_dt / physics_dt) if np.isfinite(control_dt) else 0
-        if n_sub < 1 or abs(n_sub * physics_dt - control_dt) > 1e-9 * control_dt:
+        physics_dt = real("physics_dt", physics_dt, 1e-5, 1e-2, "s")
+        control_dt = real("control_dt", control_dt, physics_dt, 1.0, "s")
+        n_sub = round(control_dt / physics_dt)
+        if abs(n_sub * physics_dt - control_dt) > 1e-9 * control_dt:
             raise ValueError(
                 f"control_dt must be a whole multiple (>= 1) of physics_dt = {physics_dt} s, got {control_dt}"
             )
-        torque = np.broadcast_to(np.asarray(max_torque, dtype=np.float64), (3,)).copy()
-        if not np.all(np.isfinite(torque) & (torque > 0)):
-            raise ValueError(f"max_torque must be finite and > 0 N m per axis, got {max_torque}")
-        if not (np.isfinite(max_rate) and max_rate > 0):
-            raise ValueError(f"max_rate must be finite and > 0 rad/s, got {max_rate}")
-        if max_error_angle is not None and not 0 < max_error_angle <= np.pi:
-            raise ValueError(f"max_error_angle must lie in (0, pi] rad or be None, got {max_error_angle}")
-        if max_episode_steps is not None and max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1 or None, got {max_episode_steps}")
+        per_axis = list(np.ravel(np.asarray(max_torque, dtype=object))) if np.ndim(max_torque) else [max_torque] * 3
+        if len(per_axis) != 3:
+            raise ValueError(f"max_torque must be one number or three (N m per axis), got {max_torque!r}")
+        torque = np.array([real(f"max_torque[{k}]", t, 1e-6, MAX_TORQUE, "N m") for k, t in enumerate(per_axis)])
+        max_rate = real("max_rate", max_rate, 1e-3, 1e4, "rad/s")
+        if max_error_angle is not None:
+            max_error_angle = real("max_error_angle", max_error_angle, 1e-6, np.pi, "rad (or None)")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int | np.integer)
+            or max_episode_steps < 1
+        ):  # fmt: skip
+            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
         self.num_envs = int(num_envs)
-        self.physics_dt, self.control_dt, self.n_substeps = float(physics_dt), float(control_dt), n_sub
+        self.physics_dt, self.control_dt, self.n_substeps = physics_dt, control_dt, n_sub
         self.max_torque = torque
-        self.max_rate = float(max_rate)
+        self.max_rate = max_rate
         self.max_error_angle = max_error_angle
-        self._max_error_angle = np.inf if max_error_angle is None else float(max_error_angle)
+        self._max_error_angle = np.inf if max_error_angle is None else max_error_angle
+        if isinstance(reward_weights, Mapping):
+            reward_weights = RewardWeights.from_mapping(reward_weights)
+        if not isinstance(reward_weights, RewardWeights | None):
+            raise ValueError(
+                f"reward_weights must be a RewardWeights or a mapping, got {type(reward_weights).__name__}"
+            )
         self.reward_weights = reward_weights if reward_weights is not None else RewardWeights()
-        self.privileged = bool(privileged)
+        self.privileged = flag("privileged", privileged)
         self.max_episode_steps = max_episode_steps
         self.obs_dim = OBS.J_dot.stop if privileged else OBS.J.start
         self.obs_low, self.obs_high = self._obs_bounds()
@@ -345,11 +381,7 @@ class TrackingCore:
         (N m), ``disturbance_torque`` (mean, N m) and ``actuator_saturated`` (a rotor speed limit was hit).
         Finished environments are not reset here. Every returned array is new (nothing is reused later).
         """
-        action = np.ascontiguousarray(action, dtype=np.float64)
-        n = self.num_envs
-        if action.shape != (n, 3):
-            raise ValueError(f"action must have shape ({n}, 3), got {action.shape}")
-        out, torques, flags = self.step_results(action)
+        out, torques, flags = self.step_results(as_action(action, (self.num_envs, 3)))
         return (
             self._obs,
             out[STEP_OUT.reward],

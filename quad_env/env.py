@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from quad_env import so3
-from quad_env.core import RewardWeights, TrackingCore, step_info
+from quad_env.core import RewardWeights, TrackingCore, as_action, step_info
 from quad_env.sim.layout import FLAGS, STEP_OUT
 from quad_env.tasks import Task, get_task
 
@@ -24,13 +24,6 @@ def make_core(
     **kwargs: Any,
 ) -> TrackingCore:
     """Build the batched core from env keyword arguments (shared by the single and the vector env)."""
-    if isinstance(reward_weights, Mapping):
-        unknown = set(reward_weights) - {"tracking", "rate", "effort", "termination"}
-        if unknown:
-            raise ValueError(
-                f"unknown reward weight {sorted(unknown)[0]!r}; valid: tracking, rate, effort, termination"
-            )
-        reward_weights = RewardWeights(**reward_weights)
     return TrackingCore(num_envs, get_task(task), reward_weights=reward_weights, **kwargs)
 
 
@@ -141,13 +134,14 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
     * v0: initial release.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}  # 1 / control_dt (set per instance)
 
     def __init__(self, task: str | Task | Mapping[str, Any] = "full", render_mode: str | None = None, **kwargs: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self.core = make_core(1, task, **kwargs)
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.core.control_dt}  # one frame per control step
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = spaces.Box(self.core.obs_low, self.core.obs_high, dtype=np.float32)
         self._last_error = 0.0
@@ -161,9 +155,7 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         return self.core.observe()[0], {}
 
     def step(self, action: np.ndarray):
-        action = np.ascontiguousarray(action, dtype=np.float64)
-        if action.shape != (3,):
-            raise ValueError(f"action must have shape (3,), got {action.shape}")  # (the core checks finiteness)
+        action = as_action(action, (3,))  # (the core checks finiteness)
         out, torques, flags = self.core.step_results(action[None])
         values, switches = out[:, 0].tolist(), flags[:, 0].tolist()  # (one env's: scalars, and (3,) torques)
         info = step_info(values, torques[:, 0], switches)

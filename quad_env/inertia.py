@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_env.schema import real
 from quad_env.sim.inertia import liquid_inertia_batch, liquid_position_batch
 
 J0: np.ndarray = np.diag([0.082, 0.0845, 0.1377])  # kg m^2, nominal inertia (Sec. V)
@@ -39,10 +40,7 @@ _Pair = Sequence[float] | np.ndarray
 
 
 def _finite(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value}")
-    return value
+    return real(name, value)
 
 
 def _check_mass(mass: float, name: str = "mass") -> float:

@@ -12,15 +12,18 @@ Training configs (``train.config``) and benchmark suites (``quad_env.benchmark``
 
 from __future__ import annotations
 
+import math
+import numbers
 import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
 import pydantic
 import yaml
 
-__all__ = ["ConfigError", "StrictModel", "load_yaml", "parse_yaml", "validate"]
+__all__ = ["ConfigError", "StrictModel", "load_yaml", "parse_yaml", "validate", "number", "real", "flag"]
 
 
 class ConfigError(ValueError):
@@ -86,6 +89,39 @@ def _section(model: type[pydantic.BaseModel], loc: tuple[Any, ...]) -> type[pyda
             return None
         model = found[0]
     return model
+
+
+# -- checked scalars (constructor arguments of the envs, tasks and payloads) -------------------------------------
+
+
+def number(name: str, value: Any, where: str = "") -> float:
+    """``value`` as a float if it is a real number (possibly not finite); else a ValueError naming ``name``.
+    Strings, booleans, complex numbers and None are refused, not converted."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ValueError(
+            f"{name} must be a number{' ' + where if where else ''}, got {value!r} ({type(value).__name__})"
+        )
+    return float(value)
+
+
+def real(name: str, value: Any, low: float = -math.inf, high: float = math.inf, unit: str = "") -> float:
+    """``value`` as a float if it is a finite real number in ``[low, high]`` (see :func:`number`); else a
+    ValueError naming ``name`` and the range."""
+    where = f"in [{low:g}, {high:g}]{' ' + unit if unit else ''}"
+    value = number(name, value, where)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value}")
+    if not low <= value <= high:
+        raise ValueError(f"{name} must lie {where}, got {value}")
+    return value
+
+
+def flag(name: str, value: Any) -> bool:
+    """``value`` if it is a boolean (Python's or numpy's); else a ValueError naming ``name`` (``"no"`` is not
+    False)."""
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
+    return bool(value)
 
 
 # -- YAML -------------------------------------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from quad_env import inertia, references
+from quad_env.schema import flag, number, real
 from quad_env.sim import layout
 from quad_env.sim.layout import MAX_IMPULSES, MAX_TERMS
 from quad_env.sim.references import initial_state
@@ -55,9 +56,10 @@ REFERENCE_KINDS = ("paper", "pitch90", "through_pi", "sinusoid", "hold", "random
 def _range(name: str, value: Any, low: float, high: float, unit: str) -> tuple[float, float]:
     """Validate a (lo, hi) range inside [low, high]."""
     try:
-        lo, hi = (float(v) for v in value)
+        lo, hi = value
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a pair (low, high), got {value!r}") from None
+    lo, hi = number(f"{name}[0]", lo), number(f"{name}[1]", hi)
     if not (np.isfinite(lo) and np.isfinite(hi) and low <= lo <= hi <= high):
         raise ValueError(f"{name} must satisfy {low} <= low <= high <= {high} {unit}, got ({lo}, {hi})")
     return lo, hi
@@ -132,7 +134,7 @@ class PayloadDist:
         object.__setattr__(self, "mass", _range("payload.mass", self.mass, *inertia.MASS_RANGE, "kg"))
         region = tuple(_range(f"payload.region[{i}]", r, -lim, lim, "m") for i, r in enumerate(self.region))
         object.__setattr__(self, "region", region)
-        size = tuple(float(s) for s in self.size)
+        size = tuple(real(f"payload.size[{i}]", s, 0.0, 2 * lim, "m") for i, s in enumerate(self.size))
         if len(size) != 3 or not all(0 < s <= hi - lo for s, (lo, hi) in zip(size, region, strict=True)):
             raise ValueError(f"payload.size must be 3 positive edge lengths that fit in payload.region, got {size}")
         object.__setattr__(self, "size", size)
@@ -147,8 +149,7 @@ class PayloadDist:
         object.__setattr__(self, "liquid_r_max", _range("payload.liquid_r_max", self.liquid_r_max, 0.0, r_hi, "m"))
         object.__setattr__(self, "liquid_tau", _range("payload.liquid_tau", self.liquid_tau, 1e-3, 1e3, "s"))
         object.__setattr__(self, "liquid_omega", _range("payload.liquid_omega", self.liquid_omega, 0, 50, "rad/s"))
-        if not 0.0 <= float(self.p_liquid) <= 1.0:
-            raise ValueError(f"payload.p_liquid must lie in [0, 1], got {self.p_liquid}")
+        object.__setattr__(self, "p_liquid", real("payload.p_liquid", self.p_liquid, 0.0, 1.0))
 
     def sample(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Draw one payload from each generator: ``(DeltaJ_static (N, 3, 3), liquid parameters (N, 7), payload
@@ -278,7 +279,7 @@ class InitialDist:
     def __post_init__(self) -> None:
         object.__setattr__(self, "angle", _range("initial.angle", self.angle, 0.0, np.pi, "rad"))
         object.__setattr__(self, "rate", _range("initial.rate", self.rate, 0.0, 20.0, "rad/s"))
-        object.__setattr__(self, "at_rest", bool(self.at_rest))
+        object.__setattr__(self, "at_rest", flag("initial.at_rest", self.at_rest))
 
     def sample(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
         """``(rotation, rate)`` from each generator, each ``(N, 3)``: ``angle * a`` (rad) and ``rate * b`` (rad/s).
@@ -313,7 +314,7 @@ class ActuatorModel:
     time_constant: float = 0.02  # s, motor lag
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "enabled", bool(self.enabled))
+        object.__setattr__(self, "enabled", flag("actuator.enabled", self.enabled))
         for name, lo, hi, unit in (
             ("arm", 0.05, 2.0, "m"),
             ("thrust_coeff", 1e-8, 1e-2, "N/(rad/s)^2"),
@@ -321,10 +322,7 @@ class ActuatorModel:
             ("mass", 0.1, 100.0, "kg"),
             ("time_constant", 1e-4, 1.0, "s"),
         ):
-            value = float(getattr(self, name))
-            if not lo <= value <= hi:
-                raise ValueError(f"actuator.{name} must lie in [{lo}, {hi}] {unit}, got {value}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, real(f"actuator.{name}", getattr(self, name), lo, hi, unit))
         speeds = _range("actuator.speed_range", self.speed_range, 0.0, 1e4, "rad/s")
         hover = np.sqrt(self.mass * 9.81 / (4 * self.thrust_coeff))
         if not speeds[0] < hover < speeds[1]:
@@ -353,10 +351,7 @@ class SensorNoise:
 
     def __post_init__(self) -> None:
         for name, hi in (("attitude_std", 0.5), ("rate_std", 5.0), ("attitude_bias", 0.5), ("rate_bias", 5.0)):
-            value = float(getattr(self, name))
-            if not 0.0 <= value <= hi:
-                raise ValueError(f"noise.{name} must lie in [0, {hi}], got {value}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, real(f"noise.{name}", getattr(self, name), 0.0, hi))
 
     @property
     def enabled(self) -> bool:
@@ -383,12 +378,10 @@ class Disturbance:
         for name in ("constant", "sine_amplitude", "impulse_magnitude"):
             object.__setattr__(self, name, _range(f"disturbance.{name}", getattr(self, name), 0.0, 10.0, "N m"))
         object.__setattr__(self, "sine_omega", _range("disturbance.sine_omega", self.sine_omega, 0.0, 100.0, "rad/s"))
-        if not 0.0 <= float(self.impulse_rate) <= 10.0:
-            raise ValueError(f"disturbance.impulse_rate must lie in [0, 10] 1/s, got {self.impulse_rate}")
-        if not 1e-3 <= float(self.impulse_duration) <= 1.0:
-            raise ValueError(f"disturbance.impulse_duration must lie in [1e-3, 1] s, got {self.impulse_duration}")
-        object.__setattr__(self, "impulse_rate", float(self.impulse_rate))
-        object.__setattr__(self, "impulse_duration", float(self.impulse_duration))
+        rate = real("disturbance.impulse_rate", self.impulse_rate, 0.0, 10.0, "1/s")
+        object.__setattr__(self, "impulse_rate", rate)
+        duration = real("disturbance.impulse_duration", self.impulse_duration, 1e-3, 1.0, "s")
+        object.__setattr__(self, "impulse_duration", duration)
 
     @property
     def enabled(self) -> bool:
@@ -493,9 +486,7 @@ class Task:
                 object.__setattr__(self, name, _replace(cls(), value, name))
             elif not isinstance(value, cls):
                 raise ValueError(f"{name} must be a {cls.__name__} or a mapping, got {type(value).__name__}")
-        if not 0.5 <= float(self.nominal_factor) <= 1.5:
-            raise ValueError(f"nominal_factor must lie in [0.5, 1.5], got {self.nominal_factor}")
-        object.__setattr__(self, "nominal_factor", float(self.nominal_factor))
+        object.__setattr__(self, "nominal_factor", real("nominal_factor", self.nominal_factor, 0.5, 1.5))
         object.__setattr__(self, "inertia_scale", _range("inertia_scale", self.inertia_scale, 0.5, 2.0, ""))
         if not (isinstance(self.latency, int | np.integer) and 0 <= self.latency <= 100):
             raise ValueError(f"latency must be an integer in [0, 100] physics steps, got {self.latency!r}")

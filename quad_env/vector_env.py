@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -87,7 +88,9 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
         return self.core.observe(), {}
 
     def step(self, actions: np.ndarray):
-        obs, reward, terminated, truncated, info = self.core.step(np.asarray(actions, dtype=np.float64))
+        if not self._seeded:
+            raise ResetNeeded("call reset() before step() (the episodes are drawn at reset)")
+        obs, reward, terminated, truncated, info = self.core.step(actions)
         mask = np.ones(self.num_envs, dtype=bool)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             idx = np.flatnonzero(self._autoreset)

@@ -7,6 +7,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.error import ResetNeeded
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
@@ -249,16 +250,32 @@ def test_reset_options_override_task_fields():
     ("kwargs", "match"),
     [
         ({"task": "no_such_task"}, "unknown task 'no_such_task'; presets: sim1_nominal"),
-        ({"physics_dt": 0.0}, r"physics_dt must lie in \[1e-5, 1e-2\] s"),
+        ({"physics_dt": 0.0}, r"physics_dt must lie in \[1e-05, 0.01\] s"),
         ({"control_dt": 0.0105}, "control_dt must be a whole multiple"),
-        ({"max_torque": -1.0}, "max_torque must be finite and > 0"),
-        ({"task": {"payload": {"kind": "random_box", "mass": (0.0, 0.7)}}}, r"payload.mass must satisfy 0.0 <= low"),
+        ({"max_torque": -1.0}, r"max_torque\[0\] must lie in \[1e-06, 100\] N m"),
+        ({"max_torque": 1e30}, r"max_torque\[0\] must lie in \[1e-06, 100\] N m, got 1e\+30"),
+        ({"max_torque": float("nan")}, r"max_torque\[0\] must be finite"),
+        ({"max_torque": "2"}, r"max_torque\[0\] must be a number in \[1e-06, 100\] N m, got '2' \(str\)"),
+        ({"max_torque": (1.0, 2.0)}, "max_torque must be one number or three"),
+        ({"max_rate": "30"}, "max_rate must be a number"),
+        ({"physics_dt": "0.001"}, "physics_dt must be a number"),
+        ({"max_error_angle": "1.0"}, "max_error_angle must be a number"),
+        ({"max_episode_steps": 2.5}, "max_episode_steps must be an integer >= 1"),
+        ({"privileged": "no"}, r"privileged must be True or False, got 'no' \(str\)"),
+        ({"reward_weights": {"tracking": "50"}}, "reward_weights.tracking must be a number"),
+        ({"task": {"payload": {"kind": "random", "p_liquid": "0.5"}}}, "payload.p_liquid must be a number in"),
+        ({"task": {"actuator": {"enabled": "no"}}}, "actuator.enabled must be True or False"),
+        ({"task": {"noise": {"rate_std": "0.1"}}}, "noise.rate_std must be a number"),
+        (
+            {"task": {"payload": {"kind": "random_box", "mass": (0.0, 0.7)}}},
+            r"payload.mass must satisfy 0.0 <= low",
+        ),
         ({"task": {"payload": {"kind": "teapot"}}}, "payload.kind must be one of"),
         ({"task": {"nominal_factor": 0.3}}, r"nominal_factor must lie in \[0.5, 1.5\]"),
         ({"task": {"payload": {"colour": "red"}}}, "unknown key task.payload.colour; valid keys:"),
         ({"task": {"reference": {"kind": "paper", "params": {"speed": 2}}}}, "reference.params for kind 'paper'"),
         ({"task": {"initial": {"angle": (0.0, 2.0)}}}, "reaches max_error_angle"),
-        ({"reward_weights": {"tracking": -1.0}}, "reward weight tracking must be finite and >= 0"),
+        ({"reward_weights": {"tracking": -1.0}}, r"reward_weights.tracking must lie in \[0, 1e\+06\]"),
         ({"reward_weights": {"speed": 1.0}}, "unknown reward weight 'speed'"),
         ({"render_mode": "human"}, "render_mode must be one of"),
     ],
@@ -272,6 +289,29 @@ def test_bad_reset_option_raises():
     env = QuadSO3TrackEnv()
     with pytest.raises(ValueError, match="unknown reset option 'speed'"):
         env.reset(options={"speed": 1})
+
+
+def test_vector_env_refuses_a_step_before_reset():
+    env = QuadSO3TrackVectorEnv(num_envs=2)
+    with pytest.raises(ResetNeeded, match="call reset"):
+        env.step(np.zeros((2, 3)))
+
+
+def test_complex_actions_are_refused():
+    env = QuadSO3TrackEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be real"):
+        env.step(np.array([1j, 0.0, 0.0]))
+    envs = QuadSO3TrackVectorEnv(num_envs=2)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be real"):
+        envs.step(np.zeros((2, 3), dtype=complex))
+
+
+@pytest.mark.parametrize("control_dt", [0.01, 0.02])
+def test_render_fps_is_the_control_rate(control_dt):
+    env = gym.make("QuadSO3Track-v0", control_dt=control_dt, render_mode="rgb_array")
+    assert env.metadata["render_fps"] == pytest.approx(1.0 / control_dt)
 
 
 def test_render_rgb_array():

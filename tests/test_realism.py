@@ -184,8 +184,8 @@ def test_same_seed_same_noise_and_disturbances_and_vector_equals_single():
     ("make", "match"),
     [
         (lambda: tasks.ActuatorModel(speed_range=(600, 700)), "must contain the hover speed"),
-        (lambda: tasks.ActuatorModel(time_constant=0.0), r"actuator.time_constant must lie in \[0.0001, 1.0\] s"),
-        (lambda: tasks.SensorNoise(rate_std=-0.1), r"noise.rate_std must lie in \[0, 5.0\]"),
+        (lambda: tasks.ActuatorModel(time_constant=0.0), r"actuator.time_constant must lie in \[0.0001, 1\] s"),
+        (lambda: tasks.SensorNoise(rate_std=-0.1), r"noise.rate_std must lie in \[0, 5\]"),
         (lambda: tasks.Disturbance(constant=(0.0, 20.0)), "disturbance.constant must satisfy"),
         (lambda: tasks.Disturbance(impulse_rate=-1.0), "disturbance.impulse_rate must lie in"),
         (lambda: tasks.Task(latency=-1), r"latency must be an integer in \[0, 100\]"),
