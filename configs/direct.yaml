@@ -3,18 +3,17 @@
 #   python -m train.ppo configs/direct.yaml
 algo:
   name: ppo
-  kwargs:
-    learning_rate: 3.0e-4
-    n_steps: 256
-    batch_size: 4096
-    n_epochs: 5
-    gamma: 0.985
-    gae_lambda: 0.95
-    clip_range: 0.2
-    ent_coef: 0.0
-    vf_coef: 0.5
-    max_grad_norm: 0.5
-    target_kl: 0.03
+  learning_rate: 3.0e-4
+  n_steps: 256
+  batch_size: 4096
+  n_epochs: 5
+  gamma: 0.985
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03
 env:
   id: QuadSO3Track-Realistic-v0
   n_envs: 64

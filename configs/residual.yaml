@@ -5,18 +5,17 @@
 # Episodes: 1000 steps of 10 ms. Seeds: training 100000 + i (env i), validation 900000 + i.
 algo:
   name: ppo
-  kwargs:
-    learning_rate: 3.0e-4
-    n_steps: 256              # 2.56 s of each of the 64 episodes per rollout (16384 transitions)
-    batch_size: 4096          # 4 minibatches per epoch
-    n_epochs: 5
-    gamma: 0.985              # horizon ~ 1 / (1 - gamma) = 67 steps = 0.67 s, several closed-loop time constants
-    gae_lambda: 0.95
-    clip_range: 0.2
-    ent_coef: 0.0
-    vf_coef: 0.5
-    max_grad_norm: 0.5
-    target_kl: 0.03
+  learning_rate: 3.0e-4
+  n_steps: 256              # 2.56 s of each of the 64 episodes per rollout (16384 transitions)
+  batch_size: 4096          # 4 minibatches per epoch
+  n_epochs: 5
+  gamma: 0.985              # horizon ~ 1 / (1 - gamma) = 67 steps = 0.67 s, several closed-loop time constants
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  target_kl: 0.03
 env:
   id: QuadSO3Track-Realistic-v0
   n_envs: 64

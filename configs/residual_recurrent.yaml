@@ -3,18 +3,17 @@
 #   python -m train.recurrent_ppo configs/residual_recurrent.yaml
 algo:
   name: recurrent_ppo
-  kwargs:
-    policy: MlpLstmPolicy
-    learning_rate: 3.0e-4
-    n_steps: 128              # sequences of 1.28 s per env per rollout (8192 transitions)
-    batch_size: 2048          # 4 minibatches per epoch
-    n_epochs: 5
-    gamma: 0.985
-    gae_lambda: 0.95
-    clip_range: 0.2
-    ent_coef: 0.0
-    max_grad_norm: 0.5
-    target_kl: 0.03
+  policy: MlpLstmPolicy
+  learning_rate: 3.0e-4
+  n_steps: 128              # sequences of 1.28 s per env per rollout (8192 transitions)
+  batch_size: 2048          # 4 minibatches per epoch
+  n_epochs: 5
+  gamma: 0.985
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  target_kl: 0.03
 env:
   id: QuadSO3Track-Realistic-v0
   n_envs: 64

@@ -3,17 +3,16 @@
 #   python -m train.sac configs/sac_residual.yaml
 algo:
   name: sac
-  kwargs:
-    learning_rate: 3.0e-4
-    buffer_size: 300000       # the whole run (~45 MB with the 18-dim observation)
-    learning_starts: 20000    # PD-only transitions (zero residual at init) before the first update
-    batch_size: 256
-    tau: 0.005
-    gamma: 0.985
-    train_freq: [1, step]     # one vector step (16 transitions) ...
-    gradient_steps: 2         # ... then 2 updates: UTD 1/8, what 2 CPU cores sustain
-    ent_coef: auto_0.02
-    target_entropy: -3.0
+  learning_rate: 3.0e-4
+  buffer_size: 300000       # the whole run (~45 MB with the 18-dim observation)
+  learning_starts: 20000    # PD-only transitions (zero residual at init) before the first update
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.985
+  train_freq: [1, step]     # one vector step (16 transitions) ...
+  gradient_steps: 2         # ... then 2 updates: UTD 1/8, what 2 CPU cores sustain
+  ent_coef: auto_0.02
+  target_entropy: -3.0
 env:
   id: QuadSO3Track-Realistic-v0
   n_envs: 16

@@ -6,7 +6,9 @@ minutes on a loaded 2-core machine. The trainings use the shipped configs, shrun
 
 from __future__ import annotations
 
+import functools
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -26,10 +28,11 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
 from baselines.pd_compensator import PDCompensator  # noqa: E402
 from quad_env.evaluation import rollout  # noqa: E402
+from quad_env.schema import ConfigError, parse_yaml  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import ResidualActionWrapper  # noqa: E402
 from train import common  # noqa: E402
-from train.config import SEED_RANGES, apply_overrides, dump_config, load_config, parse_config, yaml_load  # noqa: E402
+from train.config import SEED_RANGES, apply_overrides, dump_config, load_config, parse_config  # noqa: E402
 from train.sb3_vec import SB3VecEnv  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -46,9 +49,9 @@ TINY = [
 ]
 PPO_TINY = [
     *TINY,
-    "algo.kwargs.n_steps=64",  # rollouts of 256 env steps
-    "algo.kwargs.batch_size=128",
-    "algo.kwargs.n_epochs=2",
+    "algo.n_steps=64",  # rollouts of 256 env steps
+    "algo.batch_size=128",
+    "algo.n_epochs=2",
     "policy_kwargs.net_arch=[32, 32]",
     "residual.history=2",
     "critic_warmup_steps=256",
@@ -58,10 +61,10 @@ PPO_TINY = [
 ]
 SAC_TINY = [
     *TINY,
-    "algo.kwargs.learning_starts=200",
-    "algo.kwargs.buffer_size=5000",
-    "algo.kwargs.batch_size=64",
-    "algo.kwargs.gradient_steps=1",
+    "algo.learning_starts=200",
+    "algo.buffer_size=5000",
+    "algo.batch_size=64",
+    "algo.gradient_steps=1",
     "policy_kwargs.net_arch=[32, 32]",
     "critic_warmup_steps=300",
     "eval.freq=500",
@@ -70,9 +73,9 @@ SAC_TINY = [
 ]
 RECURRENT_TINY = [
     *TINY,
-    "algo.kwargs.n_steps=32",
-    "algo.kwargs.batch_size=64",
-    "algo.kwargs.n_epochs=2",
+    "algo.n_steps=32",
+    "algo.batch_size=64",
+    "algo.n_epochs=2",
     "policy_kwargs.lstm_hidden_size=16",
     "policy_kwargs.net_arch={pi: [16], vf: [16]}",
     "critic_warmup_steps=0",
@@ -273,7 +276,7 @@ def test_every_shipped_config_loads(name):
     assert lo <= cfg.seed <= hi - cfg.env.n_envs + 1
     assert SEED_RANGES["validation"][0] <= cfg.eval.seed
     assert cfg.torch_threads == 1
-    assert parse_config(yaml_load(dump_config(cfg))) == cfg  # the resolved config round-trips
+    assert parse_config(parse_yaml(dump_config(cfg))) == cfg  # the resolved config round-trips
 
 
 def test_every_training_config_is_tested():
@@ -284,70 +287,173 @@ def test_every_training_config_is_tested():
 @pytest.mark.parametrize(
     ("override", "message"),
     [
-        ("algo.kwargs.learning_rat=1.0e-4", r"^algo\.kwargs\.learning_rat: unknown key; valid: .*learning_rate"),
-        ("env.kwargs.max_episode_step=10", r"^env\.kwargs\.max_episode_step: unknown key"),
-        ("eval.episode=3", r"^eval\.episode: unknown key"),
-        ("policy_kwargs.net_arc=[64]", r"^policy_kwargs\.net_arc: unknown key"),
-        ("residual.base_kwargs.etta=3", r"^residual\.base_kwargs\.etta: unknown key; valid: eta, "),
-        ("bogus=1", r"^bogus: unknown key"),
-        ("algo.kwargs.n_steps=12.5", r"^algo\.kwargs\.n_steps: expected an int, got float"),
-        ("algo.kwargs.n_steps=true", r"^algo\.kwargs\.n_steps: expected an int, got bool"),
-        ("algo.kwargs.learning_rate=lin_3e-4", r"^algo\.kwargs\.learning_rate: expected a number .*schedules"),
-        ("residual.include_base_action=1", r"^residual\.include_base_action: expected a bool"),
-        ("normalize.obs=yes please", r"^normalize\.obs: expected a bool"),
-        ("policy_kwargs.activation_fn=torch.nn.Tanh", r"^policy_kwargs\.activation_fn: expected one of tanh"),
-        ("policy_kwargs.net_arch={pi: [64], qf: [64]}", r"^policy_kwargs\.net_arch\.qf: unknown key"),
-        ("policy_kwargs.features_extractor_class=Flatten", r"^policy_kwargs\.features_extractor_class: needs a"),
-        ("residual.scale=1.5", r"^residual\.scale: must lie in \(0, 1\]"),
-        ("residual.scale=0", r"^residual\.scale: must lie in \(0, 1\]"),
-        ("residual.history=-1", r"^residual\.history: must be >= 0"),
-        ("residual.base=baselines.nope:Thing", r"^residual\.base: cannot import module 'baselines\.nope'"),
-        ("algo.kwargs.gamma=1.2", r"^algo\.kwargs\.gamma: must lie in \(0, 1\]"),
-        ("algo.kwargs.batch_size=1000", r"^algo\.kwargs\.batch_size: must divide the rollout size"),
-        ("algo.kwargs.seed=3", r"^algo\.kwargs\.seed: set by the trainer; use the top-level seed"),
-        ("algo.kwargs.policy_kwargs={}", r"^algo\.kwargs\.policy_kwargs: set by the trainer"),
-        ("algo.name=sac", r"^algo\.name: the config is for 'sac' but the trainer is 'ppo'"),
-        ("seed=42", r"^seed: must be >= 100000"),
-        ("seed=10000000", r"^seed: must be <= "),
-        ("eval.seed=100000", r"^eval\.seed: must be >= 900000"),
-        ("eval.seed=999990", r"^eval\.seed: must be <= 999968"),
-        ("env.id=QuadSO3Track-Nope-v0", r"^env\.id: "),
-        ("env.kwargs.task=nope", r"^env\.kwargs: unknown task 'nope'"),
-        ("env.kwargs.num_envs=3", r"^env\.kwargs\.num_envs: set by the trainer"),
+        # unknown keys, each with the valid keys of its section
+        ("algo.learning_rat=1.0e-4", r"^algo\.learning_rat: unknown key; valid keys: .*learning_rate"),
+        ("env.kwargs.max_episode_step=10", r"^env\.kwargs\.max_episode_step: unknown key; valid keys: .*max_e"),
+        ("eval.episode=3", r"^eval\.episode: unknown key; valid keys: freq, episodes, seed$"),
+        ("policy_kwargs.net_arc=[64]", r"^policy_kwargs\.net_arc: unknown key; valid keys: net_arch, "),
+        ("residual.base_kwargs.etta=3", r"^residual\.base_kwargs\.etta: unknown key; valid keys: eta, "),
+        ("policy_kwargs.net_arch={pi: [64], qf: [64]}", r"^policy_kwargs\.net_arch\.qf: unknown key; valid keys: pi, "),
+        ("bogus=1", r"^bogus: unknown key; valid keys: name, env, algo, "),
+        ("algo.kwargs={learning_rate: 1.0e-4}", r"^algo\.kwargs: not an SB3 argument: .* in the algo section itself"),
+        # wrong types: strict, no strings for numbers or bools
+        ("algo.n_steps=12.5", r"^algo\.n_steps: Input should be a valid integer \(got 12\.5\)"),
+        ("algo.n_steps=true", r"^algo\.n_steps: Input should be a valid integer \(got True\)"),
+        ("algo.n_steps='3'", r"^algo\.n_steps: Input should be a valid integer \(got '3'\)"),
+        ("algo.learning_rate=lin_3e-4", r"^algo\.learning_rate: expected a number \(.*schedules cannot be given"),
+        ("residual.include_base_action=1", r"^residual\.include_base_action: Input should be a valid boolean"),
+        ("normalize.obs='no'", r"^normalize\.obs: Input should be a valid boolean \(got 'no'\)"),
+        ("normalize.obs=yes please", r"^normalize\.obs: Input should be a valid boolean"),
+        ("residual.base_kwargs.eta='8'", r"^residual\.base_kwargs\.eta: Input should be a valid number"),
+        ("env.kwargs.max_episode_steps='50'", r"^env\.kwargs\.max_episode_steps: Input should be a valid integer"),
+        ("log_std_init=small", r"^log_std_init: Input should be a valid number"),
+        ("policy_kwargs.activation_fn=torch.nn.Tanh", r"^policy_kwargs\.activation_fn: Input should be 'tanh', 'relu'"),
+        ("policy_kwargs.features_extractor_class=Flatten", r"^policy_kwargs\.features_extractor_class: needs a Python"),
+        # bad values, with the allowed range
+        ("residual.scale=1.5", r"^residual\.scale: must lie in \(0, 1\] \(got 1\.5\)"),
+        ("residual.scale=0", r"^residual\.scale: must lie in \(0, 1\] \(got 0"),
+        ("residual.history=-1", r"^residual\.history: must lie in \[0, 100\]"),
+        ("policy_kwargs.net_arch=[64, 0]", r"^policy_kwargs\.net_arch\[1\]: must be >= 1"),
+        ("algo.gamma=1.2", r"^algo\.gamma: must lie in \(0, 1\]"),
         ("n_timesteps=-5", r"^n_timesteps: must be >= 0"),
-        ("log_std_init=small", r"^log_std_init: expected a number"),
+        ("algo.batch_size=1000", r"^algo\.batch_size: must divide the rollout size n_steps \* env\.n_envs = 256 \* 64"),
+        ("residual.base=baselines.nope:Thing", r"^residual\.base: cannot import module 'baselines\.nope'"),
+        ("env.kwargs.task=nope", r"^env\.kwargs\.task: unknown task 'nope'; presets: "),
+        ("policy_kwargs.log_std_init=-1.0", r"^log_std_init: given twice"),
+        # what the trainer sets
+        ("algo.seed=3", r"^algo\.seed: set by the trainer; use the top-level seed"),
+        ("algo.policy_kwargs={}", r"^algo\.policy_kwargs: set by the trainer"),
+        ("env.kwargs.num_envs=3", r"^env\.kwargs\.num_envs: set by the trainer"),
+        ("algo.name=sac", r"^algo\.name: the config is for 'sac' but the trainer is 'ppo'"),
+        # seed ranges (64 envs: seeds seed .. seed + 63)
+        ("seed=42", r"^seed: must lie in \[100000, 899936\]: the training seeds .*; 42 is a tuning seed"),
+        ("seed=950000", r"^seed: must lie in \[100000, 899936\].*; 950000 is a validation seed"),
+        ("seed=10000000", r"^seed: must lie in \[100000, 899936\].*leaderboard's held-out seeds, never used"),
+        ("eval.seed=100000", r"^eval\.seed: must lie in \[900000, 999968\]"),
+        ("eval.seed=999990", r"^eval\.seed: must lie in \[900000, 999968\]"),
+        # env ids: registered quad_env ones only
+        ("env.id=QuadSO3Track-Nope-v0", r"^env\.id: not a registered environment; quad_env ids: QuadSO3Track-v0, "),
+        ("env.id=Nope-v0", r"^env\.id: not a registered environment; quad_env ids: "),
+        ("env.id=CartPole-v1", r"^env\.id: not a quad_env environment; quad_env ids: .*QuadSO3Track-Realistic-v0"),
     ],
 )
 def test_config_errors_name_the_key(override, message):
-    with pytest.raises(ValueError, match=message):
-        load_config(REPO / "configs/residual.yaml", algo="ppo", overrides=[override])
+    path = REPO / "configs/residual.yaml"
+    with pytest.raises(ConfigError) as err:
+        load_config(path, algo="ppo", overrides=[override])
+    head = f"config {path}: "
+    assert str(err.value).startswith(head)
+    assert re.search(message, str(err.value)[len(head) :]), str(err.value)
+
+
+def test_config_errors_are_all_reported():
+    with pytest.raises(ConfigError) as err:
+        load_config(REPO / "configs/residual.yaml", overrides=["residual.scale=2", "eval.episode=3", "algo.gamma='x'"])
+    lines = str(err.value).splitlines()[1:]
+    assert [line.split(":")[0].strip() for line in lines] == ["algo.gamma", "residual.scale", "eval.episode"]
 
 
 def test_config_set_overrides_and_yaml_floats():
     cfg = load_config(
         REPO / "configs/residual.yaml",
         algo="ppo",
-        overrides=["algo.kwargs.learning_rate=1e-4", "env.kwargs.max_episode_steps=200", "residual.scale=0.1"],
+        overrides=["algo.learning_rate=1e-4", "env.kwargs.max_episode_steps=200", "residual.scale=0.1"],
     )
     assert cfg.algo.kwargs["learning_rate"] == 1e-4 and isinstance(cfg.algo.kwargs["learning_rate"], float)
     assert cfg.env.kwargs["max_episode_steps"] == 200 and cfg.residual.scale == 0.1
     plain = load_config(REPO / "configs/residual.yaml", overrides=["residual=null", "policy_kwargs.net_arch=[8]"])
     assert plain.residual is None and list(plain.policy_kwargs["net_arch"]) == [8]
-    with pytest.raises(ValueError, match=r"expected section\.key=value"):
+    with pytest.raises(ConfigError, match=r"expected section\.key=value"):
         apply_overrides({}, ["no_equals_sign"])
-    with pytest.raises(ValueError, match=r"^residual\.scale: is not a mapping"):
+    with pytest.raises(ConfigError, match=r"^residual\.scale: is not a mapping"):
         apply_overrides({"residual": {"scale": 0.2}}, ["residual.scale.x=1"])
-    with pytest.raises(Exception, match="duplicate key"):
-        yaml_load("a: 1\na: 2\n")
+    with pytest.raises(ConfigError, match=r"--set algo\.gamma is not valid YAML"):
+        apply_overrides({}, ["algo.gamma=[0.9"])
     sac = load_config(REPO / "configs/sac_residual.yaml")
-    assert common.sb3_algo_kwargs(sac)["train_freq"] == (1, "step")  # a tuple again for SB3
+    assert common.sb3_algo_kwargs(sac)["train_freq"] == (1, "step")  # a tuple for SB3, a list in YAML
+    assert "train_freq: [1, step]" in dump_config(sac)
+
+
+MINIMAL = "env: {id: QuadSO3Track-Nominal-v0, n_envs: 4}\nalgo: {name: ppo}\nn_timesteps: 1000\n"
+
+
+def test_config_file_rules(tmp_path):
+    """YAML 1.2 floats, duplicate keys, and strict types in a config file (not only in --set values)."""
+    path = tmp_path / "mini.yaml"
+    path.write_text(MINIMAL.replace("{name: ppo}", "{name: ppo, learning_rate: 1e-4, n_steps: 8, batch_size: 32}"))
+    cfg = load_config(path)
+    assert cfg.name == "mini" and cfg.algo.kwargs["learning_rate"] == 1e-4
+    assert isinstance(cfg.algo.kwargs["learning_rate"], float)
+    path.write_text(MINIMAL + "seed: 100000\nseed: 200000\n")
+    with pytest.raises(ConfigError, match=r"duplicate key 'seed'"):
+        load_config(path)
+    for text, message in [
+        ("normalize: {obs: 'no'}", r"normalize\.obs: Input should be a valid boolean \(got 'no'\)"),
+        ("residual: {history: '3'}", r"residual\.history: Input should be a valid integer \(got '3'\)"),
+        ("eval: {episodes: 3.0}", r"eval\.episodes: Input should be a valid integer \(got 3\.0\)"),
+    ]:
+        path.write_text(MINIMAL + text + "\n")
+        with pytest.raises(ConfigError, match=message):
+            load_config(path)
+    path.write_text(MINIMAL + "residual: {scale: 1}\nnormalize: {obs: false}\n")  # an int where a float is wanted
+    cfg = load_config(path)
+    assert cfg.residual.scale == 1.0 and isinstance(cfg.residual.scale, float) and cfg.normalize.obs is False
+    with pytest.raises(ConfigError, match=r"mini\.yaml: algo: required key is missing"):
+        parse_config(parse_yaml(MINIMAL.replace("algo: {name: ppo}\n", "")), what=f"config {path}")
+    assert parse_config(parse_yaml(MINIMAL.replace("algo: {name: ppo}\n", "")), algo="sac").algo.name == "sac"
+
+
+def test_parsing_builds_no_env_and_no_model(monkeypatch):
+    """Validation reads signatures and the registry; it never calls gymnasium.make, an env, its core, a base
+    controller or an SB3 constructor (each is replaced by one that fails, keeping its signature)."""
+    from sb3_contrib import RecurrentPPO
+
+    import quad_env.core
+    import quad_env.env
+    from train import config
+
+    def refuse(original):
+        @functools.wraps(original)
+        def built(*args, **kwargs):
+            raise AssertionError(f"parsing a config called {original.__qualname__}")
+
+        return built
+
+    owners = [(gym, "make"), (gym, "make_vec"), (gym.vector, "SyncVectorEnv")]
+    owners += [(cls, "__init__") for cls in (QuadSO3TrackVectorEnv, quad_env.env.QuadSO3TrackEnv)]
+    owners += [(cls, "__init__") for cls in (quad_env.core.TrackingCore, PDCompensator, PPO, SAC, RecurrentPPO)]
+    for owner, name in owners:
+        monkeypatch.setattr(owner, name, refuse(getattr(owner, name)))
+    for cached in (config._env_arguments, config._algo_arguments, config._policy_arguments, config._base_arguments):
+        cached.cache_clear()  # (so that these are read afresh, under the patches)
+    for name, algo in TRAIN_CONFIGS.items():
+        cfg = load_config(REPO / "configs" / f"{name}.yaml", algo=algo, overrides=["env.kwargs={task: payload}"])
+        assert cfg.env.kwargs == {"task": "payload"}
+    with pytest.raises(ConfigError, match=r"env\.kwargs\.max_rate: Input should be a valid number"):
+        load_config(REPO / "configs/residual.yaml", overrides=["env.kwargs.max_rate=fast"])
+    with pytest.raises(AssertionError, match="parsing a config called"):
+        gym.make_vec(REALISTIC, num_envs=1, vectorization_mode="vector_entry_point")
 
 
 def test_cli_reports_config_errors(capsys, tmp_path):
-    argv = [str(REPO / "configs/residual.yaml"), "--out", str(tmp_path / "x"), "--set", "algo.kwargs.n_step=3"]
+    argv = [str(REPO / "configs/residual.yaml"), "--out", str(tmp_path / "x"), "--set", "algo.n_step=3"]
     assert common.main("ppo", argv) == 2
-    assert "algo.kwargs.n_step: unknown key" in capsys.readouterr().err
+    assert "algo.n_step: unknown key; valid keys: policy, learning_rate, n_steps" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_dumped_config_reads_back_equal(tmp_path):
+    """What a run directory's config.yaml holds reads back as the same config, including strings that look like
+    numbers, tuples for SB3 and every default."""
+    cfg = load_config(
+        REPO / "configs/sac_residual.yaml", overrides=["output='1e3'", "env.kwargs={max_torque: [1, 2, 3]}"]
+    )
+    assert cfg.output == "1e3" and cfg.env.kwargs["max_torque"] == (1.0, 2.0, 3.0)
+    path = tmp_path / "config.yaml"
+    path.write_text(dump_config(cfg))
+    again = load_config(path)
+    assert again == cfg and dump_config(again) == path.read_text()
+    assert cfg.replace(**{"residual.scale": 0.5}).residual.scale == 0.5
 
 
 # -- zero residual = the base controller ----------------------------------------------------------------------------
@@ -411,6 +517,8 @@ def test_ppo_smoke_run(ppo_run):
     assert PPO.load(ppo_run / "model.zip").num_timesteps == 1536
     cfg = load_config(ppo_run / "config.yaml")
     assert cfg.residual.history == 2 and cfg.env.n_envs == 4  # the resolved config holds the overrides
+    given = load_config(REPO / "configs/residual.yaml", algo="ppo", overrides=[*PPO_TINY, "seed=100000"])
+    assert cfg == given and (ppo_run / "config.yaml").read_text() == dump_config(given)  # it round-trips
     skipped = _evaluate_run(ppo_run)
     if skipped:
         pytest.skip(skipped)

@@ -65,7 +65,6 @@ from train.config import (
     resolve_name,
     sb3_algo_kwargs,
     sb3_policy_kwargs,
-    thaw,
 )
 
 __all__ = [
@@ -129,7 +128,7 @@ def make_native_env(config: Config, num_envs: int, autoreset_mode: Any = None) -
         num_envs=num_envs,
         vectorization_mode="vector_entry_point",
         autoreset_mode=autoreset_mode or AutoresetMode.NEXT_STEP,
-        **thaw(config.env.kwargs),
+        **config.env.kwargs,
     )
 
 
@@ -138,8 +137,8 @@ def _residual_args(config: Config, env: Any) -> dict[str, Any]:
     res = config.residual
     if res is None:
         return {"base": None, "scale": 1.0, "include_base_action": False, "history": 0}
-    cls = resolve_name(res.base, "residual.base")
-    base = cls.from_env(env, **thaw(res.base_kwargs))
+    cls = resolve_name(res.base)
+    base = cls.from_env(env, **res.base_kwargs)
     hook = None
     if _is_stateful(base):
 
@@ -496,20 +495,13 @@ def _run_dir(config: Config) -> Path:
 def _policy_json(config: Config) -> dict[str, Any]:
     import quad_env
 
-    residual = None if config.residual is None else {
-        "base": config.residual.base,
-        "base_kwargs": thaw(config.residual.base_kwargs),
-        "scale": config.residual.scale,
-        "include_base_action": config.residual.include_base_action,
-        "history": config.residual.history,
-    }  # fmt: skip
     return {
         "loader": POLICY_LOADER,
         "algo": config.algo.name,
         "policy": config.algo.policy,
-        "residual": residual,
+        "residual": None if config.residual is None else config.residual.model_dump(mode="json"),
         "env_id": config.env.id,
-        "env_kwargs": thaw(config.env.kwargs),
+        "env_kwargs": config.env.model_dump(mode="json")["kwargs"],
         "quad_env_version": quad_env.__version__,
     }
 
@@ -636,9 +628,7 @@ def build_parser(algo: str) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="training seed base (100000-899999); overrides the config's seed")
     p.add_argument("--out", help="run directory (default: <output>/<name>-<algo>-seed<seed>-<timestamp>)")
     p.add_argument("--timesteps", type=int, help="total env steps; overrides n_timesteps")
-    p.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. algo.kwargs.gamma=0.98"
-    )
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. algo.gamma=0.98")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue RUN_DIR from its latest checkpoint")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
