@@ -25,7 +25,7 @@ log_std_init: -1.0            # std 0.37 of max torque: enough to explore from s
 zero_init_residual: false     # SB3's orthogonal init (gain 0.01 on the action layer)
 critic_warmup_steps: 0
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-# Budget: as configs/residual.yaml (~8,300 env steps/s measured on the shared 2-core VM): ~14 minutes.
+# Budget: as configs/residual.yaml (400 rollouts of 16384 env steps, an evaluation every 10 rollouts).
 n_timesteps: 6553600
 seed: 100000
 torch_threads: 1

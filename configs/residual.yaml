@@ -32,14 +32,11 @@ log_std_init: -2.0            # exploration std 0.135 (x scale: 0.034 of max tor
 zero_init_residual: true      # at step 0 the policy is exactly the PD compensator
 critic_warmup_steps: 163840   # 10 rollouts: fit the value function before the actor moves
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-# Budget (~15 min on the 2-core VM): measured 8,300 env steps/s for this config under a load average of 14-18 from
-# other jobs (1.9 s per 16384-step rollout + update, 1.5 s per evaluation; numba_threads 1, torch_threads 1), and
-# 9,700 steps/s at load ~2: the full 6.55 M steps (400 rollouts, 40 evaluations) took 11.2 min at load ~2 and
-# take ~14 min at load ~17. That run improved the validation IQM IAE from 0.00869 (PD alone) to 0.00787.
+# Budget: 400 rollouts of 16384 env steps (6.55 M), an evaluation every 10 rollouts.
 n_timesteps: 6553600
 seed: 100000
 torch_threads: 1
-numba_threads: 1              # env kernels single-threaded: 13x faster than 2 threads on the shared machine
+numba_threads: 1              # env kernels single-threaded: parallel kernels stall when other work shares the cores
 eval: {freq: 163840, episodes: 32, seed: 900000}
 checkpoint_freq: 655360
 output: runs

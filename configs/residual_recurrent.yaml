@@ -34,8 +34,7 @@ log_std_init: -2.0
 zero_init_residual: true
 critic_warmup_steps: 163840
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-# Budget: measured 4,500 env steps/s (64 envs, same shared 2-core VM, load average ~10-15): 440 rollouts of
-# 8192 steps = 3.6 M steps in about 14 minutes.
+# Budget: 440 rollouts of 8192 env steps (3.6 M), an evaluation every 20 rollouts.
 n_timesteps: 3604480
 seed: 100000
 torch_threads: 1

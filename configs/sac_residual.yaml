@@ -29,8 +29,7 @@ log_std_init: -2.0            # SAC's state-dependent log std starts at -2 every
 zero_init_residual: true      # tanh(0) = 0: the initial mean residual is exactly 0
 critic_warmup_steps: 50000
 normalize: {obs: true, reward: false, clip_obs: 10.0}   # SB3 normalizes replayed observations with current stats
-# Budget: measured 376 env steps/s (16 envs, 2 gradient steps of batch 256 per vector step, shared 2-core VM,
-# load average ~10-15): 300 k steps in about 14 minutes.
+# Budget: 300 k env steps (the replay buffer holds them all), 35 k gradient steps after learning_starts, 12 evaluations.
 n_timesteps: 300000
 seed: 100000
 torch_threads: 1

@@ -1,7 +1,7 @@
 """Training stack: the residual wrapper, config validation, the CLIs end to end, loading a run for evaluation.
 
-Everything runs tiny (4 envs, 50-step episodes, ~1-2k env steps per training) so the file stays within a couple of
-minutes on a loaded 2-core machine. The trainings use the shipped configs, shrunk with ``--set`` overrides.
+Everything runs tiny (4 envs, 50-step episodes, ~1-2k env steps per training) so that the file stays a smoke test,
+not a training run. The trainings use the shipped configs, shrunk with ``--set`` overrides.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ that gives the leaderboard a trained policy.
 [--device cpu]`` (likewise ``train.sac``, ``train.recurrent_ppo``) runs :func:`main`:
 
 1. ``torch.set_num_threads(config.torch_threads)`` and ``numba.set_num_threads(config.numba_threads)`` before
-   anything else (on a shared 2-core machine the env's parallel numba kernels stall: 1 thread was 13x faster);
+   anything else (one thread each by default: torch's, numba's and other processes' threads would otherwise
+   compete for the same few cores, and the env's parallel kernels stall when they do);
 2. training env: ``gymnasium.make_vec(env.id, num_envs=n_envs, autoreset_mode=SAME_STEP, **env.kwargs)`` (the
    native vector env), then :class:`quad_env.wrappers.ResidualActionWrapper` with the base built by
    ``Base.from_env(venv, **base_kwargs)`` (no wrapper without a ``residual`` section), then
@@ -304,8 +305,8 @@ def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
     ``env`` (``Base.from_env(env, **base_kwargs)``: the nominal inertia of that env's task), so build one policy
     per env. ``env`` must give the observations the model was trained on.
 
-    Side effect: lowers ``torch.get_num_threads()`` to the run's ``torch_threads`` (default 1). These networks are
-    tiny; with 2 intra-op threads on the shared 2-core VM one step of a 32-env batch took 11 ms instead of 1.2 ms.
+    Side effect: lowers ``torch.get_num_threads()`` to the run's ``torch_threads`` (default 1): these networks are
+    tiny, so intra-op threads cost more in synchronization than they save, and they compete with the env's.
     """
     run_dir, model_path, stats_path = _model_files(path)
     config = load_config(run_dir / "config.yaml")
