@@ -3,18 +3,17 @@
 #   python -m train.recurrent_ppo configs/residual_recurrent.yaml
 algo:
   name: recurrent_ppo
-  kwargs:
-    policy: MlpLstmPolicy
-    learning_rate: 3.0e-4
-    n_steps: 128              # sequences of 1.28 s per env per rollout (8192 transitions)
-    batch_size: 2048          # 4 minibatches per epoch
-    n_epochs: 5
-    gamma: 0.985
-    gae_lambda: 0.95
-    clip_range: 0.2
-    ent_coef: 0.0
-    max_grad_norm: 0.5
-    target_kl: 0.03
+  policy: MlpLstmPolicy
+  learning_rate: 3.0e-4
+  n_steps: 128              # sequences of 1.28 s per env per rollout (8192 transitions)
+  batch_size: 2048          # 4 minibatches per epoch
+  n_epochs: 5
+  gamma: 0.985
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  target_kl: 0.03
 env:
   id: QuadSO3Track-Realistic-v0
   n_envs: 64
@@ -35,8 +34,7 @@ log_std_init: -2.0
 zero_init_residual: true
 critic_warmup_steps: 163840
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-# Budget: measured 4,500 env steps/s (64 envs, same shared 2-core VM, load average ~10-15): 440 rollouts of
-# 8192 steps = 3.6 M steps in about 14 minutes.
+# Budget: 440 rollouts of 8192 env steps (3.6 M), an evaluation every 20 rollouts.
 n_timesteps: 3604480
 seed: 100000
 torch_threads: 1

@@ -5,7 +5,8 @@ that gives the leaderboard a trained policy.
 [--device cpu]`` (likewise ``train.sac``, ``train.recurrent_ppo``) runs :func:`main`:
 
 1. ``torch.set_num_threads(config.torch_threads)`` and ``numba.set_num_threads(config.numba_threads)`` before
-   anything else (on a shared 2-core machine the env's parallel numba kernels stall: 1 thread was 13x faster);
+   anything else (one thread each by default: torch's, numba's and other processes' threads would otherwise
+   compete for the same few cores, and the env's parallel kernels stall when they do);
 2. training env: ``gymnasium.make_vec(env.id, num_envs=n_envs, autoreset_mode=SAME_STEP, **env.kwargs)`` (the
    native vector env), then :class:`quad_env.wrappers.ResidualActionWrapper` with the base built by
    ``Base.from_env(venv, **base_kwargs)`` (no wrapper without a ``residual`` section), then
@@ -65,7 +66,6 @@ from train.config import (
     resolve_name,
     sb3_algo_kwargs,
     sb3_policy_kwargs,
-    thaw,
 )
 
 __all__ = [
@@ -129,7 +129,7 @@ def make_native_env(config: Config, num_envs: int, autoreset_mode: Any = None) -
         num_envs=num_envs,
         vectorization_mode="vector_entry_point",
         autoreset_mode=autoreset_mode or AutoresetMode.NEXT_STEP,
-        **thaw(config.env.kwargs),
+        **config.env.kwargs,
     )
 
 
@@ -138,8 +138,8 @@ def _residual_args(config: Config, env: Any) -> dict[str, Any]:
     res = config.residual
     if res is None:
         return {"base": None, "scale": 1.0, "include_base_action": False, "history": 0}
-    cls = resolve_name(res.base, "residual.base")
-    base = cls.from_env(env, **thaw(res.base_kwargs))
+    cls = resolve_name(res.base)
+    base = cls.from_env(env, **res.base_kwargs)
     hook = None
     if _is_stateful(base):
 
@@ -305,8 +305,8 @@ def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
     ``env`` (``Base.from_env(env, **base_kwargs)``: the nominal inertia of that env's task), so build one policy
     per env. ``env`` must give the observations the model was trained on.
 
-    Side effect: lowers ``torch.get_num_threads()`` to the run's ``torch_threads`` (default 1). These networks are
-    tiny; with 2 intra-op threads on the shared 2-core VM one step of a 32-env batch took 11 ms instead of 1.2 ms.
+    Side effect: lowers ``torch.get_num_threads()`` to the run's ``torch_threads`` (default 1): these networks are
+    tiny, so intra-op threads cost more in synchronization than they save, and they compete with the env's.
     """
     run_dir, model_path, stats_path = _model_files(path)
     config = load_config(run_dir / "config.yaml")
@@ -496,20 +496,13 @@ def _run_dir(config: Config) -> Path:
 def _policy_json(config: Config) -> dict[str, Any]:
     import quad_env
 
-    residual = None if config.residual is None else {
-        "base": config.residual.base,
-        "base_kwargs": thaw(config.residual.base_kwargs),
-        "scale": config.residual.scale,
-        "include_base_action": config.residual.include_base_action,
-        "history": config.residual.history,
-    }  # fmt: skip
     return {
         "loader": POLICY_LOADER,
         "algo": config.algo.name,
         "policy": config.algo.policy,
-        "residual": residual,
+        "residual": None if config.residual is None else config.residual.model_dump(mode="json"),
         "env_id": config.env.id,
-        "env_kwargs": thaw(config.env.kwargs),
+        "env_kwargs": config.env.model_dump(mode="json")["kwargs"],
         "quad_env_version": quad_env.__version__,
     }
 
@@ -636,9 +629,7 @@ def build_parser(algo: str) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="training seed base (100000-899999); overrides the config's seed")
     p.add_argument("--out", help="run directory (default: <output>/<name>-<algo>-seed<seed>-<timestamp>)")
     p.add_argument("--timesteps", type=int, help="total env steps; overrides n_timesteps")
-    p.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. algo.kwargs.gamma=0.98"
-    )
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. algo.gamma=0.98")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue RUN_DIR from its latest checkpoint")
     p.add_argument("--device", default="cpu", help="torch device (default cpu)")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
