@@ -57,6 +57,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 
 from quad_env.files import write_atomic
+from quad_env.sim.jit import set_num_threads
 from train.config import (
     ALGORITHMS,
     Config,
@@ -674,8 +675,6 @@ def main(algo: str, argv: Sequence[str] | None = None) -> int:
 
 
 def _set_threads(config: Config) -> None:
-    """``torch.set_num_threads(torch_threads)`` and ``numba.set_num_threads(numba_threads)``."""
-    import numba
-
+    """``torch.set_num_threads(torch_threads)`` and the env kernels' threads (``numba_threads``)."""
     torch.set_num_threads(config.torch_threads)
-    numba.set_num_threads(min(config.numba_threads, numba.config.NUMBA_NUM_THREADS))
+    set_num_threads(config.numba_threads)
