@@ -46,8 +46,14 @@ __all__ = [
 MAX_REFERENCE_RATE = 10.0
 """Upper bound on |dzeta_d/dt| (rad/s) that a task's reference may have."""
 
-MAX_REFERENCE_ANGLE = 2 * np.pi - 0.5
-"""Upper bound on |zeta_d| (rad): Jr^-1 is singular at 2 pi."""
+MAX_REFERENCE_ANGLE = 1.5 * np.pi
+"""Upper bound on |zeta_d| (rad) of every task's reference. Exponential coordinates stretch a rotation error
+perpendicular to zeta_d by ``|Jr^-1(zeta_d)| = (t/2) / |sin(t/2)|``, ``t = |zeta_d|`` (eq 14), which grows without
+bound towards 2 pi, where Jr^-1 is singular. A controller that works in these coordinates, as the paper's does, then
+sees a small attitude error as a large ``zeta_e`` outside its linearization: at t = 5.78 rad the paper's PD loses a
+constant hold from a 0.3 rad initial error, while a controller on SO(3) (Lee et al.'s) holds it. At 3 pi / 2 the
+stretch is at most 3.3 and the paper's PD holds a constant reference from initial errors up to 1 rad
+(``tests/test_tasks.py``)."""
 
 PAYLOAD_KINDS = ("none", "scenario", "box", "random_box", "liquid", "random_liquid", "random")
 REFERENCE_KINDS = ("paper", "pitch90", "through_pi", "sinusoid", "hold", "random_smooth")
@@ -230,8 +236,11 @@ class ReferenceDist:
             raise ValueError(f"reference has {terms} terms per axis; at most {MAX_TERMS}")
         if rate > MAX_REFERENCE_RATE:
             raise ValueError(f"reference rate bound {rate:.3g} rad/s exceeds {MAX_REFERENCE_RATE} rad/s")
-        if angle > MAX_REFERENCE_ANGLE and self.kind != "random_smooth":
-            raise ValueError(f"reference |zeta_d| may reach {angle:.3g} rad; at most {MAX_REFERENCE_ANGLE:.3g} rad")
+        if angle > MAX_REFERENCE_ANGLE:
+            raise ValueError(
+                f"reference |zeta_d| may reach {angle:.3g} rad; at most {MAX_REFERENCE_ANGLE:.3g} rad (3 pi / 2: "
+                "exponential coordinates degenerate towards 2 pi; see quad_env.tasks.MAX_REFERENCE_ANGLE)"
+            )
 
     def _build(self) -> references.SumOfSines | tuple:
         """The deterministic reference, or for ``random_smooth`` its checked arguments (no draw)."""

@@ -150,3 +150,43 @@ def test_disturbance_draws_are_those_of_separate_numpy_calls():
     starts = np.cumsum(rng.exponential(1 / 0.2, size=tasks.MAX_IMPULSES))
     pulses = rng.uniform(0.05, 0.2, size=(tasks.MAX_IMPULSES, 1)) * unit(rng.normal(size=(tasks.MAX_IMPULSES, 3)))
     np.testing.assert_array_equal(row, np.concatenate([const, amplitude, omega, phase, starts, pulses.ravel()]))
+
+
+def _hold(angle: float, initial: tuple[float, float]) -> dict:
+    axis = np.array([1.0, 2.0, -1.0]) / np.sqrt(6.0)
+    reference = {"kind": "hold", "params": {"offset": tuple(angle * axis)}}
+    return {"preset": "nominal", "initial": {"angle": initial}, "reference": reference}
+
+
+def test_references_beyond_three_halves_pi_are_refused():
+    with pytest.raises(ValueError, match=r"reference \|zeta_d\| may reach 5.78 rad; at most 4.71 rad"):
+        tasks.get_task(_hold(5.78, (0.0, 0.3)))
+    with pytest.raises(ValueError, match="at most 4.71 rad"):  # random references by their bound sqrt(3) max_angle
+        tasks.get_task({"preset": "nominal", "reference": {"params": {"max_angle": 3.0}}})
+    tasks.get_task(_hold(4.71, (0.0, 1.0)))
+
+
+def _final_errors(task: dict, controller: type) -> np.ndarray:
+    from quad_env.vector_env import QuadSO3TrackVectorEnv
+
+    env = QuadSO3TrackVectorEnv(num_envs=32, task=task, max_error_angle=None)
+    obs, _ = env.reset(seed=1)
+    policy = controller.from_env(env)
+    policy.reset(32)
+    for _ in range(300):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+    return info["error_function"]
+
+
+def test_the_paper_controller_holds_a_reference_at_the_bound(monkeypatch):
+    """At |zeta_d| = 4.71 rad (the bound, 3 pi / 2) the paper's PD, which works in exponential coordinates, settles from initial errors up
+    to 1 rad. At 5.78 rad (allowed before this bound) it loses holds from 0.3 rad, where Lee's geometric controller,
+    on SO(3) itself, holds them all: the reason for the bound (see tasks.MAX_REFERENCE_ANGLE)."""
+    from baselines.geometric import GeometricLee
+    from baselines.pd_compensator import PDCompensator
+
+    assert np.all(_final_errors(_hold(4.71, (0.0, 1.0)), PDCompensator) < 1e-9)
+    monkeypatch.setattr(tasks, "MAX_REFERENCE_ANGLE", 2 * np.pi - 0.5)
+    near_two_pi = _hold(5.78, (0.0, 0.3))
+    assert np.all(_final_errors(near_two_pi, GeometricLee) < 1e-9)
+    assert np.sum(_final_errors(near_two_pi, PDCompensator) > 1e-3) >= 2
