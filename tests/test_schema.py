@@ -2,6 +2,7 @@
 
 from typing import Annotated
 
+import numpy as np
 import pydantic
 import pytest
 
@@ -42,3 +43,20 @@ def test_duplicate_key_is_an_error():
 def test_errors_name_the_dotted_key(text, message):
     with pytest.raises(ConfigError, match=message):
         validate(Top, parse_yaml(text), "cfg")
+
+
+def test_checked_scalars_refuse_what_they_would_otherwise_convert():
+    from quad_env.schema import flag, number, real
+
+    assert real("x", 2, 0.0, 3.0) == 2.0 and isinstance(real("x", np.float32(0.5), 0.0, 1.0), float)
+    assert number("x", float("inf")) == float("inf")
+    for bad in ("2", True, 1j, None):
+        with pytest.raises(ValueError, match=r"x must be a number in \[0, 3\] m, got"):
+            real("x", bad, 0.0, 3.0, "m")
+    with pytest.raises(ValueError, match="x must be finite, got nan"):
+        real("x", float("nan"))
+    with pytest.raises(ValueError, match=r"x must lie in \[0, 3\] m, got 4.0"):
+        real("x", 4, 0.0, 3.0, "m")
+    assert flag("on", np.bool_(True)) is True
+    with pytest.raises(ValueError, match="on must be True or False, got 'no'"):
+        flag("on", "no")
