@@ -5,12 +5,13 @@ A *policy* is anything with ``predict(obs, state, episode_start, deterministic) 
 are run through :func:`rollout`, one vector env batch per task.
 
 Metrics of an episode (:func:`episode_metrics`), from the error function ``e`` of eq 69 sampled at every control
-step: ``iae`` (eq 70, the rectangle rule ``sum e dt``) over the whole episode, ``iae_transient`` over its first
-``transient`` seconds and ``iae_tracking`` over the rest (the two add up to ``iae``); ``max_error``;
-``final_error`` (mean ``e`` over the last second); ``rms_angle_deg`` (geodesic angle); ``rms_rate_error``
-(rad/s); ``rms_torque`` (N m, the norm of the applied control torque); ``saturation`` (fraction of steps with an
-action component at the limit or a saturated rotor); ``failed`` (the episode terminated). A failed episode counts
-``e = 2`` (the maximum) and the last rates and torques for every step after its end, so failing never pays.
+step: ``iae`` (eq 70, :func:`quad_env.metrics.iae`: the rectangle rule ``sum |e| dt``) over the whole episode,
+``iae_transient`` over its first ``transient`` seconds and ``iae_tracking`` over the rest (the two add up to
+``iae``); ``max_error``; ``final_error`` (mean ``e`` over the last second); ``rms_angle_deg`` (geodesic angle);
+``rms_rate_error`` (rad/s); ``rms_torque`` (N m, the norm of the applied control torque); ``saturation`` (fraction
+of steps with an action component at the limit or a saturated rotor); ``failed`` (the episode terminated). A failed
+episode counts ``e = 2`` (the maximum) and the last rates and torques for every step after its end, so failing
+never pays.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from quad_env.metrics import iae
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 __all__ = ["Rollout", "rollout", "as_callable", "episode_metrics", "aggregate", "METRICS", "CVAR_ALPHA"]
@@ -150,9 +152,9 @@ def episode_metrics(r: Rollout, transient: float = 1.0) -> dict[str, np.ndarray]
     early = (r.time <= transient + 1e-9)[:, None]
     last_second = (r.time > r.time[-1] - 1.0 + 1e-9)[:, None]
     return {
-        "iae": np.sum(e, axis=0) * r.dt,
-        "iae_transient": np.sum(np.where(early, e, 0.0), axis=0) * r.dt,
-        "iae_tracking": np.sum(np.where(early, 0.0, e), axis=0) * r.dt,
+        "iae": iae(e, r.dt, axis=0),
+        "iae_transient": iae(np.where(early, e, 0.0), r.dt, axis=0),
+        "iae_tracking": iae(np.where(early, 0.0, e), r.dt, axis=0),
         "max_error": np.max(e, axis=0),
         "final_error": np.sum(np.where(last_second, e, 0.0), axis=0) / np.sum(last_second),
         "rms_angle_deg": np.degrees(np.sqrt(np.mean(angle**2, axis=0))),

@@ -27,7 +27,7 @@ def test_metrics_follow_their_definitions(pd_rollout):
     r, env = pd_rollout
     m = episode_metrics(r)
     e = r.error_function
-    np.testing.assert_allclose(m["iae"], metrics.iae(e, r.dt, axis=0))
+    np.testing.assert_array_equal(m["iae"], metrics.iae(e, r.dt, axis=0))  # the same function, bitwise
     np.testing.assert_allclose(m["iae_transient"] + m["iae_tracking"], m["iae"], rtol=1e-12)
     np.testing.assert_allclose(m["iae_transient"], metrics.iae(e[:100], r.dt, axis=0))  # first second: 100 steps
     np.testing.assert_allclose(m["max_error"], e.max(axis=0))
