@@ -6,19 +6,19 @@ Usage::
     python -m baselines.tune --controller geometric --budget 30
     python -m baselines.tune --tasks nominal liquid --episodes 4 --steps 200 --budget 10 --out /tmp/tuned
 
-Options: ``--suite FILE`` (default ``configs/leaderboard.yaml``), ``--controller NAME ...`` (``pd_compensator``,
+Options: ``--suite FILE`` (default: the packaged suite), ``--controller NAME ...`` (``pd_compensator``,
 ``geometric``, ``adaptive``; default all three, tuned one after the other in one process), ``--tasks NAME ...``
 (default every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget EVALS``
-(default 60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default ``configs/tuned`` of the repository, where the
-leaderboard's ``kwargs_file`` entries point).
+(default 60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default the packaged suite's ``tuned/``,
+where its ``kwargs_file`` entries point).
 
 Objective
 ---------
 Exactly the leaderboard's overall score: the geometric mean over the suite's tasks of ``IQM IAE (candidate) /
 IQM IAE (reference)``, the reference being the suite's ``reference`` entrant (``pd_paper``, the published gains).
-Every (controller, task) pair is run by :func:`quad_env.leaderboard.evaluate_pair` (the leaderboard's env, rollout,
+Every (controller, task) pair is run by :func:`quad_env.benchmark.evaluate_pair` (the leaderboard's env, rollout,
 ``episode_metrics`` with the suite's transient and ``aggregate``) and scored by
-:func:`quad_env.leaderboard.compute_scores`; nothing of the scoring is re-implemented here. Lower is better; the
+:func:`quad_env.benchmark.compute_scores`; nothing of the scoring is re-implemented here. Lower is better; the
 reference scores 1. The reference is evaluated once per process (and shared by all controllers) on the same seeds,
 episodes and steps as the candidates. Three things differ from the leaderboard run, for speed and to keep the
 held-out seeds untouched:
@@ -93,7 +93,6 @@ Exit status: 0; 1 when a requested controller could not be tuned (the others are
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import datetime
 import hashlib
 import inspect
@@ -110,22 +109,22 @@ import numpy as np
 import yaml
 from scipy.optimize import minimize
 
-from quad_env.files import write_atomic
-from quad_env.leaderboard import (
+from quad_env.benchmark import (
     DEFAULT_SUITE,
-    REPO_ROOT,
     SEED_STRIDE,
+    SUITES,
     Entrant,
     LeaderboardError,
     Suite,
     TaskSpec,
-    _effective_kwargs,
-    _prepare,
     compute_scores,
+    effective_kwargs,
     evaluate_pair,
     load_suite,
+    prepare,
     resolve,
 )
+from quad_env.files import write_atomic
 
 __all__ = [
     "CONTROLLERS",
@@ -150,12 +149,12 @@ __all__ = [
 ]
 
 TUNING_SEEDS = range(0, 100_000)
-"""The project's seed range for tuning controller gains (configs/leaderboard.yaml: tuning 0 - 99,999)."""
+"""The project's seed range for tuning controller gains (the suite file's seed splits: tuning 0 - 99,999)."""
 
 DEFAULT_EPISODES = 8
 DEFAULT_STEPS = 500  # 5 s at the default 10 ms control step
 DEFAULT_BUDGET = 60  # objective evaluations per controller, the start included
-DEFAULT_OUT = REPO_ROOT / "configs" / "tuned"
+DEFAULT_OUT = SUITES / "tuned"  # where the packaged suite's kwargs_file entries point
 INITIAL_STEP = math.log(1.35)  # initial simplex: +35 % on each gain
 SIGNIFICANT_DIGITS = 4
 FAILED_SCORE = 1e3
@@ -264,7 +263,7 @@ class TuningObjective:
         if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
             raise TuneError(f"steps must be a positive integer, got {steps!r}")
         for t in tasks:
-            dt = _control_dt(t)
+            dt = t.control_dt
             if not steps * dt > suite.transient:
                 raise TuneError(
                     f"steps must give episodes longer than the suite's transient ({suite.transient:g} s): task "
@@ -273,7 +272,7 @@ class TuningObjective:
         self.suite, self.tasks, self.episodes, self.steps, self.seed_offset = suite, tasks, episodes, steps, seed_offset
         # The leaderboard's evaluate_pair resets task k with suite.task_seed(task) = heldout_seed + 1000 k and runs
         # suite.episode_steps steps: a copy of the suite with the tuning offset in that field gives the tuning seeds.
-        self._run_suite = dataclasses.replace(suite, heldout_seed=seed_offset, episode_steps=steps)
+        self._run_suite = suite.model_copy(update={"heldout_seed": seed_offset, "episode_steps": steps})
         self._reference: dict[str, Any] | None = None
         self.evaluations = 0  # task batches run (reference included)
 
@@ -283,7 +282,7 @@ class TuningObjective:
 
     def run(self, policy: str, kwargs: Mapping[str, Any], name: str = "candidate") -> dict[str, Any]:
         """``{task: evaluate_pair result}`` of a policy with these kwargs on every task."""
-        prepared = _prepare(Entrant(name=name, policy=policy, kwargs=dict(kwargs)), dict(kwargs))
+        prepared = prepare(Entrant(name=name, policy=policy, kwargs=dict(kwargs)), dict(kwargs))
         out = {}
         for t in self.tasks:
             result = evaluate_pair(self._run_suite, t, prepared, self.episodes)
@@ -296,8 +295,8 @@ class TuningObjective:
     def reference_results(self) -> dict[str, Any]:
         if self._reference is None:
             ref = self.reference
-            kwargs = _effective_kwargs(ref)
-            assert kwargs is not None  # the suite's reference has no kwargs_file (parse_suite)
+            kwargs = effective_kwargs(ref, self.suite.directory)
+            assert kwargs is not None  # the suite's reference has no kwargs_file (Suite validates it)
             self._reference = self.run(ref.policy, kwargs, ref.name)
         return self._reference
 
@@ -317,12 +316,6 @@ class TuningObjective:
 
     def __call__(self, policy: str, kwargs: Mapping[str, Any]) -> tuple[float, dict[str, float]]:
         return self.score(self.run(policy, kwargs))
-
-
-def _control_dt(task: TaskSpec) -> float:
-    from quad_env.env import make_core
-
-    return float(make_core(1, task.task, **task.env).control_dt)
 
 
 # -- search ----------------------------------------------------------------------------------------------------------
@@ -460,7 +453,7 @@ def _start_kwargs(spec: ControllerSpec, suite: Suite) -> tuple[dict[str, Any], d
             f"suite entrant {spec.published_entrant!r} runs {entrant.policy}, not {spec.policy} as "
             f"controller {spec.name!r} needs"
         )
-    base = (_effective_kwargs(entrant) or {}) if entrant is not None else {}
+    base = (effective_kwargs(entrant, suite.directory) or {}) if entrant is not None else {}
     try:
         cls = resolve(spec.policy, f"controller {spec.name!r}")
     except LeaderboardError as err:

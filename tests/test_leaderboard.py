@@ -1,11 +1,13 @@
-"""The leaderboard CLI: suite validation, determinism, ranking sanity, merging, atomic writes, models, HTML.
+"""The benchmark and its CLI: suite validation, determinism, ranking sanity, merging, atomic writes, models, HTML.
 
 Everything runs on a tiny suite (3 tasks, 8 episodes of 150 steps) written to a temporary directory.
 """
 
 import base64
 import copy
+import importlib.resources
 import json
+import os
 import shutil
 from pathlib import Path
 
@@ -13,8 +15,9 @@ import numpy as np
 import pytest
 import yaml
 
-from quad_env import leaderboard
+from quad_env import benchmark, leaderboard
 from quad_env.evaluation import METRICS
+from quad_env.schema import ConfigError, parse_yaml
 from quad_env.tasks import get_task
 
 TINY = {
@@ -95,8 +98,9 @@ def out_copy(tiny, tmp_path):
 
 
 def test_packaged_suite_is_valid_and_resolvable():
-    suite = leaderboard.load_suite()
-    assert suite.path.endswith("configs/leaderboard.yaml") and suite.version == "1"
+    suite = benchmark.load_suite()
+    assert suite.path.endswith("quad_env/benchmark/suites/v1.yaml") and suite.version == "1"
+    assert suite.digest() == "c35acdda12d995dc"  # suite v1's tasks: results.json files of v1 still merge
     assert (suite.episode_steps, suite.episodes, suite.transient, suite.heldout_seed) == (1000, 32, 1.0, 10_000_000)
     names = [t.name for t in suite.tasks]
     assert names == [
@@ -110,53 +114,108 @@ def test_packaged_suite_is_valid_and_resolvable():
     assert suite.tasks[names.index("realistic_torque_limited")].env == {"max_torque": 0.5}
     by_name = {e.name: e for e in suite.entrants}
     assert suite.reference == "pd_paper" and by_name["pd_true_inertia"].privileged
-    assert by_name["pd_tuned"].kwargs_file == "configs/tuned/pd_compensator.yaml"
+    assert by_name["pd_tuned"].kwargs_file == "tuned/pd_compensator.yaml"  # beside the suite file
     for e in suite.entrants:  # every "module:attr" imports (lazily, as the CLI does)
-        assert callable(leaderboard.resolve(e.policy, e.name))
+        assert callable(benchmark.resolve(e.policy, e.name))
+        assert benchmark.effective_kwargs(e, suite.directory) is not None  # every shipped kwargs_file exists
+
+
+def test_default_suite_is_package_data():
+    """The default suite is read through importlib.resources, from any working directory."""
+    resource = importlib.resources.files("quad_env.benchmark").joinpath("suites", "v1.yaml")
+    assert benchmark.DEFAULT_SUITE == Path(os.fspath(resource)) and benchmark.DEFAULT_SUITE.is_file()
+    from_text = benchmark.parse_suite(parse_yaml(resource.read_text(encoding="utf-8")))
+    assert from_text.digest() == benchmark.load_suite().digest()
+    tuned = importlib.resources.files("quad_env.benchmark").joinpath("suites", "tuned")
+    assert sorted(p.name for p in tuned.iterdir()) == ["adaptive.yaml", "geometric.yaml", "pd_compensator.yaml"]
+
+
+def test_relative_kwargs_file_starts_at_the_suite_directory(tmp_path, monkeypatch):
+    (tmp_path / "suite" / "gains").mkdir(parents=True)
+    (tmp_path / "suite" / "gains" / "pd.yaml").write_text("eta: 6.0\n")
+    entrants = [*TINY["entrants"][:1], {**TINY["entrants"][1], "kwargs_file": "gains/pd.yaml"}]
+    suite = benchmark.load_suite(write_suite(tmp_path / "suite" / "s.yaml", entrants=entrants))
+    monkeypatch.chdir(tmp_path)  # not the suite's directory
+    assert benchmark.effective_kwargs(suite.entrants[1], suite.directory) == {"eta": 6.0}
+    assert benchmark.effective_kwargs(suite.entrants[1]) is None  # relative to the working directory: missing
 
 
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        ({"episods": 8}, r"unknown key suite\.episods; valid keys: version, suite, .*entrants"),
-        ({"tasks": [{"name": "a", "task": "nominal", "seed": 3}]}, r"unknown key tasks\[0\]\.seed; valid keys: name"),
+        ({"episods": 8}, r"episods: unknown key; valid keys: version, suite, .*entrants"),
+        ({"tasks": [{"name": "a", "task": "nominal", "seed": 3}]}, r"tasks\[0\]\.seed: unknown key"),
         (
             {"tasks": [{"name": "a", "task": "nominal", "env": {"max_torq": 1}}]},
-            r"tasks\[0\]\.env\.max_torq.*max_torque",
+            r"tasks\[0\]\.env: unknown key 'max_torq'; valid keys: .*max_torque",
         ),
         (
             {"tasks": [{"name": "a", "task": {"preset": "nominal", "payloadd": {}}}]},
-            r"task 'a': unknown key task\.payl",
+            r"tasks\[0\]: task 'a': unknown key task\.payl",
         ),
-        ({"entrants": [{"name": "pd_paper", "policy": "a:b", "gains": {}}]}, r"entrants\[0\]\.gains; valid keys"),
-        ({"tasks": [{"name": "a", "task": "nominal"}, {"name": "a", "task": "payload"}]}, "duplicate task name 'a'"),
-        ({"entrants": [TINY["entrants"][0], TINY["entrants"][0]]}, "duplicate entrant name 'pd_paper'"),
-        ({"heldout_seed": 999_999}, "below 10,000,000"),
-        ({"heldout_seed": 9_999_999}, "below 10,000,000"),
-        ({"episodes": 1001}, r"episodes must be in \[1, 1000\]"),
-        ({"version": 1}, "version must be a non-empty string"),
-        ({"episodes": "8"}, "episodes must be an integer"),
-        ({"transient": 2.0}, r"transient must lie in \(0, 1.5\) s"),
-        ({"reference": "nobody"}, "reference 'nobody' is not an entrant"),
-        ({"entrants": [{"name": "pd_paper", "policy": "no_colon"}]}, "expected 'module:attr'"),
+        ({"entrants": [{"name": "pd_paper", "policy": "a:b", "gains": {}}]}, r"entrants\[0\]\.gains: unknown key"),
+        (
+            {"tasks": [{"name": "a", "task": "nominal"}, {"name": "a", "task": "payload"}]},
+            "tasks: duplicate task name 'a'",
+        ),
+        ({"entrants": [TINY["entrants"][0], TINY["entrants"][0]]}, "entrants: duplicate entrant name 'pd_paper'"),
+        ({"heldout_seed": 999_999}, "heldout_seed: 999999 would give seeds below 10,000,000: seeds >= 10,000,000 are"),
+        ({"heldout_seed": 9_999_999}, "heldout_seed: 9999999 would give seeds below 10,000,000"),
+        ({"episodes": 1001}, r"episodes: Input should be less than or equal to 1000"),
+        ({"episodes": 0}, r"episodes: Input should be greater than or equal to 1"),
+        ({"version": 1}, r"version: must be a non-empty string \(quote it"),
+        ({"episodes": "8"}, r"episodes: Input should be a valid integer \(got '8'\)"),
+        ({"episode_steps": 150.0}, r"episode_steps: Input should be a valid integer"),
+        ({"transient": 2.0}, r"transient: must lie in \(0, 1.5\) s"),
+        ({"transient": True}, r"transient: Input should be a valid number"),
+        ({"reference": "nobody"}, r"reference: 'nobody' is not an entrant; entrants: pd_paper"),
+        ({"reference": "pd_tuned"}, r"reference: 'pd_tuned' must be a non-privileged entrant without kwargs_file"),
+        ({"entrants": [{"name": "pd_paper", "policy": "no_colon"}]}, r"entrants\[0\]\.policy: expected 'module:attr'"),
+        ({"entrants": [{**TINY["entrants"][0], "privileged": "no"}]}, r"entrants\[0\]\.privileged: Input should be"),
+        ({"entrants": [{**TINY["entrants"][0], "kwargs": {"not an id": 1}}]}, r"entrants\[0\]\.kwargs: keyword"),
+        ({"tasks": []}, r"tasks: List should have at least 1 item"),
+        ({"suite": None}, r"suite: Input should be a valid string"),
     ],
 )
 def test_suite_errors_name_the_problem(tmp_path, change, message):
-    with pytest.raises(ValueError, match=message):
-        leaderboard.load_suite(write_suite(tmp_path / "s.yaml", **change))
+    path = write_suite(tmp_path / "s.yaml", **change)
+    with pytest.raises(benchmark.LeaderboardError, match=message) as err:
+        benchmark.load_suite(path)
+    assert isinstance(err.value, ConfigError) and isinstance(err.value, ValueError)
+    assert str(err.value).startswith(f"suite {path}:")  # names the file, then the key
+
+
+def test_every_problem_of_a_suite_is_reported_at_once(tmp_path):
+    """An unknown key, a string where an integer belongs and a held-out seed too low, each by dotted path."""
+    tasks = [{"name": "a", "task": "nominal", "env": {"max_torque": 1.0}, "sede": 1}]
+    path = write_suite(tmp_path / "s.yaml", episodes="32", heldout_seed=123, tasks=tasks)
+    with pytest.raises(ConfigError) as err:
+        benchmark.load_suite(path)
+    lines = str(err.value).splitlines()[1:]
+    assert [line.split(":")[0].strip() for line in lines] == ["episodes", "heldout_seed", "tasks[0].sede"]
+    assert "Input should be a valid integer (got '32')" in lines[0]
+    assert "would give seeds below 10,000,000" in lines[1] and "unknown key" in lines[2]
+
+
+def test_yaml_12_floats_in_a_suite(tmp_path):
+    """``1e-3`` is a float (YAML 1.2), not the string PyYAML's YAML 1.1 resolver makes of it."""
+    path = tmp_path / "s.yaml"
+    text = write_suite(tmp_path / "ok.yaml").read_text().replace("max_torque: 1.0", "physics_dt: 1e-3")
+    path.write_text(text)
+    assert benchmark.load_suite(path).tasks[2].env == {"physics_dt": 1e-3}
 
 
 def test_duplicate_yaml_key_is_an_error(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(write_suite(tmp_path / "ok.yaml").read_text() + "episodes: 4\n")
     with pytest.raises(ValueError, match="duplicate key 'episodes'"):
-        leaderboard.load_suite(path)
+        benchmark.load_suite(path)
 
 
 def test_seed_check_rejects_the_training_range():
-    leaderboard.check_seeds(10_000_000, 12, 32)
+    benchmark.check_seeds(10_000_000, 12, 32)
     with pytest.raises(ValueError, match="held out"):
-        leaderboard.check_seeds(100_000, 12, 32)
+        benchmark.check_seeds(100_000, 12, 32)
 
 
 # -- evaluation -------------------------------------------------------------------------------------------------
@@ -261,9 +320,9 @@ def test_crash_while_writing_json_leaves_old_files(tiny, out_copy, monkeypatch):
         fh.write('{"format": 1, "suite": ')  # partial output, then the crash
         raise OSError("disk full")
 
-    monkeypatch.setattr(leaderboard.json, "dump", broken_dump)
+    monkeypatch.setattr(json, "dump", broken_dump)
     with pytest.raises(OSError, match="disk full"):
-        leaderboard.write_outputs(out_copy, doc)
+        benchmark.write_outputs(out_copy, doc)
     assert _snapshot(out_copy) == before  # same files, same bytes, no temporary file left
 
 
@@ -271,7 +330,7 @@ def test_crash_on_a_later_file_leaves_all_old_files(tiny, out_copy, monkeypatch)
     doc = json.loads((out_copy / "results.json").read_text())
     doc["ranking"] = list(reversed(doc["ranking"]))
     before = _snapshot(out_copy)
-    real_fsync, calls = leaderboard.os.fsync, []
+    real_fsync, calls = os.fsync, []
 
     def fsync(fd):
         calls.append(fd)
@@ -279,9 +338,9 @@ def test_crash_on_a_later_file_leaves_all_old_files(tiny, out_copy, monkeypatch)
             raise OSError("I/O error")
         real_fsync(fd)
 
-    monkeypatch.setattr(leaderboard.os, "fsync", fsync)
+    monkeypatch.setattr(os, "fsync", fsync)
     with pytest.raises(OSError, match="I/O error"):
-        leaderboard.write_outputs(out_copy, doc)
+        benchmark.write_outputs(out_copy, doc)
     assert _snapshot(out_copy) == before
 
 
@@ -358,12 +417,15 @@ def test_a_checkpoint_model_is_an_entrant_of_its_run(tmp_path):
     (run_dir / "policy.json").write_text(json.dumps({"loader": "tests.test_leaderboard:fake_loader"}))
     checkpoint = run_dir / "checkpoints" / "model_512.zip"
     checkpoint.write_bytes(b"")
-    entrant = leaderboard.model_entrant(checkpoint)
+    entrant = benchmark.model_entrant(checkpoint)
     assert entrant.run_dir == str(run_dir.resolve()) and entrant.model == str(checkpoint.resolve())
-    assert entrant.name == "run"
+    assert entrant.name == "run" and entrant.source == "model"
+    (run_dir / "policy.json").write_text(json.dumps({"loader": "no_colon", "privileged": "yes", "algo": "ppo"}))
+    with pytest.raises(benchmark.LeaderboardError, match=r"policy\.json: \n  loader: expected 'module:attr'"):
+        benchmark.model_entrant(checkpoint)  # the trainer's own keys (algo) are not the leaderboard's business
     (run_dir / "policy.json").unlink()
-    with pytest.raises(leaderboard.LeaderboardError, match="policy.json not found"):
-        leaderboard.model_entrant(checkpoint)
+    with pytest.raises(benchmark.LeaderboardError, match="policy.json not found"):
+        benchmark.model_entrant(checkpoint)
 
 
 def test_kwargs_file_is_laid_over_kwargs(tmp_path):
@@ -391,3 +453,23 @@ def test_html_is_self_contained_with_plots_and_tables(tiny):
     md = (out / "leaderboard.md").read_text()
     assert "| 1 | pd_paper | 1 |" in md and "## Privileged entrants (not ranked)" in md
     assert "version t1" in md and "10000000 + 1000 k" in md and "wall time" in md
+
+
+def test_the_old_module_is_the_entry_point_only():
+    assert leaderboard.main is benchmark.main and leaderboard.load_suite is benchmark.load_suite
+    with pytest.raises(AttributeError):
+        leaderboard._effective_kwargs  # noqa: B018 (private names are not forwarded)
+
+
+def test_no_module_of_the_benchmark_imports_a_private_name():
+    """The rule of the house for the benchmark and its users: import only public names of another module."""
+    import ast
+
+    root = Path(benchmark.__file__).parents[2]
+    files = [*sorted((root / "quad_env" / "benchmark").glob("*.py")), root / "quad_env" / "leaderboard.py"]
+    files += [root / "quad_env" / "evaluation.py", root / "baselines" / "tune.py"]
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module != "__future__":
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                assert not private, f"{path.relative_to(root)} imports {private} from {node.module}"

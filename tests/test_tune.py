@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from baselines import tune as T
-from quad_env import leaderboard
+from quad_env import benchmark
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 TASKS = ("nominal", "realistic_torque_limited")  # suite indices 0 and 10: seeds 0-3 and 10000-10003
@@ -22,7 +22,7 @@ QUIET = lambda s: None  # noqa: E731
 
 @pytest.fixture(scope="module")
 def suite():
-    return leaderboard.load_suite()
+    return benchmark.load_suite()
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def tuned(objective):
 @pytest.fixture
 def tiny_suite(tmp_path):
     """The real suite file with only two tasks (the entrants unchanged)."""
-    data = yaml.safe_load(leaderboard.DEFAULT_SUITE.read_text())
+    data = yaml.safe_load(benchmark.DEFAULT_SUITE.read_text())
     data["tasks"] = [t for t in data["tasks"] if t["name"] in TASKS]
     path = tmp_path / "suite.yaml"
     path.write_text(yaml.safe_dump(data))
@@ -122,7 +122,7 @@ def test_only_tuning_seeds_are_used(suite, monkeypatch):
     obj = T.TuningObjective(suite, tasks, episodes=EPISODES, steps=STEPS, seed_offset=500)
     r = T.tune("pd_compensator", obj, budget=2, log=QUIET)
     assert used and all(s in T.TUNING_SEEDS for s in used)
-    assert min(used) >= 500 and max(used) < leaderboard.HELDOUT_MIN
+    assert min(used) >= 500 and max(used) < benchmark.HELDOUT_MIN
     assert r.seeds == {"nominal": [500, 503], "realistic_torque_limited": [10500, 10503]}
     assert set(used) == {s for a, b in r.seeds.values() for s in range(a, b + 1)}
 
@@ -131,7 +131,7 @@ def test_seeds_outside_the_tuning_range_are_rejected(suite):
     # the full suite: task 11 starts at offset + 11000
     assert T.tuning_seeds(suite.tasks, 8, 0)["realistic_liquid"] == [11000, 11007]
     assert T.tuning_seeds(suite.tasks, 8, 100_000 - 11_008)["realistic_liquid"] == [99_992, 99_999]
-    for offset in (100_000 - 11_007, -1, leaderboard.HELDOUT_MIN):
+    for offset in (100_000 - 11_007, -1, benchmark.HELDOUT_MIN):
         with pytest.raises(T.TuneError, match="tuning seeds"):
             T.tuning_seeds(suite.tasks, 8, offset)
     with pytest.raises(T.TuneError, match="episodes"):
@@ -143,11 +143,11 @@ def test_seeds_outside_the_tuning_range_are_rejected(suite):
 
 def _build(kwargs_file: Path, policy: str, task: str = "nominal"):
     """Build the controller as the leaderboard does for an entrant with this kwargs_file."""
-    entrant = leaderboard.Entrant(name="x_tuned", policy=policy, kwargs={}, kwargs_file=str(kwargs_file))
-    kwargs = leaderboard._effective_kwargs(entrant)
+    entrant = benchmark.Entrant(name="x_tuned", policy=policy, kwargs={}, kwargs_file=str(kwargs_file))
+    kwargs = benchmark.effective_kwargs(entrant)
     env = QuadSO3TrackVectorEnv(num_envs=2, task=task)
     try:
-        return kwargs, leaderboard._prepare(entrant, kwargs).make(env)
+        return kwargs, benchmark.prepare(entrant, kwargs).make(env)
     finally:
         env.close()
 
@@ -178,6 +178,12 @@ def test_cli_writes_a_kwargs_file_the_leaderboard_can_use(tiny_suite, tmp_path, 
     assert meta["command"].startswith("python -m baselines.tune --suite")
     assert meta["date"] and meta["suite"]["name"] == "quad_so3_track"
     assert len(meta["policy_source_sha256"]) == 16
+    # The suite beside the output directory reads the tuned gains as its kwargs_file entries (tuned/<name>.yaml).
+    suite = benchmark.load_suite(tiny_suite)
+    assert out == suite.directory / "tuned"
+    by_name = {e.name: e for e in suite.entrants}
+    assert benchmark.effective_kwargs(by_name["pd_tuned"], suite.directory) == meta["gains_tuned"]
+    assert benchmark.effective_kwargs(by_name["adaptive_tuned"], suite.directory) is None  # not tuned here: skipped
 
 
 def test_write_is_atomic(tmp_path, monkeypatch):
@@ -241,8 +247,8 @@ def test_bad_api_arguments_raise_tune_error(objective):
 def test_every_tuned_gain_is_a_constructor_argument(name):
     spec = T.CONTROLLERS[name]
     try:
-        cls = leaderboard.resolve(spec.policy, spec.name)
-    except leaderboard.LeaderboardError as err:  # the adaptive controller is still a draft elsewhere
+        cls = benchmark.resolve(spec.policy, spec.name)
+    except benchmark.LeaderboardError as err:  # the adaptive controller is still a draft elsewhere
         pytest.skip(f"{spec.policy} not importable: {err}")
     params = inspect.signature(cls).parameters
     for g in spec.gains:

@@ -31,7 +31,7 @@ transient: 1.0  # s. IAE is split into a transient part (t <= 1 s, recovery from
 #   training (RL):              100,000 - 899,999
 #   validation (model choice):  900,000 - 999,999
 #   held out (this leaderboard): >= 10,000,000; nothing else may use them
-# quad_env.leaderboard rejects a suite whose seeds would go below 10,000,000 (ValueError).
+# quad_env.leaderboard rejects a suite whose seeds would go below 10,000,000 (a ConfigError, a ValueError).
 heldout_seed: 10000000
 
 # --- Scores ----------------------------------------------------------------------------------------------------------
@@ -106,7 +106,7 @@ tasks:
 # --- Entrants --------------------------------------------------------------------------------------------------------
 # Each entrant: `name`, `policy` ("module:attr": a class with from_env(env, **kwargs), or a factory
 # callable(env, **kwargs) returning a policy), `kwargs`, optional `kwargs_file` (a YAML mapping of kwargs laid over
-# `kwargs`; a relative path is relative to the repository root; if the file is missing the entrant is skipped with
+# `kwargs`; a relative path is relative to this file's directory; if the file is missing the entrant is skipped with
 # a note, so the suite runs before tuning has) and optional `privileged: true` (the env is built with
 # privileged=True, observing the plant's true inertia; such entrants are shown in a separate table, never ranked).
 # "module:attr" strings are resolved when the CLI runs (quad_env never imports baselines itself).
@@ -115,11 +115,11 @@ entrants:
   - name: pd_paper
     policy: baselines.pd_compensator:PDCompensator
     kwargs: {eta: 8.0, xi: 1.0}  # rad/s, damping ratio
-  # The same law with gains tuned on the tuning seeds (0-99,999), written by the tuning script.
+  # The same law with gains tuned on the tuning seeds (0-99,999) by baselines.tune (tuned/ beside this file).
   - name: pd_tuned
     policy: baselines.pd_compensator:PDCompensator
     kwargs: {}
-    kwargs_file: configs/tuned/pd_compensator.yaml
+    kwargs_file: tuned/pd_compensator.yaml
 
   # Roll-pitch-yaw PD (the paper's Sim 2 comparison), same natural frequency and damping as the paper's
   # controller. reference_branch small_roll reads the reference as the paper does: Euler angles continuous through
@@ -138,7 +138,7 @@ entrants:
   - name: geometric_tuned
     policy: baselines.geometric:GeometricLee
     kwargs: {}
-    kwargs_file: configs/tuned/geometric.yaml
+    kwargs_file: tuned/geometric.yaml
 
   # Inertia-adaptive geometric controller (robust baseline for the unknown inertia), the module's default gains.
   - name: adaptive
@@ -147,7 +147,7 @@ entrants:
   - name: adaptive_tuned
     policy: baselines.adaptive:AdaptiveGeometric
     kwargs: {}
-    kwargs_file: configs/tuned/adaptive.yaml
+    kwargs_file: tuned/adaptive.yaml
 
   # No torque at all: the lower bound (drift with the initial rates). Every controller must beat it everywhere.
   - name: zero_torque

@@ -1,0 +1,91 @@
+"""The benchmark: evaluate controllers and trained policies on the held-out, versioned task suite.
+
+``python -m quad_env.leaderboard`` is its command line (:mod:`quad_env.benchmark.cli`). The modules, one job each:
+
+- :mod:`~quad_env.benchmark.schema`: the suite file's pydantic models (:class:`Suite`, :class:`TaskSpec`,
+  :class:`Entrant`), :func:`load_suite`, the seed rules; the packaged suites (:data:`DEFAULT_SUITE`);
+- :mod:`~quad_env.benchmark.entrants`: ``"module:attr"`` names (:func:`resolve`), trained models of run
+  directories (:func:`model_entrant`), kwargs with their ``kwargs_file`` (:func:`effective_kwargs`), building
+  policies (:func:`prepare`);
+- :mod:`~quad_env.benchmark.runner`: the evaluation of entrant x task pairs (:func:`evaluate_pair`,
+  :func:`evaluate`), results.json (:func:`read_results`, :func:`check_mergeable`, :func:`write_outputs`);
+- :mod:`~quad_env.benchmark.scores`: scores relative to the reference entrant and the ranking
+  (:func:`compute_scores`);
+- :mod:`~quad_env.benchmark.tables`, :mod:`~quad_env.benchmark.markdown`, :mod:`~quad_env.benchmark.html`: the
+  report (tables, leaderboard.md, leaderboard.html with plots);
+- :mod:`~quad_env.benchmark.cli`: argparse and :func:`main`.
+
+Entrants are named by strings and imported only when the CLI runs, so ``quad_env`` never imports ``baselines``
+or ``train``; ``baselines.tune`` uses this public API to score gains exactly as the leaderboard does.
+"""
+
+from quad_env.benchmark.cli import DEFAULT_OUT, main
+from quad_env.benchmark.entrants import Prepared, effective_kwargs, model_entrant, prepare, resolve
+from quad_env.benchmark.html import render_html
+from quad_env.benchmark.markdown import render_markdown
+from quad_env.benchmark.runner import (
+    RESULTS_FILE,
+    RESULTS_FORMAT,
+    check_mergeable,
+    evaluate,
+    evaluate_pair,
+    machine_info,
+    read_results,
+    results_header,
+    run_settings,
+    write_outputs,
+)
+from quad_env.benchmark.schema import (
+    DEFAULT_SUITE,
+    HELDOUT_MIN,
+    SEED_STRIDE,
+    SUITES,
+    Entrant,
+    LeaderboardError,
+    ModelEntrant,
+    PolicyEntrant,
+    Suite,
+    TaskSpec,
+    check_seeds,
+    load_suite,
+    parse_suite,
+    split_target,
+)
+from quad_env.benchmark.scores import compute_scores
+
+__all__ = [
+    "DEFAULT_OUT",
+    "DEFAULT_SUITE",
+    "HELDOUT_MIN",
+    "RESULTS_FILE",
+    "RESULTS_FORMAT",
+    "SEED_STRIDE",
+    "SUITES",
+    "Entrant",
+    "LeaderboardError",
+    "ModelEntrant",
+    "PolicyEntrant",
+    "Prepared",
+    "Suite",
+    "TaskSpec",
+    "check_mergeable",
+    "check_seeds",
+    "compute_scores",
+    "effective_kwargs",
+    "evaluate",
+    "evaluate_pair",
+    "load_suite",
+    "machine_info",
+    "main",
+    "model_entrant",
+    "parse_suite",
+    "prepare",
+    "read_results",
+    "render_html",
+    "render_markdown",
+    "resolve",
+    "results_header",
+    "run_settings",
+    "split_target",
+    "write_outputs",
+]

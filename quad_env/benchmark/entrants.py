@@ -1,0 +1,122 @@
+"""Entrants: resolving ``"module:attr"`` names, trained models of run directories, kwargs, building policies.
+
+Entrants are named by strings and imported only when the CLI runs (:func:`resolve`), so ``quad_env`` never imports
+``baselines`` or ``train``. A trained model is a run directory holding ``policy.json`` with
+``{"loader": "module:attr"}``, or a ``.zip`` in it or in its ``checkpoints/`` (:func:`model_entrant`); optional keys
+``"name"`` (default: the directory's name) and ``"privileged"``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from quad_env.benchmark.schema import (
+    Entrant,
+    KwargsFile,
+    LeaderboardError,
+    ModelEntrant,
+    RunPolicy,
+    split_target,
+)
+from quad_env.schema import load_yaml, validate
+from quad_env.vector_env import QuadSO3TrackVectorEnv
+
+__all__ = ["Prepared", "effective_kwargs", "model_entrant", "prepare", "resolve"]
+
+
+def resolve(target: str, who: str) -> Any:
+    """Import ``"module:attr"`` (attr may be dotted); errors name ``who`` and what the module offers."""
+    try:
+        module_name, attr = split_target(target)
+    except ValueError as err:
+        raise LeaderboardError(f"{who}: {err}") from None
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as err:  # any failure while importing the entrant's module
+        raise LeaderboardError(f"{who}: cannot import module {module_name!r} ({type(err).__name__}: {err})") from None
+    obj: Any = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            names = sorted(n for n in vars(module) if not n.startswith("_") and callable(vars(module)[n]))
+            raise LeaderboardError(
+                f"{who}: module {module_name!r} has no attribute {attr!r}; its public callables: "
+                f"{', '.join(names) or '(none)'}"
+            )
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise LeaderboardError(f"{who}: {target!r} is not callable (need a class with from_env or a factory)")
+    return obj
+
+
+def model_entrant(path: str | Path) -> ModelEntrant:
+    """The entrant for ``--model PATH`` (a run directory, or a ``.zip`` in one or in its ``checkpoints/``), from
+    the run's ``policy.json``."""
+    given = Path(path)
+    if given.is_dir():
+        run_dir = given
+    elif given.is_file() and given.suffix == ".zip":
+        run_dir = next((d for d in given.parents[:2] if (d / "policy.json").is_file()), given.parent)
+    elif not given.exists():
+        raise LeaderboardError(f"--model {given}: no such file or directory")
+    else:
+        raise LeaderboardError(f"--model {given}: expected a run directory or a .zip model file")
+    meta_path = run_dir / "policy.json"
+    if not meta_path.is_file():
+        raise LeaderboardError(
+            f"--model {given}: {meta_path} not found (a run directory names its loader there: "
+            '{"loader": "module:attr"})'
+        )
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise LeaderboardError(f"--model {given}: cannot read {meta_path}: {err}") from None
+    run = validate(RunPolicy, meta, f"--model {given}: {meta_path}")
+    return ModelEntrant(
+        name=run.name if run.name is not None else run_dir.resolve().name,
+        policy=run.loader,
+        privileged=run.privileged,
+        model=str(given.resolve()),
+        run_dir=str(run_dir.resolve()),
+    )
+
+
+def effective_kwargs(entrant: Entrant, relative_to: str | Path | None = None) -> dict[str, Any] | None:
+    """``kwargs`` with ``kwargs_file`` laid over them; None if the file does not exist (the entrant is skipped).
+
+    A relative ``kwargs_file`` starts at ``relative_to`` (a suite's :attr:`~quad_env.benchmark.Suite.directory`;
+    default the working directory)."""
+    if entrant.kwargs_file is None:
+        return dict(entrant.kwargs)
+    path = Path(relative_to or ".") / entrant.kwargs_file  # an absolute kwargs_file stays as it is
+    if not path.exists():
+        return None
+    extra = load_yaml(path, f"kwargs_file of entrant {entrant.name!r}")
+    return {**entrant.kwargs, **validate(KwargsFile, extra, f"kwargs_file {path} of entrant {entrant.name!r}").root}
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """An entrant ready to run: ``make(env)`` builds its policy for an env."""
+
+    entrant: Entrant
+    kwargs: dict[str, Any]
+    make: Callable[[QuadSO3TrackVectorEnv], Any]
+
+
+def prepare(entrant: Entrant, kwargs: dict[str, Any]) -> Prepared:
+    """Resolve the entrant's ``policy`` (imports it) and bind ``kwargs`` (see :func:`effective_kwargs`): a class
+    with ``from_env`` is built by ``from_env(env, **kwargs)``, a factory by ``f(env, **kwargs)``, a model's loader
+    by ``loader(model_path, env)``."""
+    if isinstance(entrant, ModelEntrant):
+        loader = resolve(entrant.policy, f"model {entrant.model} (loader in policy.json)")
+        model = Path(entrant.model)
+        return Prepared(entrant, kwargs, lambda env: loader(model, env))
+    obj = resolve(entrant.policy, f"entrant {entrant.name!r}")
+    if hasattr(obj, "from_env"):
+        return Prepared(entrant, kwargs, lambda env: obj.from_env(env, **kwargs))
+    return Prepared(entrant, kwargs, lambda env: obj(env, **kwargs))

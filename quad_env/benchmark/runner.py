@@ -1,0 +1,367 @@
+"""Running the benchmark: every entrant on every task, and the results.json that holds the outcome.
+
+Per entrant and task: one :class:`~quad_env.vector_env.QuadSO3TrackVectorEnv` with ``num_envs = episodes``,
+:func:`~quad_env.evaluation.rollout`, :func:`~quad_env.evaluation.episode_metrics` (with the suite's transient) and
+:func:`~quad_env.evaluation.aggregate` (:func:`evaluate_pair`). An existing ``results.json`` is merged: entrants not
+evaluated now are kept, re-evaluated ones replaced, provided suite name, version, task digest and run settings
+(episodes, steps, transient, seeds, task subset) are the same (:func:`check_mergeable`).
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
+from quad_env.benchmark.html import render_html
+from quad_env.benchmark.markdown import render_markdown
+from quad_env.benchmark.schema import SEED_STRIDE, Entrant, LeaderboardError, ModelEntrant, Suite, TaskSpec, check_seeds
+from quad_env.benchmark.scores import compute_scores
+from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
+from quad_env.files import write_atomic_many
+from quad_env.vector_env import QuadSO3TrackVectorEnv
+
+__all__ = [
+    "HTML_FILE",
+    "MARKDOWN_FILE",
+    "RESULTS_FILE",
+    "RESULTS_FORMAT",
+    "check_mergeable",
+    "evaluate",
+    "evaluate_pair",
+    "machine_info",
+    "read_results",
+    "results_header",
+    "run_settings",
+    "write_outputs",
+]
+
+RESULTS_FORMAT = 1
+"""Layout version of results.json (not the suite's version)."""
+
+RESULTS_FILE, MARKDOWN_FILE, HTML_FILE = "results.json", "leaderboard.md", "leaderboard.html"
+"""The output files of a run, in its output directory."""
+
+
+def _make_env(suite: Suite, task: TaskSpec, entrant: Entrant, episodes: int) -> QuadSO3TrackVectorEnv:
+    return QuadSO3TrackVectorEnv(
+        num_envs=episodes,
+        task=task.task,
+        max_episode_steps=suite.episode_steps,
+        privileged=entrant.privileged,
+        **task.env,
+    )
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def machine_info() -> dict[str, Any]:
+    """Where the numbers were produced: platform, CPU count, load, library versions."""
+    info: dict[str, Any] = {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+    }
+    if hasattr(os, "getloadavg"):
+        info["load_average"] = [round(x, 2) for x in os.getloadavg()]
+    for dist in ("quad-env", "numpy", "scipy", "gymnasium", "numba"):
+        try:
+            info[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            pass
+    return info
+
+
+def _jsonable(x: Any) -> Any:
+    """Plain JSON types; non-finite floats become None (results.json is strict JSON)."""
+    if isinstance(x, Mapping):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, bool | np.bool_):
+        return bool(x)
+    if isinstance(x, int | np.integer):
+        return int(x)
+    if isinstance(x, float | np.floating):
+        return float(x) if math.isfinite(x) else None
+    return x
+
+
+def evaluate_pair(suite: Suite, task: TaskSpec, prepared: Prepared, episodes: int) -> dict[str, Any]:
+    """Run one entrant on one task: aggregates, per-episode metrics, the mean error function over time."""
+    start = time.perf_counter()
+    env = _make_env(suite, task, prepared.entrant, episodes)
+    try:
+        policy = prepared.make(env)
+        seed = suite.task_seed(task)
+        r = rollout(env, policy, seed=seed)
+    finally:
+        env.close()
+    metrics = episode_metrics(r, transient=suite.transient)
+    # The curve uses episode_metrics' convention: e = 2 (its maximum) after an episode has failed.
+    e = np.where(r.alive, r.error_function, 2.0)
+    curve = [float(f"{v:.6g}") for v in np.mean(e, axis=1)]
+    return {
+        "seed": seed,
+        "dt": r.dt,
+        "aggregate": aggregate(metrics),
+        "episodes": {name: metrics[name].tolist() for name in METRICS},
+        "mean_error": curve,
+        "wall_time_s": round(time.perf_counter() - start, 3),
+    }
+
+
+def run_settings(suite: Suite, tasks: Sequence[TaskSpec], episodes: int) -> dict[str, Any]:
+    """What a run's numbers depend on besides the suite's tasks; results merge only with equal settings."""
+    return {
+        "episodes": episodes,
+        "episode_steps": suite.episode_steps,
+        "transient": suite.transient,
+        "heldout_seed": suite.heldout_seed,
+        "seed_stride": SEED_STRIDE,
+        "tasks": [t.name for t in tasks],
+        "reduced": episodes != suite.episodes or len(tasks) != len(suite.tasks),
+    }
+
+
+class _Progress:
+    """tqdm over (entrant, task) pairs when importable, else one printed line per pair."""
+
+    def __init__(self, total: int):
+        self.total, self.done = total, 0
+        try:
+            from tqdm import tqdm
+        except ImportError:
+            self.bar = None
+        else:
+            self.bar = tqdm(total=total, desc="leaderboard", unit="pair", dynamic_ncols=True)
+
+    def note(self, text: str) -> None:
+        """Print to stderr without breaking the bar."""
+        if self.bar is not None:
+            self.bar.write(text, file=sys.stderr)
+        else:
+            print(text, file=sys.stderr, flush=True)
+
+    def start(self, entrant: str, task: str) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix_str(f"{entrant} / {task}")
+
+    def step(self, entrant: str, task: str, result: dict[str, Any] | None, n: int = 1) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+        elif result is not None:
+            agg = result["aggregate"]
+            print(
+                f"[{self.done}/{self.total}] {entrant} / {task}: IQM IAE {agg['iae_iqm']:.4g} s, failures "
+                f"{agg['failure_rate']:.0%} ({result['wall_time_s']:.1f} s)",
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def results_header(suite: Suite, settings: dict[str, Any], tasks: Sequence[TaskSpec]) -> dict[str, Any]:
+    """The part of results.json that says what was run: format, suite, settings, reference, tasks and seeds."""
+    return {
+        "format": RESULTS_FORMAT,
+        "suite": {
+            "name": suite.name,
+            "version": suite.version,
+            "digest": suite.digest(),
+            "description": suite.description,
+            "file": suite.path,
+        },
+        "settings": settings,
+        "reference": suite.reference,
+        "tasks": [
+            {
+                "name": t.name,
+                "task": t.task,
+                "env": t.env,
+                "index": t.index,
+                "seed": suite.task_seed(t),
+                "description": t.description,
+            }
+            for t in tasks
+        ],
+    }
+
+
+def read_results(out_dir: Path) -> dict[str, Any] | None:
+    """The results.json in ``out_dir``, or None if there is none."""
+    path = out_dir / RESULTS_FILE
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise LeaderboardError(f"cannot read the existing {path}: {err}; remove it or use another --out") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("entrants"), dict):
+        raise LeaderboardError(f"the existing {path} is not a leaderboard results file; use another --out")
+    return doc
+
+
+def check_mergeable(existing: Mapping[str, Any], header: Mapping[str, Any], path: Path) -> None:
+    """Refuse (LeaderboardError) to merge into results of another suite, version, task digest or settings."""
+    hint = "results are only merged within one suite version and identical run settings; use another --out"
+    if existing.get("format") != RESULTS_FORMAT:
+        raise LeaderboardError(f"{path} has results format {existing.get('format')!r}, not {RESULTS_FORMAT}; {hint}")
+    old, new = existing.get("suite", {}), header["suite"]
+    if old.get("name") != new["name"]:
+        raise LeaderboardError(f"{path} holds suite {old.get('name')!r}, this run is suite {new['name']!r}; {hint}")
+    if old.get("version") != new["version"]:
+        raise LeaderboardError(
+            f"{path} holds suite {new['name']!r} version {old.get('version')!r}, this run is version "
+            f"{new['version']!r}; {hint}"
+        )
+    if old.get("digest") != new["digest"]:
+        raise LeaderboardError(
+            f"the tasks of suite {new['name']!r} version {new['version']!r} changed since {path} was written "
+            f"(digest {old.get('digest')} -> {new['digest']}): give the changed suite a new version; {hint}"
+        )
+    old_s, new_s = existing.get("settings", {}), header["settings"]
+    diff = [k for k in sorted(set(old_s) | set(new_s)) if old_s.get(k) != new_s.get(k)]
+    if diff:
+        changes = "; ".join(f"{k}: {old_s.get(k)!r} there, {new_s.get(k)!r} now" for k in diff)
+        raise LeaderboardError(f"{path} was produced with other run settings ({changes}); {hint}")
+
+
+def evaluate(
+    suite: Suite,
+    entrants: Sequence[Entrant],
+    tasks: Sequence[TaskSpec] | None = None,
+    episodes: int | None = None,
+    existing: Mapping[str, Any] | None = None,
+    command: str = "",
+    note: Callable[[str], None] = print,
+) -> tuple[dict[str, Any], list[str]]:
+    """Evaluate ``entrants`` on ``tasks`` (default: all) and merge into ``existing`` results (already checked
+    with :func:`check_mergeable`). Returns the results document and the names of entrants that raised.
+
+    Document: ``format``, ``suite`` (name, version, digest, description, file), ``settings``, ``reference``,
+    ``tasks`` (spec and seed of each), ``machine`` (of the latest run), ``runs`` (command, start, end, wall time,
+    machine, evaluated entrants, per run), ``entrants`` (per name: policy, kwargs, kwargs_file, privileged,
+    source, timestamps, wall time, run index, and per task: ``seed``, ``dt``, ``aggregate`` (of
+    :func:`quad_env.evaluation.aggregate`), ``episodes`` (per-episode lists of every metric in
+    :data:`quad_env.evaluation.METRICS`), ``mean_error`` (error function per step, mean over episodes) and
+    ``wall_time_s``), ``scores`` and ``ranking`` (:func:`~quad_env.benchmark.compute_scores`).
+    """
+    tasks = list(suite.tasks if tasks is None else tasks)
+    episodes = suite.episodes if episodes is None else episodes
+    check_seeds(suite.heldout_seed, len(tasks), episodes)
+    settings = run_settings(suite, tasks, episodes)
+    doc = results_header(suite, settings, tasks)
+    old_entrants = dict(existing["entrants"]) if existing else {}
+    runs = list(existing.get("runs", [])) if existing else []
+    run_index = len(runs)
+    started, t0 = _now(), time.perf_counter()
+
+    prepared = []
+    for entrant in entrants:
+        kwargs = effective_kwargs(entrant, suite.directory)
+        if kwargs is None:
+            note(f"note: skipping entrant {entrant.name!r}: its kwargs_file {entrant.kwargs_file} does not exist yet")
+            continue
+        prepared.append(prepare(entrant, kwargs))
+    # Build every policy once before any rollout, so a bad kwarg or model fails in seconds, not after an hour.
+    for p in prepared:
+        env = _make_env(suite, tasks[0], p.entrant, 1)
+        try:
+            p.make(env)
+        except Exception as err:  # the entrant's own code
+            e = p.entrant
+            what = f"model {e.model}" if isinstance(e, ModelEntrant) else f"entrant {e.name!r}"
+            raise LeaderboardError(f"{what}: building the policy failed: {type(err).__name__}: {err}") from None
+        finally:
+            env.close()
+
+    new_entrants: dict[str, Any] = {}
+    errors: list[str] = []
+    progress = _Progress(len(prepared) * len(tasks))
+    try:
+        for p in prepared:
+            e = p.entrant
+            record: dict[str, Any] = {
+                "policy": e.policy,
+                "kwargs": p.kwargs,
+                "kwargs_file": e.kwargs_file,
+                "privileged": e.privileged,
+                "source": e.source,
+                "model": e.model if isinstance(e, ModelEntrant) else None,
+                "description": e.description,
+                "run": run_index,
+                "started": _now(),
+                "tasks": {},
+            }
+            start = time.perf_counter()
+            for i, task in enumerate(tasks):
+                progress.start(e.name, task.name)
+                try:
+                    result = evaluate_pair(suite, task, p, episodes)
+                except Exception as err:  # the entrant's code failed mid-run: keep the others
+                    progress.note(f"error: entrant {e.name!r} on task {task.name!r}: {type(err).__name__}: {err}")
+                    progress.step(e.name, task.name, None, len(tasks) - i)
+                    errors.append(e.name)
+                    break
+                record["tasks"][task.name] = result
+                progress.step(e.name, task.name, result)
+            else:
+                record["finished"] = _now()
+                record["wall_time_s"] = round(time.perf_counter() - start, 3)
+                new_entrants[e.name] = record
+    finally:
+        progress.close()
+
+    merged = {name: rec for name, rec in old_entrants.items() if name not in new_entrants}
+    merged.update(new_entrants)
+    machine = machine_info()
+    runs.append(
+        {
+            "command": command,
+            "started": started,
+            "finished": _now(),
+            "wall_time_s": round(time.perf_counter() - t0, 3),
+            "machine": machine,
+            "evaluated": list(new_entrants),
+            "errors": errors,
+        }
+    )
+    doc.update(machine=machine, runs=runs, entrants=merged)
+    doc.update(compute_scores(doc))
+    doc["written"] = _now()
+    return _jsonable(doc), errors
+
+
+def write_outputs(out_dir: Path, doc: Mapping[str, Any]) -> list[Path]:
+    """Write results.json, leaderboard.md and leaderboard.html into ``out_dir``, atomically and together: all
+    three are rendered and staged before any replaces its old version (:func:`quad_env.files.write_atomic_many`),
+    so a failure leaves the previous outputs untouched. Returns the paths."""
+    markdown, page = render_markdown(doc), render_html(doc)
+    return write_atomic_many(
+        [
+            (out_dir / RESULTS_FILE, lambda fh: json.dump(doc, fh, indent=1, allow_nan=False)),
+            (out_dir / MARKDOWN_FILE, markdown),
+            (out_dir / HTML_FILE, page),
+        ]
+    )

@@ -1,0 +1,366 @@
+"""The suite schema: what a suite file may say, as strict pydantic models (:mod:`quad_env.schema`).
+
+A suite file (YAML, read by :func:`load_suite`) has ``version`` (a string), ``suite`` (its name), ``description``,
+``episode_steps``, ``episodes`` (per task), ``transient`` (s), ``heldout_seed``, ``tasks``, ``entrants`` and
+``reference`` (the entrant that normalizes the scores). A task is ``name``, ``task`` (what
+:func:`quad_env.tasks.get_task` takes: a preset name, or a mapping with ``preset`` plus overrides), optional ``env``
+(keyword arguments of :class:`~quad_env.core.TrackingCore`) and ``description``. An entrant is ``name``, ``policy``
+(``"module:attr"``), ``kwargs``, optional ``kwargs_file`` (a YAML mapping laid over ``kwargs``; a relative path is
+relative to the suite file's directory), ``privileged`` and ``description``. Unknown keys anywhere are errors, types
+are strict, and every error names its key by dotted path (``tasks[2].env``), as :func:`quad_env.schema.validate`
+reports them.
+
+Seeds: task ``k`` (0-based, in suite order) is reset with ``heldout_seed + SEED_STRIDE k``, so env ``i`` of its
+batch gets ``heldout_seed + SEED_STRIDE k + i``; held-out seeds are ``>= HELDOUT_MIN`` (10,000,000), disjoint from
+the tuning, training and validation seeds (all below 1,000,000).
+
+The suites shipped with the package are package data in ``suites/`` beside this module (:data:`SUITES`); the
+default one is :data:`DEFAULT_SUITE`, with its tuned gains in ``suites/tuned/``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.resources
+import inspect
+import json
+import os
+from pathlib import Path
+from typing import Annotated, Any, ClassVar
+
+import pydantic
+from pydantic_core import PydanticCustomError
+
+from quad_env.core import TrackingCore
+from quad_env.env import make_core
+from quad_env.schema import ConfigError, StrictModel, load_yaml, validate
+from quad_env.tasks import get_task
+
+__all__ = [
+    "DEFAULT_SUITE",
+    "HELDOUT_MIN",
+    "SEED_STRIDE",
+    "SUITES",
+    "Entrant",
+    "KwargsFile",
+    "LeaderboardError",
+    "ModelEntrant",
+    "PolicyEntrant",
+    "RunPolicy",
+    "Suite",
+    "TaskSpec",
+    "check_seeds",
+    "load_suite",
+    "parse_suite",
+    "split_target",
+]
+
+SUITES = Path(os.fspath(importlib.resources.files(__package__) / "suites"))
+"""The suite files shipped with the package (package data, installed as files beside the modules)."""
+
+DEFAULT_SUITE = SUITES / "v1.yaml"
+"""The benchmark suite ``quad_so3_track`` version 1; its ``kwargs_file`` entries point into ``tuned/`` beside it."""
+
+HELDOUT_MIN = 10_000_000
+"""Seeds at or above this are held out for the leaderboard. Tuning 0-99,999, training 100,000-899,999 and
+validation 900,000-999,999 all lie below 1,000,000."""
+
+SEED_STRIDE = 1000
+"""Task ``k`` uses seeds ``heldout_seed + SEED_STRIDE k + i``, ``i < episodes <= SEED_STRIDE``."""
+
+LeaderboardError = ConfigError
+"""A problem with the suite, the command line or the output directory, reported without a traceback; suite
+validation raises the same class (:func:`quad_env.schema.validate`), so one ``except`` catches every such error."""
+
+_RESERVED_ENV_KEYS = ("num_envs", "task", "privileged", "max_episode_steps")  # set by the leaderboard itself
+_TARGET_FORMAT = "expected 'module:attr' (e.g. baselines.geometric:GeometricLee)"
+
+
+def _problem(text: str) -> PydanticCustomError:
+    """A validation error with this text as its message (no ``Value error,`` prefix, no template fields)."""
+    return PydanticCustomError("suite", text)
+
+
+def _held_out(heldout_seed: int) -> str | None:
+    """Why ``heldout_seed`` is not allowed, or None."""
+    if heldout_seed >= HELDOUT_MIN:
+        return None
+    return (
+        f"{heldout_seed} would give seeds below {HELDOUT_MIN:,}: seeds >= 10,000,000 are held out for the "
+        "leaderboard; tuning, training and validation use seeds < 1,000,000"
+    )
+
+
+def check_seeds(heldout_seed: int, num_tasks: int, episodes: int) -> None:
+    """Raise :data:`LeaderboardError` unless every seed of a run lies in the held-out range and its tasks do not
+    share seeds (``1 <= episodes <= SEED_STRIDE``)."""
+    problem = _held_out(heldout_seed)
+    if problem is not None:
+        raise LeaderboardError(f"heldout_seed {problem}")
+    if not 1 <= episodes <= SEED_STRIDE:
+        raise LeaderboardError(f"episodes must lie in [1, {SEED_STRIDE}] (each task has {SEED_STRIDE} seeds)")
+    if num_tasks < 1:
+        raise LeaderboardError("a suite needs at least one task")
+
+
+def split_target(target: str) -> tuple[str, str]:
+    """``"module:attr"`` -> ``("module", "attr")`` (both dotted identifiers), else a ValueError."""
+    module, sep, attr = target.partition(":")
+    if not sep or not all(p.isidentifier() for p in [*module.split("."), *attr.split(".")]):
+        raise ValueError(f"{_TARGET_FORMAT}, got {target!r}")
+    return module, attr
+
+
+def _non_empty(value: str) -> str:
+    if not value.strip():
+        raise _problem("must be a non-empty string")
+    return value
+
+
+def _target(value: str) -> str:
+    try:
+        split_target(value)
+    except ValueError:
+        raise _problem(_TARGET_FORMAT) from None
+    return value
+
+
+def _identifier_keys(value: dict[str, Any]) -> dict[str, Any]:
+    bad = [k for k in value if not k.isidentifier()]
+    if bad:
+        raise _problem(f"keyword argument names must be identifiers, got {', '.join(map(repr, bad))}")
+    return value
+
+
+Name = Annotated[str, pydantic.AfterValidator(_non_empty)]
+Text = Annotated[str, pydantic.StringConstraints(strip_whitespace=True)]
+Target = Annotated[str, pydantic.AfterValidator(_target)]
+"""``"module:attr"``, resolved with importlib only when the CLI runs (:func:`quad_env.benchmark.resolve`)."""
+Kwargs = Annotated[
+    dict[str, Any],
+    pydantic.BeforeValidator(lambda v: {} if v is None else v),  # an empty YAML value: no kwargs
+    pydantic.AfterValidator(_identifier_keys),
+]
+
+
+def _unique(names: list[str], what: str) -> None:
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise _problem(f"duplicate {what} name {', '.join(map(repr, dupes))}")
+
+
+def _valid_env_keys() -> tuple[str, ...]:
+    params = inspect.signature(TrackingCore.__init__).parameters
+    return tuple(p for p in params if p not in ("self", *_RESERVED_ENV_KEYS))
+
+
+# -- tasks ------------------------------------------------------------------------------------------------------
+
+
+class TaskSpec(StrictModel):
+    """One task of the suite: ``task`` as written (preset name or mapping for ``get_task``) and env kwargs.
+
+    Validating a task builds its env core once, so a bad preset, override or env argument fails when the suite is
+    read, not an hour into a run."""
+
+    name: Name
+    task: str | dict[str, Any]
+    env: dict[str, Any] = {}  # keyword arguments of the env, e.g. max_torque (N m per axis)
+    description: Text = ""
+
+    _index: int = pydantic.PrivateAttr(0)
+    _control_dt: float = pydantic.PrivateAttr(0.0)
+
+    @property
+    def index(self) -> int:
+        """Position in the suite file: fixes the task's seeds (:meth:`Suite.task_seed`)."""
+        return self._index
+
+    @property
+    def control_dt(self) -> float:
+        """The task env's control step (s)."""
+        return self._control_dt
+
+    @pydantic.field_validator("env")
+    @classmethod
+    def _known_env_keys(cls, env: dict[str, Any]) -> dict[str, Any]:
+        valid = _valid_env_keys()
+        unknown = [k for k in env if k not in valid]
+        if unknown:
+            raise _problem(f"unknown key {', '.join(map(repr, unknown))}; valid keys: {', '.join(valid)}")
+        return env
+
+    @pydantic.model_validator(mode="after")
+    def _builds(self) -> TaskSpec:
+        try:
+            core = make_core(1, self.task if isinstance(self.task, str) else dict(self.task), **self.env)
+        except (ValueError, TypeError) as err:
+            raise _problem(f"task {self.name!r}: {err}") from None
+        self._control_dt = float(core.control_dt)
+        return self
+
+
+# -- entrants ---------------------------------------------------------------------------------------------------
+
+
+class Entrant(StrictModel):
+    """A controller to evaluate, as a suite file names it: ``policy`` is ``"module:attr"``, a class with
+    ``from_env(env, **kwargs)`` or a factory ``f(env, **kwargs)`` returning a policy."""
+
+    name: Name
+    policy: Target
+    kwargs: Kwargs = {}
+    kwargs_file: Name | None = None  # YAML mapping laid over kwargs; relative to the suite file's directory
+    privileged: bool = False  # the env is built with privileged=True (true inertia observed); never ranked
+    description: Text = ""
+
+    source: ClassVar[str] = "suite"
+    """Where the entrant comes from: ``"suite"``, ``"policy"`` (``--policy``) or ``"model"`` (``--model``)."""
+
+
+class PolicyEntrant(Entrant):
+    """An ad-hoc entrant of the command line (``--policy module:attr``), named by its target."""
+
+    source: ClassVar[str] = "policy"
+
+
+class ModelEntrant(Entrant):
+    """A trained model (``--model PATH``): ``policy`` is the loader named by the run's ``policy.json``, called as
+    ``loader(model, env)``."""
+
+    source: ClassVar[str] = "model"
+    model: str  # the path given (run directory or .zip), passed to the loader
+    run_dir: str  # the run directory (holds policy.json)
+
+
+class RunPolicy(StrictModel):
+    """The keys of a run directory's ``policy.json`` that the leaderboard reads (the others are the trainer's)."""
+
+    model_config = pydantic.ConfigDict(extra="ignore")
+
+    loader: Target
+    name: Name | None = None  # the entrant's name; default the run directory's name
+    privileged: bool = False  # trained on privileged observations
+
+
+class KwargsFile(pydantic.RootModel[Kwargs]):
+    """The content of an entrant's ``kwargs_file``: a mapping of keyword arguments."""
+
+    model_config = pydantic.ConfigDict(strict=True, frozen=True)
+
+
+# -- the suite --------------------------------------------------------------------------------------------------
+
+
+class Suite(StrictModel):
+    """A validated suite file (see the module docstring). Fields are in validation order: a field's checks may
+    use the fields above it (``transient`` needs the tasks' control steps, ``reference`` the entrants)."""
+
+    version: str  # a change of tasks, episode length, transient or seeds is a new version
+    suite: Name  # the suite's name; results merge only within one name and version
+    description: Text = ""
+    episode_steps: Annotated[int, pydantic.Field(ge=1)]  # control steps per episode
+    episodes: Annotated[int, pydantic.Field(ge=1, le=SEED_STRIDE)]  # per task, one vector env batch
+    heldout_seed: int
+    tasks: Annotated[list[TaskSpec], pydantic.Field(min_length=1)]
+    transient: Annotated[float, pydantic.Field(allow_inf_nan=False)]  # s: IAE splits into transient and tracking
+    entrants: Annotated[list[Entrant], pydantic.Field(min_length=1)]
+    reference: Name  # the entrant that normalizes the scores
+
+    _path: str | None = pydantic.PrivateAttr(None)
+
+    @property
+    def name(self) -> str:
+        """The suite's name (key ``suite`` of the file)."""
+        return self.suite
+
+    @property
+    def path(self) -> str | None:
+        """The file the suite was read from, as given."""
+        return self._path
+
+    @property
+    def directory(self) -> Path | None:
+        """The suite file's directory: relative ``kwargs_file`` paths start here."""
+        return None if self._path is None else Path(self._path).parent
+
+    @pydantic.field_validator("version", mode="before")
+    @classmethod
+    def _quoted(cls, version: Any) -> Any:
+        if not isinstance(version, str) or not version.strip():
+            raise _problem('must be a non-empty string (quote it: version: "1")')
+        return version
+
+    @pydantic.field_validator("heldout_seed")
+    @classmethod
+    def _held_out_seed(cls, seed: int) -> int:
+        problem = _held_out(seed)
+        if problem is not None:
+            raise _problem(problem)
+        return seed
+
+    @pydantic.field_validator("tasks")
+    @classmethod
+    def _number_tasks(cls, tasks: list[TaskSpec]) -> list[TaskSpec]:
+        _unique([t.name for t in tasks], "task")
+        for k, t in enumerate(tasks):
+            t._index = k
+        return tasks
+
+    @pydantic.field_validator("transient")
+    @classmethod
+    def _within_episodes(cls, transient: float, info: pydantic.ValidationInfo) -> float:
+        if "episode_steps" not in info.data or "tasks" not in info.data:
+            return float(transient)  # the fields it depends on are invalid (and reported)
+        for t in info.data["tasks"]:
+            length = info.data["episode_steps"] * t.control_dt
+            if not 0.0 < transient < length:
+                raise _problem(f"must lie in (0, {length:g}) s (episode_steps x control_dt of task {t.name!r})")
+        return float(transient)
+
+    @pydantic.field_validator("entrants")
+    @classmethod
+    def _unique_entrants(cls, entrants: list[Entrant]) -> list[Entrant]:
+        _unique([e.name for e in entrants], "entrant")
+        return entrants
+
+    @pydantic.field_validator("reference")
+    @classmethod
+    def _an_entrant(cls, reference: str, info: pydantic.ValidationInfo) -> str:
+        if "entrants" not in info.data:
+            return reference  # the entrants are invalid (and reported)
+        by_name = {e.name: e for e in info.data["entrants"]}
+        if reference not in by_name:
+            raise _problem(f"{reference!r} is not an entrant; entrants: {', '.join(by_name)}")
+        if by_name[reference].privileged or by_name[reference].kwargs_file is not None:
+            raise _problem(f"{reference!r} must be a non-privileged entrant without kwargs_file")
+        return reference
+
+    def task_seed(self, task: TaskSpec) -> int:
+        """The ``reset(seed=...)`` of a task's batch: env ``i`` gets this plus ``i``."""
+        return self.heldout_seed + SEED_STRIDE * task.index
+
+    def digest(self) -> str:
+        """Hash of what makes results comparable: the resolved tasks (``repr`` of each ``Task``, so a preset
+        edited in code counts), their env kwargs, the episode length, transient and seeds."""
+        content = {
+            "episode_steps": self.episode_steps,
+            "transient": self.transient,
+            "heldout_seed": self.heldout_seed,
+            "seed_stride": SEED_STRIDE,
+            "tasks": [[t.name, t.index, repr(get_task(t.task)), t.env] for t in self.tasks],
+        }
+        text = json.dumps(content, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def parse_suite(data: Any, path: str | Path | None = None) -> Suite:
+    """Validate a suite mapping (as loaded from YAML); every problem raises :data:`LeaderboardError`."""
+    suite = validate(Suite, data, f"suite {path}" if path is not None else "suite")
+    suite._path = str(path) if path is not None else None
+    return suite
+
+
+def load_suite(path: str | Path = DEFAULT_SUITE) -> Suite:
+    """Read and validate a suite file (:data:`LeaderboardError`, a ValueError, on any problem)."""
+    return parse_suite(load_yaml(path, "suite file"), path)
