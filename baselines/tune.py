@@ -2,15 +2,15 @@
 
 Usage::
 
-    python -m baselines.tune                                  # all three controllers, defaults: ~6-8 min on 2 cores
+    python -m baselines.tune                                  # all three controllers, default settings
     python -m baselines.tune --controller geometric --budget 30
     python -m baselines.tune --tasks nominal liquid --episodes 4 --steps 200 --budget 10 --out /tmp/tuned
 
-Options: ``--suite FILE`` (default: the packaged suite), ``--controller NAME ...`` (``pd_compensator``,
-``geometric``, ``adaptive``; default all three, tuned one after the other in one process), ``--tasks NAME ...``
-(default every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget EVALS``
-(default 60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default the packaged suite's ``tuned/``,
-where its ``kwargs_file`` entries point).
+Options: ``--suite FILE`` (default: the packaged suite, :data:`quad_env.benchmark.DEFAULT_SUITE`), ``--controller
+NAME ...`` (``pd_compensator``, ``geometric``, ``adaptive``; default all three, tuned one after the other in one
+process), ``--tasks NAME ...`` (default every task of the suite), ``--episodes N`` (default 8), ``--steps N``
+(default 500), ``--budget EVALS`` (default 60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default
+``results/tuned`` of the working directory: tuning never writes into the package).
 
 Objective
 ---------
@@ -45,8 +45,7 @@ budget of tens of evaluations on a noisy objective. Details:
 * Budget: a hard cap on the number of objective evaluations, the start included (each is one run of all tasks). The
   search stops when it is spent (or when Nelder-Mead converges, ``xatol = 1e-3`` in ``x``, ``fatol = 1e-4``) and
   returns the best point it evaluated, so the result is never worse than the published gains on the tuning seeds.
-  Default 60: one evaluation takes ~1-1.5 s for the PD and geometric controllers and ~3.3 s for the adaptive one on
-  this 2-core machine, so tuning all three takes 5-6 min (measured 303 s and 336 s while the machine was shared).
+  Default 60: enough for Nelder-Mead to settle on 2-3 gains; the wall time of a run is in its output file.
 * Bounds (table below): scipy's Nelder-Mead bounds, which clip the simplex into the box in ``x``; the objective clips
   again, so no gain outside its bounds is ever evaluated. The published gains must lie inside.
 * Every candidate is rounded to 4 significant digits before it is evaluated, so the values written are exactly the
@@ -87,6 +86,13 @@ since is due for re-tuning), date, command and wall time. Metadata stays in comm
 ``kwargs_file`` is passed to the controller. Read the per-task scores too: the geometric mean can reward a gain set
 that is much better on most tasks and worse on a few.
 
+Adopting tuned gains: the suite's ``kwargs_file`` entries are ``tuned/<controller>.yaml``, relative to the suite
+file's directory: a suite reads its tuned gains from the ``tuned/`` directory beside it. To score new gains on the
+leaderboard, copy the suite file (:data:`quad_env.benchmark.DEFAULT_SUITE`) beside the output directory, into
+``results/`` for the default ``--out``, and run ``python -m quad_env.leaderboard --suite results/v1.yaml``. To ship
+them as the package's tuned gains, copy the files into ``quad_env/benchmark/suites/tuned/`` of a checkout and
+commit them. The suite's tasks and digest stay the same either way, so the results merge with earlier runs.
+
 Exit status: 0; 1 when a requested controller could not be tuned (the others are still written); 2 for usage errors.
 """
 
@@ -112,7 +118,6 @@ from scipy.optimize import minimize
 from quad_env.benchmark import (
     DEFAULT_SUITE,
     SEED_STRIDE,
-    SUITES,
     Entrant,
     LeaderboardError,
     Suite,
@@ -154,7 +159,8 @@ TUNING_SEEDS = range(0, 100_000)
 DEFAULT_EPISODES = 8
 DEFAULT_STEPS = 500  # 5 s at the default 10 ms control step
 DEFAULT_BUDGET = 60  # objective evaluations per controller, the start included
-DEFAULT_OUT = SUITES / "tuned"  # where the packaged suite's kwargs_file entries point
+DEFAULT_OUT = Path("results") / "tuned"
+"""Relative to the working directory, like the leaderboard's ``results/leaderboard`` (see "Adopting tuned gains")."""
 INITIAL_STEP = math.log(1.35)  # initial simplex: +35 % on each gain
 SIGNIFICANT_DIGITS = 4
 FAILED_SCORE = 1e3

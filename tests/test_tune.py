@@ -186,6 +186,12 @@ def test_cli_writes_a_kwargs_file_the_leaderboard_can_use(tiny_suite, tmp_path, 
     assert benchmark.effective_kwargs(by_name["adaptive_tuned"], suite.directory) is None  # not tuned here: skipped
 
 
+def test_default_output_is_outside_the_package():
+    assert T.DEFAULT_OUT == Path("results", "tuned") and not T.DEFAULT_OUT.is_absolute()
+    assert T._parser().parse_args([]).out == T.DEFAULT_OUT  # relative to the working directory
+    assert T._parser().parse_args([]).suite == benchmark.DEFAULT_SUITE
+
+
 def test_write_is_atomic(tmp_path, monkeypatch):
     path = tmp_path / "pd_compensator.yaml"
     T.write_tuned(path, {"eta": 9.0, "xi": 0.9}, {"policy": "p", "note": "first"})
