@@ -174,6 +174,7 @@ def test_relative_kwargs_file_starts_at_the_suite_directory(tmp_path, monkeypatc
         ({"entrants": [{**TINY["entrants"][0], "privileged": "no"}]}, r"entrants\[0\]\.privileged: Input should be"),
         ({"entrants": [{**TINY["entrants"][0], "kwargs": {"not an id": 1}}]}, r"entrants\[0\]\.kwargs: keyword"),
         ({"tasks": []}, r"tasks: List should have at least 1 item"),
+        ({"tasks": [{"name": "a", "task": ["nominal"]}]}, r"tasks\[0\]\.task: must be a preset name"),
         ({"suite": None}, r"suite: Input should be a valid string"),
     ],
 )

@@ -143,6 +143,15 @@ Kwargs = Annotated[
 ]
 
 
+def _preset_or_mapping(value: Any) -> Any:
+    if not isinstance(value, str | dict):
+        raise _problem("must be a preset name of quad_env.tasks.PRESETS or a mapping with 'preset' plus overrides")
+    return value
+
+
+TaskValue = Annotated[str | dict[str, Any], pydantic.BeforeValidator(_preset_or_mapping)]
+
+
 def _unique(names: list[str], what: str) -> None:
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -164,8 +173,8 @@ class TaskSpec(StrictModel):
     read, not an hour into a run."""
 
     name: Name
-    task: str | dict[str, Any]
-    env: dict[str, Any] = {}  # keyword arguments of the env, e.g. max_torque (N m per axis)
+    task: TaskValue  # what quad_env.tasks.get_task takes
+    env: Kwargs = {}  # keyword arguments of the env, e.g. max_torque (N m per axis)
     description: Text = ""
 
     _index: int = pydantic.PrivateAttr(0)
