@@ -79,11 +79,14 @@ def validate(model: type[Model], data: Any, what: str) -> Model:
 def _section(model: type[pydantic.BaseModel], loc: tuple[Any, ...]) -> type[pydantic.BaseModel] | None:
     """The model class at ``loc`` inside ``model`` (for naming the valid keys), if it can be told."""
     for part in loc:
-        field = model.model_fields.get(part) if isinstance(part, str) else None
+        if isinstance(part, int):  # an item of a list (or tuple) field: its model is the item type's, found below
+            continue
+        field = model.model_fields.get(part)
         if field is None:
             return None
         annotation = field.annotation
         candidates = [annotation, *getattr(annotation, "__args__", ())]
+        candidates += [arg for c in candidates for arg in getattr(c, "__args__", ())]  # list[Model] | None
         found = [c for c in candidates if isinstance(c, type) and issubclass(c, pydantic.BaseModel)]
         if not found:
             return None
