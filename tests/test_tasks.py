@@ -181,7 +181,7 @@ def _final_errors(task: dict, controller: type) -> np.ndarray:
 def test_the_paper_controller_holds_a_reference_at_the_bound(monkeypatch):
     """At |zeta_d| = 4.71 rad (the bound, 3 pi / 2) the paper's PD, which works in exponential coordinates, settles
     from initial errors up to 1 rad. At 5.78 rad (allowed before this bound) it loses holds from 0.3 rad, where
-    Lee's geometric controller, on SO(3) itself, holds them all: the reason for the bound (tasks.MAX_REFERENCE_ANGLE)."""
+    Lee's geometric controller, on SO(3) itself, holds them all: the reason for tasks.MAX_REFERENCE_ANGLE."""
     from baselines.geometric import GeometricLee
     from baselines.pd_compensator import PDCompensator
 
