@@ -9,7 +9,10 @@ validated with.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import types
+from pathlib import Path
 
 import numba as nb
 
@@ -25,6 +28,35 @@ __all__ = [
     "set_num_threads",
     "PARALLEL_THRESHOLD",
 ]
+
+
+def _drop_stale_cache() -> None:
+    """Remove this package's cached kernels when any of its sources changed since they were cached.
+
+    numba keys a cached kernel on its own file's timestamp only, so a change in another module that it calls or
+    inlines, or in a layout constant that it reads (:mod:`~quad_env.sim.layout`), would load machine code compiled
+    for the old one: wrong offsets, silently. One fingerprint of all the package's sources guards the whole cache.
+    (Only numba's default cache location, ``__pycache__`` beside the sources, is managed here.)"""
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(here.glob("*.py")))).hexdigest()
+    cache, stamp = here / "__pycache__", here / "__pycache__" / "kernels-sources.sha256"
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:  # no stamp yet
+        pass
+    try:
+        cache.mkdir(exist_ok=True)
+        for entry in cache.glob("*.nb[ic]"):
+            entry.unlink(missing_ok=True)
+        tmp = cache / f".{stamp.name}.{os.getpid()}.tmp"
+        tmp.write_text(digest)
+        tmp.replace(stamp)
+    except OSError:  # a read-only install: numba caches elsewhere (NUMBA_CACHE_DIR), its sources do not change
+        pass
+
+
+_drop_stale_cache()
 
 PARALLEL_THRESHOLD = 256
 """Batches at least this large are advanced on all cores; smaller ones on one (thread start-up costs more)."""
