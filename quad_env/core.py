@@ -354,6 +354,11 @@ class TrackingCore:
         """
         return self._obs.copy()
 
+    def event_times(self) -> dict[str, np.ndarray]:
+        """When this episode's in-episode events happen (s; inf: not in this episode), ``(N,)`` by kind, as
+        ``"<kind>_time"``: ``gust_time`` (a step of the external torque, ``tasks.Disturbance``)."""
+        return {"gust_time": self.disturbance[:, layout.DISTURBANCE.gust_start.start].copy()}
+
     @property
     def last_observation(self) -> np.ndarray:
         """The observation ``(N, obs_dim)`` of the last step or reset, not copied: each step and reset makes a new

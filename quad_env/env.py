@@ -108,7 +108,8 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
 
     ## Starting State
     Drawn from the task: ``R(0) = R_d(0) exp(hat(angle * axis))``, ``Omega(0)`` a random rate error (plus
-    ``Omega_d(0)`` unless the task starts at rest, as the paper does).
+    ``Omega_d(0)`` unless the task starts at rest, as the paper does). The reset's ``info`` gives the times (s) of
+    the episode's in-episode events (``gust_time``; inf: none).
 
     ## Episode End
     * Termination: a non-finite state, ``|Omega| > max_rate`` (default 30 rad/s), or a geodesic attitude error above
@@ -152,7 +153,7 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         self.core.rngs[0] = self.np_random
         self.core.reset_envs(np.array([0]))
         self._last_error = 0.0
-        return self.core.observe()[0], {}
+        return self.core.observe()[0], {name: float(times[0]) for name, times in self.core.event_times().items()}
 
     def step(self, action: np.ndarray):
         action = as_action(action, (3,))  # (the core checks finiteness)

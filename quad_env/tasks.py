@@ -374,6 +374,10 @@ class Disturbance:
     ``constant``: magnitude range of a constant torque; ``sine_amplitude`` / ``sine_omega``: per-axis sinusoids of
     random amplitude (range), angular frequency (range, rad/s) and phase; ``impulse_rate`` (1/s): mean rate of
     rectangular torque pulses of magnitude ``impulse_magnitude`` (range) lasting ``impulse_duration`` s.
+
+    ``gust_magnitude`` (range, N m): a gust, an event within the episode: at a time uniform in ``gust_time`` (s) the
+    external torque steps by a torque of this magnitude in a random direction, and keeps it to the episode's end
+    (it takes effect from the first physics step that starts at or after that time).
     """
 
     constant: tuple[float, float] = (0.0, 0.0)
@@ -382,9 +386,12 @@ class Disturbance:
     impulse_rate: float = 0.0
     impulse_magnitude: tuple[float, float] = (0.0, 0.0)
     impulse_duration: float = 0.02
+    gust_magnitude: tuple[float, float] = (0.0, 0.0)
+    gust_time: tuple[float, float] = (1.0, 9.0)
 
     def __post_init__(self) -> None:
-        for name in ("constant", "sine_amplitude", "impulse_magnitude"):
+        object.__setattr__(self, "gust_time", _range("disturbance.gust_time", self.gust_time, 0.0, 1e4, "s"))
+        for name in ("constant", "sine_amplitude", "impulse_magnitude", "gust_magnitude"):
             object.__setattr__(self, name, _range(f"disturbance.{name}", getattr(self, name), 0.0, 10.0, "N m"))
         object.__setattr__(self, "sine_omega", _range("disturbance.sine_omega", self.sine_omega, 0.0, 100.0, "rad/s"))
         rate = real("disturbance.impulse_rate", self.impulse_rate, 0.0, 10.0, "1/s")
@@ -398,19 +405,24 @@ class Disturbance:
             self.constant[1] > 0
             or self.sine_amplitude[1] > 0
             or (self.impulse_rate > 0 and self.impulse_magnitude[1] > 0)
+            or self.gust_magnitude[1] > 0
         )
 
     def sample(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
-        """Parameters ``(N, DIST_DIM)``, one row from each generator: constant (3), sine amplitude (3), omega (3),
-        phase (3), impulse start times (MAX_IMPULSES, s; inf = none) and torques (MAX_IMPULSES x 3).
+        """Parameters ``(N, DIST_DIM)`` (``quad_env.sim.layout.DISTURBANCE``), one row from each generator:
+        constant (3), sine amplitude (3), omega (3), phase (3), impulse start times (MAX_IMPULSES, s; inf = none)
+        and torques (MAX_IMPULSES x 3), the gust's start (s; inf = none) and torque (3).
 
         A generator draws, in this order: the constant's magnitude and direction, the sines' amplitudes, signs,
-        frequencies and phases, then (impulses only) the gaps between impulses, their magnitudes and directions.
+        frequencies and phases, then (impulses only) the gaps between impulses, their magnitudes and directions,
+        then (gusts only) the gust's time, magnitude and direction.
         """
         n, m = len(rngs), MAX_IMPULSES
         magnitude, amplitude, sines = np.empty((n, 1)), np.empty((n, 3)), np.empty((n, 6))
         direction, signs = np.empty((n, 3)), np.empty((n, 3), dtype=np.int64)
         gaps, pulse_magnitude, pulse_direction = np.empty((n, m)), np.empty((n, m, 1)), np.empty((n, m, 3))
+        gust, gust_direction = np.empty((n, 2)), np.empty((n, 3))
+        gusts = self.gust_magnitude[1] > 0
         for i, rng in enumerate(rngs):
             rng.random(out=magnitude[i])
             rng.standard_normal(out=direction[i])
@@ -421,6 +433,9 @@ class Disturbance:
                 gaps[i] = rng.exponential(1.0 / self.impulse_rate, size=m)
                 rng.random(out=pulse_magnitude[i])
                 rng.standard_normal(out=pulse_direction[i])
+            if gusts:
+                rng.random(out=gust[i])  # time, magnitude
+                rng.standard_normal(out=gust_direction[i])
         const = _within(self.constant, magnitude) * _units(direction)
         amplitude = _within(self.sine_amplitude, amplitude) * np.where(signs == 1, 1.0, -1.0)
         omega, phase = _within(self.sine_omega, sines[:, :3]), _within((0.0, 2 * np.pi), sines[:, 3:])
@@ -428,11 +443,24 @@ class Disturbance:
         if self.impulse_rate > 0:
             starts = np.cumsum(gaps, axis=1)
             pulses = (_within(self.impulse_magnitude, pulse_magnitude) * _units(pulse_direction)).reshape(n, m * 3)
-        return np.hstack((const, amplitude, omega, phase, starts, pulses))
+        gust_start, gust_torque = np.full((n, 1), np.inf), np.zeros((n, 3))
+        if gusts:
+            gust_start = _within(self.gust_time, gust[:, :1])
+            gust_torque = _within(self.gust_magnitude, gust[:, 1:]) * _units(gust_direction)
+        return np.hstack((const, amplitude, omega, phase, starts, pulses, gust_start, gust_torque))
 
 
 DIST_DIM = layout.size(layout.DISTURBANCE)
 """Disturbance parameters per episode (``quad_env.sim.layout.DISTURBANCE``)."""
+
+
+def _no_disturbance(n: int) -> np.ndarray:
+    """The parameters ``(n, DIST_DIM)`` of no disturbance: zero torques, no pulse, no gust."""
+    params = np.zeros((n, DIST_DIM))
+    for name in ("pulse_start", "gust_start"):
+        field = getattr(layout.DISTURBANCE, name)
+        params[:, field.start : field.stop] = np.inf
+    return params
 
 
 def _units(v: np.ndarray) -> np.ndarray:
@@ -529,7 +557,7 @@ class Task:
         # (writable copies of the read-only reference: the kernels are compiled for writable arrays only)
         offset, amplitude, omega, phase = (np.array(a) for a in (ref.offset, ref.amplitude, ref.omega, ref.phase))
         initial_state(offset, amplitude, omega, phase, rotation, rate_error, self.initial.at_rest, R0, Omega0)
-        dist = self.disturbance.sample(rngs) if self.disturbance.enabled else np.zeros((n, DIST_DIM))
+        dist = self.disturbance.sample(rngs) if self.disturbance.enabled else _no_disturbance(n)
         bias, noise_seeds = np.zeros((n, 6)), (None,) * n
         if self.noise.enabled:
             normals, seeds = np.empty((n, 6)), []

@@ -85,7 +85,7 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
             self._seeded = True
         self.core.reset_envs(np.flatnonzero(mask))
         self._autoreset[mask] = False
-        return self.core.observe(), {}
+        return self.core.observe(), _with_masks(self.core.event_times(), mask)
 
     def step(self, actions: np.ndarray):
         if not self._seeded:

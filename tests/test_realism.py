@@ -5,6 +5,7 @@ import pytest
 
 from quad_env import dynamics, tasks
 from quad_env.env import QuadSO3TrackEnv
+from quad_env.sim import layout
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 ACTUATOR = tasks.ActuatorModel(enabled=True)
@@ -162,7 +163,7 @@ def test_impulses_are_pulses_of_the_drawn_magnitude():
     on = norms > 0
     assert on.any()
     np.testing.assert_allclose(norms[on][norms[on] < 0.15], 0.1, rtol=1e-12)  # single pulses (overlaps add up)
-    starts = env.core.disturbance[0, 12 : 12 + tasks.MAX_IMPULSES]
+    starts = env.core.disturbance[0, layout.DISTURBANCE.pulse_start.start : layout.DISTURBANCE.pulse_start.stop]
     assert np.sum(on) == pytest.approx(20 * np.sum(starts < 3.0), abs=2 * tasks.MAX_IMPULSES)
 
 
@@ -195,3 +196,44 @@ def test_same_seed_same_noise_and_disturbances_and_vector_equals_single():
 def test_invalid_realism_options_raise_named_errors(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_a_gust_steps_the_external_torque_at_its_time():
+    """The gust's torque acts from the first physics step that starts at or after its time: the mean disturbance
+    over the control step that contains it is the torque times the share of its physics steps from then on."""
+    task = tasks.Task(disturbance={"gust_magnitude": (0.1, 0.1), "gust_time": (0.5, 0.5)}, initial={"angle": (0, 0)})
+    env = QuadSO3TrackEnv(task=task)  # 10 physics steps of 1 ms per control step
+    _, info = env.reset(seed=3)
+    assert info["gust_time"] == 0.5
+    torque = env.core.disturbance[0, layout.DISTURBANCE.gust_torque.start : layout.DISTURBANCE.gust_torque.stop]
+    assert np.linalg.norm(torque) == pytest.approx(0.1, rel=1e-14)
+    means = np.array([env.step(np.zeros(3))[4]["disturbance_torque"] for _ in range(60)])
+    np.testing.assert_array_equal(means[:50], 0.0)  # steps 0 ... 49 end at 0.5 s
+    np.testing.assert_allclose(means[50:], np.broadcast_to(torque, (10, 3)), rtol=1e-15)
+    env = QuadSO3TrackEnv(task=task.replace({"disturbance": {"gust_time": (0.5035, 0.5035)}}))
+    env.reset(seed=3)
+    means = np.array([env.step(np.zeros(3))[4]["disturbance_torque"] for _ in range(51)])
+    np.testing.assert_allclose(means[50], 0.6 * torque, rtol=1e-12)  # physics steps from 0.504 s: 6 of 10
+    assert QuadSO3TrackEnv(task="full").reset(seed=0)[1] == {"gust_time": np.inf}
+
+
+def test_a_gust_does_work_on_the_plant_and_vector_resets_report_it():
+    """Zero control torque, a gust from a random time: the change of kinetic energy equals the work of the
+    disturbance, int Omega . tau_d (as for the other disturbances)."""
+    task = tasks.Task(
+        disturbance={"gust_magnitude": (0.05, 0.2), "gust_time": (0.02, 0.08)}, initial={"rate": (1.0, 1.0)}
+    )
+    env = QuadSO3TrackEnv(task=task, control_dt=1e-3)
+    _, info = env.reset(seed=5)
+    assert 0.02 <= info["gust_time"] <= 0.08
+    core = env.core
+    energy0 = dynamics.kinetic_energy(core.J_static, core.Omega)[0]
+    work = 0.0
+    for _ in range(200):
+        W0 = core.Omega[0].copy()
+        _, _, _, _, step = env.step(np.zeros(3))
+        work += 0.5 * (W0 + core.Omega[0]) @ step["disturbance_torque"] * 1e-3
+    change = dynamics.kinetic_energy(core.J_static, core.Omega)[0] - energy0
+    assert change == pytest.approx(work, rel=1e-4)
+    _, infos = QuadSO3TrackVectorEnv(num_envs=3, task=task).reset(seed=5)
+    assert infos["gust_time"][0] == info["gust_time"] and infos["_gust_time"].all()

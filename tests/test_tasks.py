@@ -149,7 +149,10 @@ def test_disturbance_draws_are_those_of_separate_numpy_calls():
     omega, phase = rng.uniform(0.5, 5.0, size=3), rng.uniform(0.0, 2 * np.pi, size=3)
     starts = np.cumsum(rng.exponential(1 / 0.2, size=tasks.MAX_IMPULSES))
     pulses = rng.uniform(0.05, 0.2, size=(tasks.MAX_IMPULSES, 1)) * unit(rng.normal(size=(tasks.MAX_IMPULSES, 3)))
-    np.testing.assert_array_equal(row, np.concatenate([const, amplitude, omega, phase, starts, pulses.ravel()]))
+    no_gust = [np.inf, 0.0, 0.0, 0.0]  # gust_start, gust_torque: a task without a gust
+    np.testing.assert_array_equal(
+        row, np.concatenate([const, amplitude, omega, phase, starts, pulses.ravel(), no_gust])
+    )
 
 
 def _hold(angle: float, initial: tuple[float, float]) -> dict:

@@ -52,7 +52,8 @@ def allocate_into(t0, t1, t2, thrust, b, d, ratio, lo2, hi2, out: np.ndarray, ya
 @kernel
 def disturbance_into(t: float, p: np.ndarray, impulse_duration: float, out: np.ndarray) -> None:
     """External torque (N m) at time t from one episode's parameters p (:data:`~quad_env.sim.layout.DISTURBANCE`):
-    constant + amplitude sin(frequency t + phase) + the pulses that started less than ``impulse_duration`` ago."""
+    constant + amplitude sin(frequency t + phase) + the pulses that started less than ``impulse_duration`` ago, and
+    from ``gust_start`` on the gust's torque."""
     D = DISTURBANCE
     m = D.pulse_start.stop - D.pulse_start.start
     for i in range(3):
@@ -63,3 +64,5 @@ def disturbance_into(t: float, p: np.ndarray, impulse_duration: float, out: np.n
                 pulses += p[D.pulse_torque.start + 3 * j + i]
         out[i] = (p[D.constant.start + i] + p[D.amplitude.start + i] * np.sin(p[D.frequency.start + i] * t
                   + p[D.phase.start + i]) + pulses)  # fmt: skip
+        if t >= p[D.gust_start.start]:
+            out[i] += p[D.gust_torque.start + i]

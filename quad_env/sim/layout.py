@@ -114,6 +114,8 @@ DISTURBANCE = fields(
         ("phase", (3,)),  # rad
         ("pulse_start", (MAX_IMPULSES,)),  # s, inf: no pulse
         ("pulse_torque", (MAX_IMPULSES, 3)),  # N m
+        ("gust_start", ()),  # s, when the gust (a step of the external torque) starts; inf: none
+        ("gust_torque", (3,)),  # N m, held from gust_start on
     ],
 )
 """An episode's external torque parameters (see ``quad_env.tasks.Disturbance``)."""
