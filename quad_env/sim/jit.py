@@ -30,33 +30,56 @@ __all__ = [
 ]
 
 
-def _drop_stale_cache() -> None:
-    """Remove this package's cached kernels when any of its sources changed since they were cached.
-
-    numba keys a cached kernel on its own file's timestamp only, so a change in another module that it calls or
-    inlines, or in a layout constant that it reads (:mod:`~quad_env.sim.layout`), would load machine code compiled
-    for the old one: wrong offsets, silently. One fingerprint of all the package's sources guards the whole cache.
-    (Only numba's default cache location, ``__pycache__`` beside the sources, is managed here.)"""
+def _sources_digest() -> str:
+    """A fingerprint of every source file of this package."""
     here = Path(__file__).resolve().parent
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(here.glob("*.py")))).hexdigest()
-    cache, stamp = here / "__pycache__", here / "__pycache__" / "kernels-sources.sha256"
+    return hashlib.sha256(b"".join(p.read_bytes() for p in sorted(here.glob("*.py")))).hexdigest()
+
+
+SOURCES_TAG = _sources_digest()[:12]
+"""Part of every kernel's cache name. numba keys a cached kernel on its name and its own file's timestamp only, so
+a change in another module that it calls or inlines, or in a layout constant that it reads
+(:mod:`~quad_env.sim.layout`), would load machine code compiled for the old sources (wrong offsets, silently).
+With the fingerprint of all the package's sources in the name, a kernel cached from other sources, by a process that
+started before an edit included, is never loaded."""
+
+
+def _drop_other_sources_kernels() -> None:
+    """Remove cached kernels of other sources than these from numba's default cache location (``__pycache__``
+    beside the sources; they would only take up space): once per change of the sources."""
+    cache = Path(__file__).resolve().parent / "__pycache__"
+    stamp = cache / "kernels-sources.tag"
     try:
-        if stamp.read_text() == digest:
+        if stamp.read_text() == SOURCES_TAG:
             return
     except OSError:  # no stamp yet
         pass
     try:
         cache.mkdir(exist_ok=True)
         for entry in cache.glob("*.nb[ic]"):
-            entry.unlink(missing_ok=True)
+            if SOURCES_TAG not in entry.name:
+                entry.unlink(missing_ok=True)
         tmp = cache / f".{stamp.name}.{os.getpid()}.tmp"
-        tmp.write_text(digest)
+        tmp.write_text(SOURCES_TAG)
         tmp.replace(stamp)
-    except OSError:  # a read-only install: numba caches elsewhere (NUMBA_CACHE_DIR), its sources do not change
+    except OSError:  # a read-only install: numba caches elsewhere (NUMBA_CACHE_DIR)
         pass
 
 
-_drop_stale_cache()
+_drop_other_sources_kernels()
+
+
+def _compiler(**options):
+    """An ``njit`` decorator with the cache on, numpy's division semantics and ``options``, that puts
+    :data:`SOURCES_TAG` into the kernel's cache name."""
+
+    def compile_(fn):
+        if not fn.__qualname__.endswith(SOURCES_TAG):
+            fn.__qualname__ = f"{fn.__qualname__}_{SOURCES_TAG}"
+        return nb.njit(cache=True, error_model="numpy", **options)(fn)
+
+    return compile_
+
 
 PARALLEL_THRESHOLD = 256
 """Batches at least this large are advanced on all cores; smaller ones on one (thread start-up costs more)."""
@@ -64,17 +87,17 @@ PARALLEL_THRESHOLD = 256
 prange = nb.prange
 """The parallel loop of a ``parallel=True`` kernel (a plain ``range`` in the serial builds)."""
 
-kernel = nb.njit(cache=True, error_model="numpy")
+kernel = _compiler()
 """A compiled kernel: cached on disk, numpy semantics for division by zero."""
 
-inline_kernel = nb.njit(cache=True, error_model="numpy", inline="always")
+inline_kernel = _compiler(inline="always")
 """A small kernel inlined where it is called: a kernel that takes arrays and calls another that the compiler does
 not inline pays a reference count on each array it takes, which costs more than these."""
 
-fast_kernel = nb.njit(cache=True, error_model="numpy", fastmath={"contract"})
+fast_kernel = _compiler(fastmath={"contract"})
 """A kernel of the integrator's vectorized loops: fused multiply-adds allowed."""
 
-fast_inline = nb.njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+fast_inline = _compiler(fastmath={"contract"}, inline="always")
 """:data:`fast_kernel`, inlined where it is called."""
 
 
@@ -89,7 +112,7 @@ def kernel_twin(fn, suffix: str, *, parallel: bool = False, inline: bool = False
     twin = types.FunctionType(fn.__code__, namespace, f"{fn.__name__}_{suffix}", fn.__defaults__, fn.__closure__)
     twin.__qualname__ = f"{fn.__qualname__}_{suffix}"
     twin.__doc__ = fn.__doc__
-    return nb.njit(cache=True, error_model="numpy", parallel=parallel, inline="always" if inline else "never")(twin)
+    return _compiler(parallel=parallel, inline="always" if inline else "never")(twin)
 
 
 def parallel_kernel(fn):
