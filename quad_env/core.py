@@ -305,6 +305,7 @@ class TrackingCore:
             self.noise_rngs[i] = None if seed is None else np.random.default_rng(seed)
         self.noise_pos[idx] = NOISE_CHUNK  # the chunk is drawn on first use
         self.rotor_speed[idx] = self.task.actuator.hover_speed
+        self.fault_time[idx], self.rotor_efficiency[idx] = episodes.fault_time, episodes.rotor_efficiency
         self.command_queue[:, idx] = 0.0
         self.ref_terms[idx] = k
         self.has_liquid[idx] = self.liquid[idx, 0] > 0
@@ -356,8 +357,12 @@ class TrackingCore:
 
     def event_times(self) -> dict[str, np.ndarray]:
         """When this episode's in-episode events happen (s; inf: not in this episode), ``(N,)`` by kind, as
-        ``"<kind>_time"``: ``gust_time`` (a step of the external torque, ``tasks.Disturbance``)."""
-        return {"gust_time": self.disturbance[:, layout.DISTURBANCE.gust_start.start].copy()}
+        ``"<kind>_time"``: ``gust_time`` (a step of the external torque, ``tasks.Disturbance``) and
+        ``rotor_fault_time`` (a rotor loses efficiency, ``tasks.ActuatorModel``)."""
+        return {
+            "gust_time": self.disturbance[:, layout.DISTURBANCE.gust_start.start].copy(),
+            "rotor_fault_time": self.fault_time.copy(),
+        }
 
     @property
     def last_observation(self) -> np.ndarray:

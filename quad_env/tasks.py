@@ -312,6 +312,11 @@ class ActuatorModel:
     Leok & McClamroch 2010: arm d = 0.315 m, k/b = 8.004e-4 m, 4.34 kg), with b chosen so that hover is at
     515 rad/s and the top speed gives twice the hover thrust. Its yaw authority is small (about 0.034 N m at
     hover): a realistic limit.
+
+    ``fault_loss`` (range, a fraction): a rotor fault, an event within the episode: at a time uniform in
+    ``fault_time`` (s) one random rotor loses this fraction of its efficiency (its thrust and drag, ``b`` and ``k``
+    of eq 11, for the same speed), from the first physics step that starts at or after that time, to the episode's
+    end. The mixer, like a flight controller's, does not know of it.
     """
 
     enabled: bool = False
@@ -321,9 +326,15 @@ class ActuatorModel:
     mass: float = 4.34  # kg, the hover thrust carries this weight
     speed_range: tuple[float, float] = (100.0, 730.0)  # rad/s
     time_constant: float = 0.02  # s, motor lag
+    fault_loss: tuple[float, float] = (0.0, 0.0)  # fraction of one rotor's efficiency lost at the fault
+    fault_time: tuple[float, float] = (1.0, 9.0)  # s
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "enabled", flag("actuator.enabled", self.enabled))
+        object.__setattr__(self, "fault_loss", _range("actuator.fault_loss", self.fault_loss, 0.0, 0.9, ""))
+        object.__setattr__(self, "fault_time", _range("actuator.fault_time", self.fault_time, 0.0, 1e4, "s"))
+        if self.faults and not self.enabled:
+            raise ValueError("actuator.fault_loss needs the rotor model: set actuator.enabled")
         for name, lo, hi, unit in (
             ("arm", 0.05, 2.0, "m"),
             ("thrust_coeff", 1e-8, 1e-2, "N/(rad/s)^2"),
@@ -342,6 +353,22 @@ class ActuatorModel:
     def hover_speed(self) -> float:
         """Rotor speed (rad/s) at which four rotors carry ``mass``."""
         return float(np.sqrt(self.mass * 9.81 / (4 * self.thrust_coeff)))
+
+    @property
+    def faults(self) -> bool:
+        return self.fault_loss[1] > 0
+
+    def sample_faults(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """``(fault time (N,) s, the rotors' efficiencies after it (N, 4))``, one from each generator, which draws
+        the time, the loss and the rotor; no fault (inf, ones) without ``fault_loss``."""
+        n = len(rngs)
+        times, efficiency = np.full(n, np.inf), np.ones((n, 4))
+        if self.faults:
+            for i, rng in enumerate(rngs):
+                u = rng.random(2)
+                times[i] = _within(self.fault_time, u[0])
+                efficiency[i, rng.integers(4)] = 1.0 - _within(self.fault_loss, u[1])
+        return times, efficiency
 
 
 @dataclass(frozen=True)
@@ -483,6 +510,8 @@ class Episode:
     disturbance: np.ndarray  # (DIST_DIM,) see Disturbance.sample; zeros if off
     sensor_bias: np.ndarray  # (6,) attitude bias (rad) and rate bias (rad/s)
     noise_seed: int | None  # seeds the episode's white-noise generator; None without noise (N episodes: a tuple)
+    fault_time: float  # s, the rotor fault (ActuatorModel.sample_faults); inf: none
+    rotor_efficiency: np.ndarray  # (4,) the rotors' efficiencies from the fault on
 
     def __getitem__(self, i: int) -> Episode:
         """Episode ``i`` of ``N``."""
@@ -490,7 +519,8 @@ class Episode:
         rows = (getattr(ref, name)[i : i + 1] for name in ("offset", "amplitude", "omega", "phase"))
         return Episode(
             self.J_static[i], self.liquid[i], references.SumOfSines._trusted(*rows), self.R0[i], self.Omega0[i],
-            self.payload_centre[i], self.disturbance[i], self.sensor_bias[i], self.noise_seed[i],
+            self.payload_centre[i], self.disturbance[i], self.sensor_bias[i], self.noise_seed[i], self.fault_time[i],
+            self.rotor_efficiency[i],
         )  # fmt: skip
 
 
@@ -545,7 +575,8 @@ class Task:
         """Draw one episode from each generator, ``N = len(rngs)`` in all (they are those of :meth:`sample`).
 
         A generator's draws come in a fixed order: payload, inertia scale, reference, initial state, then only
-        for the realism options that are on: disturbances, sensor biases, the noise generator's seed. Each
+        for the realism options that are on: disturbances, sensor biases, the noise generator's seed, the rotor
+        fault. Each
         distribution draws from every generator in turn, then maps all the draws at once (this runs at every
         reset of a vector env)."""
         n = len(rngs)
@@ -567,8 +598,9 @@ class Task:
             noise = self.noise
             bias = np.hstack((noise.attitude_bias * _units(normals[:, :3]), noise.rate_bias * _units(normals[:, 3:])))
             noise_seeds = tuple(seeds)
+        fault_time, efficiency = self.actuator.sample_faults(rngs)
         J_static = scale[:, None, None] * inertia.J0 + dJ
-        return Episode(J_static, liquid, ref, R0, Omega0, centre, dist, bias, noise_seeds)
+        return Episode(J_static, liquid, ref, R0, Omega0, centre, dist, bias, noise_seeds, fault_time, efficiency)
 
 
 _RANDOM_REF = ReferenceDist("random_smooth", {"max_angle": 0.8, "max_rate": 1.5})

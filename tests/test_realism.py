@@ -214,7 +214,7 @@ def test_a_gust_steps_the_external_torque_at_its_time():
     env.reset(seed=3)
     means = np.array([env.step(np.zeros(3))[4]["disturbance_torque"] for _ in range(51)])
     np.testing.assert_allclose(means[50], 0.6 * torque, rtol=1e-12)  # physics steps from 0.504 s: 6 of 10
-    assert QuadSO3TrackEnv(task="full").reset(seed=0)[1] == {"gust_time": np.inf}
+    assert QuadSO3TrackEnv(task="full").reset(seed=0)[1]["gust_time"] == np.inf
 
 
 def test_a_gust_does_work_on_the_plant_and_vector_resets_report_it():
@@ -237,3 +237,24 @@ def test_a_gust_does_work_on_the_plant_and_vector_resets_report_it():
     assert change == pytest.approx(work, rel=1e-4)
     _, infos = QuadSO3TrackVectorEnv(num_envs=3, task=task).reset(seed=5)
     assert infos["gust_time"][0] == info["gust_time"] and infos["_gust_time"].all()
+
+
+def test_a_rotor_fault_scales_one_rotors_thrust_and_drag_from_its_time():
+    """One physics step per control step: before the fault the applied torque is the mixing of the squared rotor
+    speeds (eq 11), from the first step that starts at or after the fault time that of the speeds weighted by the
+    rotors' efficiencies, one of which is 1 - loss."""
+    actuator = {"enabled": True, "fault_loss": (0.3, 0.3), "fault_time": (0.05, 0.05)}
+    env = QuadSO3TrackEnv(task=_task(actuator=actuator), control_dt=1e-3)
+    _, info = env.reset(seed=4)
+    assert info["rotor_fault_time"] == 0.05
+    efficiency = env.core.rotor_efficiency[0].copy()
+    assert sorted(efficiency.tolist()) == pytest.approx([0.7, 1.0, 1.0, 1.0], abs=1e-15)
+    rng, a = np.random.default_rng(4), ACTUATOR
+    for k in range(100):
+        _, _, _, _, step = env.step(rng.uniform(-0.5, 0.5, size=3))
+        speed_sq = env.core.rotor_speed[0] ** 2 * (efficiency if k >= 50 else 1.0)
+        mixed = dynamics.mix(speed_sq[None], a.thrust_coeff, a.arm, a.drag_ratio)[0]
+        np.testing.assert_allclose(step["torque"], mixed, rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match="actuator.fault_loss needs the rotor model"):
+        tasks.ActuatorModel(fault_loss=(0.2, 0.5))
+    assert QuadSO3TrackEnv(task="realistic").reset(seed=0)[1]["rotor_fault_time"] == np.inf

@@ -383,6 +383,7 @@ def _advance_block(block, state, params, has_liquid, queue, head, config, torque
     R, W, time = view(state, n, STATE.R), view(state, n, STATE.Omega), view(state, n, STATE.time)
     J_static, liquid = view(state, n, STATE.J_static), view(state, n, STATE.liquid)
     disturbance, rotor_speed = view(state, n, STATE.disturbance), view(state, n, STATE.rotor_speed)
+    fault_time, efficiency = view(state, n, STATE.fault_time), view(state, n, STATE.rotor_efficiency)
     actuator = params[PARAMS.actuator.start : PARAMS.actuator.stop]
     command, applied = torques[TORQUES.torque_command], torques[TORQUES.torque]
     disturbance_mean, saturated = torques[TORQUES.disturbance_torque], flags[FLAGS.actuator_saturated]
@@ -452,6 +453,9 @@ def _advance_block(block, state, params, has_liquid, queue, head, config, torque
                     target = np.sqrt(speed_sq[r])
                     rotor_speed[i, r] = target + (rotor_speed[i, r] - target) * actuator[A.lag_decay]
                     speed_sq[r] = rotor_speed[i, r] * rotor_speed[i, r]
+                if t[j] >= fault_time[i]:  # a rotor has lost efficiency: less thrust and drag for its speed
+                    for r in range(4):
+                        speed_sq[r] *= efficiency[i, r]
                 mix_into(speed_sq, actuator[A.thrust_coeff], actuator[A.arm], actuator[A.drag_ratio], dist)
                 for k in range(3):
                     tau[k, j] = dist[k]

@@ -132,6 +132,8 @@ STATE = fields(
         ("liquid", (len(LIQUID),)),  # LIQUID
         ("disturbance", (size(DISTURBANCE),)),  # DISTURBANCE
         ("rotor_speed", (4,)),  # rad/s, actuator model state
+        ("fault_time", ()),  # s, from when the rotors have rotor_efficiency (inf: never)
+        ("rotor_efficiency", (4,)),  # the rotors' efficiencies (thrust and drag per squared speed) after the fault
         ("ref_offset", (3,)),  # rad; zeta_d(t) = offset + sum_k amplitude_k sin(omega_k t + phase_k)
         ("ref_amplitude", (3, MAX_TERMS)),  # rad
         ("ref_omega", (3, MAX_TERMS)),  # rad/s
