@@ -108,9 +108,17 @@ def physics_core(num_envs: int, seconds: float) -> float:
     params = np.zeros(layout.size(layout.PARAMS))
     params[layout.PARAMS.max_torque.start : layout.PARAMS.max_torque.stop] = 2.0
     config = layout.StepConfig(
-        n_sub=10, h=1e-3, actuator_on=False, disturbance_on=False, impulse_duration=0.02, noise_on=False,
-        privileged=False, max_rate=30.0, max_error_angle=np.inf,
-    )  # fmt: skip
+        n_sub=10,
+        h=1e-3,
+        actuator_on=False,
+        disturbance_on=False,
+        payload_change_on=False,
+        impulse_duration=0.02,
+        noise_on=False,
+        privileged=False,
+        max_rate=30.0,
+        max_error_angle=np.inf,
+    )
     torques, flags = np.empty((len(layout.TORQUES), n, 3)), np.empty((len(layout.FLAGS), n), dtype=bool)
     args = (np.zeros((n, 3)), state, params, np.zeros(n, dtype=bool), np.zeros((0, n, 3)), 0, config, torques, flags)
 

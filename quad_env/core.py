@@ -248,6 +248,7 @@ class TrackingCore:
             h=self.physics_dt,
             actuator_on=bool(self._actuator_on),
             disturbance_on=bool(self._disturbance_on),
+            payload_change_on=task.payload.change != "none",
             impulse_duration=float(self._impulse_duration),
             noise_on=bool(self._noise_on),
             privileged=self.privileged,
@@ -306,6 +307,7 @@ class TrackingCore:
         self.noise_pos[idx] = NOISE_CHUNK  # the chunk is drawn on first use
         self.rotor_speed[idx] = self.task.actuator.hover_speed
         self.fault_time[idx], self.rotor_efficiency[idx] = episodes.fault_time, episodes.rotor_efficiency
+        self.payload_time[idx], self.J_after[idx] = episodes.payload_time, episodes.J_after
         self.command_queue[:, idx] = 0.0
         self.ref_terms[idx] = k
         self.has_liquid[idx] = self.liquid[idx, 0] > 0
@@ -358,10 +360,12 @@ class TrackingCore:
     def event_times(self) -> dict[str, np.ndarray]:
         """When this episode's in-episode events happen (s; inf: not in this episode), ``(N,)`` by kind, as
         ``"<kind>_time"``: ``gust_time`` (a step of the external torque, ``tasks.Disturbance``) and
-        ``rotor_fault_time`` (a rotor loses efficiency, ``tasks.ActuatorModel``)."""
+        ``rotor_fault_time`` (a rotor loses efficiency, ``tasks.ActuatorModel``), ``payload_time`` (the payload is
+        picked up or dropped, ``tasks.PayloadDist.change``). A payload change, once done, reads inf."""
         return {
             "gust_time": self.disturbance[:, layout.DISTURBANCE.gust_start.start].copy(),
             "rotor_fault_time": self.fault_time.copy(),
+            "payload_time": self.payload_time.copy(),
         }
 
     @property

@@ -56,6 +56,7 @@ stretch is at most 3.3 and the paper's PD holds a constant reference from initia
 (``tests/test_tasks.py``)."""
 
 PAYLOAD_KINDS = ("none", "scenario", "box", "random_box", "liquid", "random_liquid", "random")
+PAYLOAD_CHANGES = ("none", "pickup", "drop")
 REFERENCE_KINDS = ("paper", "pitch90", "through_pi", "sinusoid", "hold", "random_smooth")
 
 
@@ -102,6 +103,30 @@ def _replace(obj: Any, overrides: Mapping[str, Any], where: str) -> Any:
     return dataclasses.replace(obj, **changes)
 
 
+def _compact_repr(obj: Any) -> str:
+    """``Name(field=value, ...)`` of the fields that differ from their defaults. A task's description, and with it
+    the benchmark's digest of a suite, then stays the same when a feature is added whose default leaves it off."""
+    parts = []
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            default = dataclasses.MISSING
+        if default is dataclasses.MISSING or not _same(value, default):
+            parts.append(f"{f.name}={value!r}")
+    return f"{type(obj).__name__}({', '.join(parts)})"
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):  # (arrays compare elementwise)
+        return False
+
+
 @dataclass(frozen=True)
 class PayloadDist:
     """What the vehicle carries in an episode.
@@ -117,7 +142,16 @@ class PayloadDist:
     * ``"random_liquid"``: a liquid with mass in ``mass``, spiral radius in ``liquid_r_max`` (m), drift time
       constant in ``liquid_tau`` (s), CoG angular rate in ``liquid_omega`` (rad/s), random phase;
     * ``"random"``: ``random_liquid`` with probability ``p_liquid``, else ``random_box``.
+
+    ``change``: an event within the episode, for the box kinds (``scenario``, ``box``, ``random_box``):
+    ``"pickup"`` (the episode starts without the box and grasps it) or ``"drop"`` (it starts with the box and lets
+    it go), at a time uniform in ``change_time`` (s), at the first control step that starts at or after it. The grasp
+    or release is instantaneous and internal to the vehicle: the angular momentum ``J Omega`` is conserved, so the
+    rates jump to ``J_after^-1 J_before Omega`` (and the kinetic energy changes; a grasp loses some, as an
+    inelastic collision does).
     """
+
+    __repr__ = _compact_repr
 
     kind: str = "none"
     scenario: str = "scenario1"
@@ -130,6 +164,8 @@ class PayloadDist:
     liquid_tau: tuple[float, float] = (2.0, 8.0)  # s
     liquid_omega: tuple[float, float] = (0.6, 3.0)  # rad/s
     p_liquid: float = 0.5
+    change: str = "none"
+    change_time: tuple[float, float] = (1.0, 9.0)  # s
 
     def __post_init__(self) -> None:
         if self.kind not in PAYLOAD_KINDS:
@@ -156,6 +192,17 @@ class PayloadDist:
         object.__setattr__(self, "liquid_tau", _range("payload.liquid_tau", self.liquid_tau, 1e-3, 1e3, "s"))
         object.__setattr__(self, "liquid_omega", _range("payload.liquid_omega", self.liquid_omega, 0, 50, "rad/s"))
         object.__setattr__(self, "p_liquid", real("payload.p_liquid", self.p_liquid, 0.0, 1.0))
+        if self.change not in PAYLOAD_CHANGES:
+            raise ValueError(f"payload.change must be one of {PAYLOAD_CHANGES}, got {self.change!r}")
+        if self.change != "none" and self.kind not in ("scenario", "box", "random_box"):
+            raise ValueError(f"payload.change {self.change!r} needs a box payload (scenario, box, random_box)")
+        object.__setattr__(self, "change_time", _range("payload.change_time", self.change_time, 0.0, 1e4, "s"))
+
+    def sample_change(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """The time (s) of each episode's payload change (inf: none), one draw from each generator if any."""
+        if self.change == "none":
+            return np.full(len(rngs), np.inf)
+        return _within(self.change_time, np.array([rng.random() for rng in rngs]))
 
     def sample(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Draw one payload from each generator: ``(DeltaJ_static (N, 3, 3), liquid parameters (N, 7), payload
@@ -214,6 +261,8 @@ class ReferenceDist:
     (s, a range) shifts the reference in time by a random amount per episode, so deterministic references start
     at different points of their cycle.
     """
+
+    __repr__ = _compact_repr
 
     kind: str = "paper"
     params: Mapping[str, Any] = field(default_factory=dict)
@@ -281,6 +330,8 @@ class InitialDist:
     ``Omega(0) = rate * b`` (random unit ``b``), plus ``Omega_d(0)`` unless ``at_rest``. The paper starts at rest
     on its reference (``angle = rate = 0``, ``at_rest = True``). Ranges in rad and rad/s."""
 
+    __repr__ = _compact_repr
+
     angle: tuple[float, float] = (0.0, 0.0)
     rate: tuple[float, float] = (0.0, 0.0)
     at_rest: bool = True
@@ -318,6 +369,8 @@ class ActuatorModel:
     of eq 11, for the same speed), from the first physics step that starts at or after that time, to the episode's
     end. The mixer, like a flight controller's, does not know of it.
     """
+
+    __repr__ = _compact_repr
 
     enabled: bool = False
     arm: float = 0.315  # m, d
@@ -380,6 +433,8 @@ class SensorNoise:
     magnitudes in a random direction, constant over an episode. Rad and rad/s.
     """
 
+    __repr__ = _compact_repr
+
     attitude_std: float = 0.0
     rate_std: float = 0.0
     attitude_bias: float = 0.0
@@ -406,6 +461,8 @@ class Disturbance:
     external torque steps by a torque of this magnitude in a random direction, and keeps it to the episode's end
     (it takes effect from the first physics step that starts at or after that time).
     """
+
+    __repr__ = _compact_repr
 
     constant: tuple[float, float] = (0.0, 0.0)
     sine_amplitude: tuple[float, float] = (0.0, 0.0)
@@ -512,6 +569,8 @@ class Episode:
     noise_seed: int | None  # seeds the episode's white-noise generator; None without noise (N episodes: a tuple)
     fault_time: float  # s, the rotor fault (ActuatorModel.sample_faults); inf: none
     rotor_efficiency: np.ndarray  # (4,) the rotors' efficiencies from the fault on
+    payload_time: float  # s, the payload change (PayloadDist.change); inf: none
+    J_after: np.ndarray  # (3, 3) kg m^2, J_static from the payload change on
 
     def __getitem__(self, i: int) -> Episode:
         """Episode ``i`` of ``N``."""
@@ -520,13 +579,15 @@ class Episode:
         return Episode(
             self.J_static[i], self.liquid[i], references.SumOfSines._trusted(*rows), self.R0[i], self.Omega0[i],
             self.payload_centre[i], self.disturbance[i], self.sensor_bias[i], self.noise_seed[i], self.fault_time[i],
-            self.rotor_efficiency[i],
+            self.rotor_efficiency[i], self.payload_time[i], self.J_after[i],
         )  # fmt: skip
 
 
 @dataclass(frozen=True)
 class Task:
     """A distribution over episodes. See the module docstring for the two modelling-error fields."""
+
+    __repr__ = _compact_repr
 
     name: str = "custom"
     payload: PayloadDist = field(default_factory=PayloadDist)
@@ -576,7 +637,7 @@ class Task:
 
         A generator's draws come in a fixed order: payload, inertia scale, reference, initial state, then only
         for the realism options that are on: disturbances, sensor biases, the noise generator's seed, the rotor
-        fault. Each
+        fault, the payload change. Each
         distribution draws from every generator in turn, then maps all the draws at once (this runs at every
         reset of a vector env)."""
         n = len(rngs)
@@ -599,8 +660,17 @@ class Task:
             bias = np.hstack((noise.attitude_bias * _units(normals[:, :3]), noise.rate_bias * _units(normals[:, 3:])))
             noise_seeds = tuple(seeds)
         fault_time, efficiency = self.actuator.sample_faults(rngs)
-        J_static = scale[:, None, None] * inertia.J0 + dJ
-        return Episode(J_static, liquid, ref, R0, Omega0, centre, dist, bias, noise_seeds, fault_time, efficiency)
+        change_time = self.payload.sample_change(rngs)
+        bare = scale[:, None, None] * inertia.J0
+        J_static, J_after = bare + dJ, bare + dJ
+        if self.payload.change == "pickup":
+            J_static = bare
+        elif self.payload.change == "drop":
+            J_after = bare
+        return Episode(
+            J_static, liquid, ref, R0, Omega0, centre, dist, bias, noise_seeds, fault_time, efficiency, change_time,
+            J_after,
+        )  # fmt: skip
 
 
 _RANDOM_REF = ReferenceDist("random_smooth", {"max_angle": 0.8, "max_rate": 1.5})

@@ -342,6 +342,27 @@ def _give_back(rotor_speed, queue, lo, head, speeds, slots) -> None:
                 queue[(head + s) % queue.shape[0], lo + j, k] = slots[s, j, k]
 
 
+@kernel
+def _change_payload(i, W, J_static, J_after, payload_time) -> None:
+    """Body i grasps or lets go of its payload, in an instant (at a control step's start): the angular momentum
+    ``J Omega`` is conserved, so ``Omega <- J_after^-1 J_static Omega``; then ``J_static <- J_after``, and the
+    change is done (``payload_time <- inf``). (Payload changes are for box payloads: J_static is the whole J.)"""
+    L0 = J_static[i, 0, 0] * W[i, 0] + J_static[i, 0, 1] * W[i, 1] + J_static[i, 0, 2] * W[i, 2]
+    L1 = J_static[i, 1, 0] * W[i, 0] + J_static[i, 1, 1] * W[i, 1] + J_static[i, 1, 2] * W[i, 2]
+    L2 = J_static[i, 2, 0] * W[i, 0] + J_static[i, 2, 1] * W[i, 1] + J_static[i, 2, 2] * W[i, 2]
+    A = J_after[i]
+    v = inv3(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
+    W[i, 0], W[i, 1], W[i, 2] = (
+        v[0] * L0 + v[1] * L1 + v[2] * L2,
+        v[3] * L0 + v[4] * L1 + v[5] * L2,
+        (v[6] * L0 + v[7] * L1 + v[8] * L2),
+    )
+    for a in range(3):
+        for b in range(3):
+            J_static[i, a, b] = J_after[i, a, b]
+    payload_time[i] = np.inf
+
+
 @inline_kernel
 def _stage_inertias(lq: np.ndarray, ws: np.ndarray, has_liquid: np.ndarray, lo: int, B: int, stage: int) -> None:
     """J = J_static + DeltaJ_liquid, its inverse and derivative at the RK4 stage time ``stage`` (1, 2) into the
@@ -384,6 +405,7 @@ def _advance_block(block, state, params, has_liquid, queue, head, config, torque
     J_static, liquid = view(state, n, STATE.J_static), view(state, n, STATE.liquid)
     disturbance, rotor_speed = view(state, n, STATE.disturbance), view(state, n, STATE.rotor_speed)
     fault_time, efficiency = view(state, n, STATE.fault_time), view(state, n, STATE.rotor_efficiency)
+    payload_time, J_after = view(state, n, STATE.payload_time), view(state, n, STATE.J_after)
     actuator = params[PARAMS.actuator.start : PARAMS.actuator.stop]
     command, applied = torques[TORQUES.torque_command], torques[TORQUES.torque]
     disturbance_mean, saturated = torques[TORQUES.disturbance_torque], flags[FLAGS.actuator_saturated]
@@ -401,6 +423,8 @@ def _advance_block(block, state, params, has_liquid, queue, head, config, torque
     any_liquid = False
     for j in range(B):
         i = lo + j
+        if _ALL_MODELS and config.payload_change_on and t[j] >= payload_time[i]:
+            _change_payload(i, W, J_static, J_after, payload_time)
         _put(R[i], ws, _at(_WS.R.start, j))
         for k in range(3):
             ws[(_WS.Omega.start + k) * BLOCK + j] = W[i, k]
@@ -556,17 +580,17 @@ _ADVANCE = ((advance_serial, advance_parallel), (advance_serial_lean, advance_pa
 """The drivers by ``[lean][parallel]``."""
 
 
-def uses_optional_models(actuator_on: bool, disturbance_on: bool, latency: int) -> bool:
-    """Whether a control step needs the hot loop's full build (the rotor model, the disturbance or a latency
-    queue), or can run the ``lean`` one (see :data:`_ALL_MODELS`)."""
-    return bool(actuator_on or disturbance_on or latency > 0)
+def uses_optional_models(config, latency: int) -> bool:
+    """Whether a control step needs the hot loop's full build (the rotor model, the disturbance, a payload change
+    or a latency queue), or can run the ``lean`` one (see :data:`_ALL_MODELS`)."""
+    return bool(config.actuator_on or config.disturbance_on or config.payload_change_on or latency > 0)
 
 
 def advance(action, state, params, has_liquid, queue, head, config, torques, flags) -> bool:
     """One control step of the plant for every body (see :func:`_advance`), on one core or, for batches of at
     least :data:`~quad_env.sim.jit.PARALLEL_THRESHOLD`, on all of them, finished by :func:`advance_exact` if need
     be. Returns False, having changed nothing, if the action is not finite."""
-    lean = not uses_optional_models(config.actuator_on, config.disturbance_on, queue.shape[0])
+    lean = not uses_optional_models(config, queue.shape[0])
     status = _ADVANCE[lean][action.shape[0] >= PARALLEL_THRESHOLD](
         action, state, params, has_liquid, queue, head, config, torques, flags
     )

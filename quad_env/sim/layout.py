@@ -134,6 +134,8 @@ STATE = fields(
         ("rotor_speed", (4,)),  # rad/s, actuator model state
         ("fault_time", ()),  # s, from when the rotors have rotor_efficiency (inf: never)
         ("rotor_efficiency", (4,)),  # the rotors' efficiencies (thrust and drag per squared speed) after the fault
+        ("payload_time", ()),  # s, the payload changes at the first control step from then on (inf: never)
+        ("J_after", (3, 3)),  # kg m^2, J_static after the payload change
         ("ref_offset", (3,)),  # rad; zeta_d(t) = offset + sum_k amplitude_k sin(omega_k t + phase_k)
         ("ref_amplitude", (3, MAX_TERMS)),  # rad
         ("ref_omega", (3, MAX_TERMS)),  # rad/s
@@ -208,6 +210,7 @@ class StepConfig(NamedTuple):
     h: float  # s, physics step
     actuator_on: bool  # the rotor model (PARAMS.actuator) is between the command and the plant
     disturbance_on: bool  # the external torque (STATE.disturbance) acts
+    payload_change_on: bool  # the payload changes within the episode (STATE.payload_time, STATE.J_after)
     impulse_duration: float  # s, of each disturbance pulse
     noise_on: bool  # the observation is measured with noise and bias (STATE.noise, STATE.sensor_bias)
     privileged: bool  # the observation has the true inertia (OBS.J, OBS.J_dot)

@@ -207,9 +207,7 @@ disturbance, sensor noise, privileged observations) runs the lean ones, compiled
 
 def is_lean(config, latency: int) -> bool:
     """Whether a task's control step can run the ``lean`` build (no optional model in use)."""
-    return not (
-        config.noise_on or config.privileged or uses_optional_models(config.actuator_on, config.disturbance_on, latency)
-    )
+    return not (config.noise_on or config.privileged or uses_optional_models(config, latency))
 
 
 def control_step_kernel(args: tuple, lean: bool):
