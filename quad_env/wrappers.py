@@ -1,13 +1,16 @@
-"""Vector-env wrappers: residual actions on top of any base controller, with optional memory in the observation.
+"""Residual actions on top of any base controller, with optional memory in the observation.
 
 :class:`ResidualActionWrapper` turns a :class:`quad_env.vector_env.QuadSO3TrackVectorEnv` into the env a residual
-RL agent sees: the agent outputs a *residual* ``r`` in ``[-1, 1]^3`` and the env applies
+RL agent sees, and :class:`ResidualWrapper` does the same for a single env (``gymnasium.make(id)``, e.g. as
+rl-zoo3's ``env_wrapper``); both run one :class:`ResidualTransform`. The agent outputs a *residual* ``r`` in
+``[-1, 1]^3`` and the env applies
 
     ``action = clip(base(obs) + scale * clip(r, -1, 1), -1, 1)``
 
 where ``base`` is any callable ``base(obs (N, d)) -> normalized action (N, 3)`` on the raw observation (for example
-a ``baselines`` controller; this module imports neither ``baselines`` nor ``train``: the base is passed in). A
-stateful base may come with a ``reset_envs(mask (N,) bool)`` hook, called with the envs whose episode starts.
+a ``baselines`` controller; this module imports neither ``baselines`` nor ``train``: the base is passed in, or
+named by a ``"module:attr"`` string that :func:`make_base` imports when the wrapper is built). A stateful base may
+come with a ``reset_envs(mask (N,) bool)`` hook, called with the envs whose episode starts.
 
 Observation of the wrapped env (float32), the raw observation followed by the optional extensions:
 
@@ -41,9 +44,12 @@ can run on the unwrapped env (e.g. in :func:`quad_env.evaluation.rollout`) with 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import importlib
+import re
+from collections.abc import Callable, Mapping
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
@@ -51,12 +57,73 @@ from gymnasium.vector.utils import batch_space
 
 from quad_env.core import OBS_LAYOUT
 
-__all__ = ["ResidualActionWrapper", "ResidualTransform", "BasePolicy"]
+__all__ = [
+    "BasePolicy",
+    "ResidualActionWrapper",
+    "ResidualTransform",
+    "ResidualWrapper",
+    "base_reset_hook",
+    "make_base",
+    "resolve_name",
+]
 
 BasePolicy = Callable[[np.ndarray], np.ndarray]
 """``base(obs (N, d)) -> normalized action (N, 3)`` in [-1, 1]."""
 
 _ERR = 6  # entries per history step: zeta - zeta_d (3), Omega - Omega_d (3)
+
+
+def resolve_name(spec: str) -> Any:
+    """Import ``"module:attr"`` (``attr`` may be dotted), as Gymnasium resolves entry points."""
+    if not isinstance(spec, str) or not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*", spec):
+        raise ValueError(f"expected 'module:attr', got {spec!r}")
+    module_name, attr = spec.split(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import module {module_name!r}: {exc}") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"module {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def make_base(base: Any, env: Any, base_kwargs: Mapping[str, Any] | None = None) -> BasePolicy | None:
+    """The base policy for ``env``: ``base`` is ``None`` (zero base action), a ``"module:attr"`` string (imported
+    with :func:`resolve_name`) or an object. A class (a ``baselines`` controller), or any other non-callable object
+    with ``from_env``, is built ``base.from_env(env, **base_kwargs)`` (the env's nominal inertia, torque limit and
+    control step); a callable (e.g. a controller already built) is the base policy itself,
+    ``base(obs (N, d)) -> (N, 3)``, and takes no ``base_kwargs``."""
+    kwargs = dict(base_kwargs or {})
+    if isinstance(base, str):
+        base = resolve_name(base)
+    builder = getattr(base, "from_env", None)
+    if isinstance(base, type) or (callable(builder) and not callable(base)):
+        if not callable(builder):
+            raise TypeError(f"base class {base.__qualname__} has no from_env(env, **kwargs)")
+        return builder(env, **kwargs)
+    if kwargs:
+        raise ValueError(f"base_kwargs {sorted(kwargs)} need a base class with from_env(env, **kwargs), got {base!r}")
+    if base is not None and not callable(base):
+        raise TypeError(f"base must be a class with from_env or a callable obs (N, d) -> (N, 3), got {base!r}")
+    return base
+
+
+def base_reset_hook(base: Any) -> Callable[[np.ndarray], None] | None:
+    """The ``reset_envs(mask)`` hook of a base with a ``reset_envs`` method (None otherwise): on a new batch size
+    it calls ``base.reset(len(mask))`` when the base has one (allocating the state of every env), else
+    ``base.reset_envs(mask)``."""
+    if not callable(getattr(base, "reset_envs", None)):
+        return None
+
+    def hook(mask: np.ndarray) -> None:
+        if hasattr(base, "reset") and getattr(base, "num_envs", len(mask)) != len(mask):
+            base.reset(len(mask))
+        else:
+            base.reset_envs(mask)
+
+    return hook
 
 
 class ResidualTransform:
@@ -288,3 +355,53 @@ class ResidualActionWrapper(VectorWrapper):
                 extended[i] = final_ext[i]
             info["final_obs"] = extended
         return ext, reward, terminated, truncated, info
+
+
+class ResidualWrapper(gym.Wrapper):
+    """Residual actions over a single quad_env env: :class:`ResidualActionWrapper` for one env (the same
+    :class:`ResidualTransform` with N = 1), e.g. rl-zoo3's ``env_wrapper``.
+
+    :param env: a quad_env env (``gymnasium.make(id)``, possibly wrapped).
+    :param base: the base controller: ``None`` (zero), a ``"module:attr"`` string, a class with
+        ``from_env(env, **base_kwargs)`` (built for ``env``) or a base policy ``base(obs (N, d)) -> (N, 3)``; see
+        :func:`make_base`.
+    :param base_kwargs: keyword arguments of ``from_env``.
+    :param scale: residual scale (> 0).
+    :param include_base_action: append the base action to the observation.
+    :param history: number of past ``(zeta - zeta_d, Omega - Omega_d)`` vectors appended (0: none).
+
+    Episodes start at :meth:`reset` (the history is cleared and a stateful base re-initialized). The action space
+    is ``Box(-1, 1, (3,))`` (the residual); ``last_action`` holds the env action applied on the last step and
+    ``transform.base_action[0]`` the base action for the current observation.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        base: Any = None,
+        base_kwargs: Mapping[str, Any] | None = None,
+        scale: float = 0.2,
+        include_base_action: bool = False,
+        history: int = 0,
+    ):
+        super().__init__(env)
+        if not isinstance(env.observation_space, spaces.Box) or len(env.observation_space.shape) != 1:
+            raise TypeError(f"ResidualWrapper needs a 1-d Box observation space, got {env.observation_space}")
+        policy = make_base(base, env, base_kwargs)
+        self.base = policy
+        self.transform = ResidualTransform(policy, scale, include_base_action, history, base_reset_hook(policy))
+        self.observation_space = self.transform.observation_space(env.observation_space)
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.last_action: np.ndarray | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self.transform.start(np.asarray(obs)[None])[0], info
+
+    def step(self, action: np.ndarray):
+        if self.transform.num_envs != 1:
+            raise RuntimeError("ResidualWrapper: call reset() before step()")
+        self.last_action = self.transform.combine(np.asarray(action).reshape(1, 3))[0]
+        obs, reward, terminated, truncated, info = self.env.step(self.last_action)
+        ext, _ = self.transform.advance(np.asarray(obs)[None])
+        return ext[0], reward, terminated, truncated, info

@@ -6,12 +6,14 @@ not a training run. The trainings use the shipped configs, shrunk with ``--set``
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import re
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -30,7 +32,7 @@ from baselines.pd_compensator import PDCompensator  # noqa: E402
 from quad_env.evaluation import rollout  # noqa: E402
 from quad_env.schema import ConfigError, parse_yaml  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
-from quad_env.wrappers import ResidualActionWrapper  # noqa: E402
+from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base, resolve_name  # noqa: E402
 from train import common  # noqa: E402
 from train.config import SEED_RANGES, apply_overrides, dump_config, load_config, parse_config  # noqa: E402
 from train.sb3_vec import SB3VecEnv  # noqa: E402
@@ -262,6 +264,66 @@ def test_sb3_adapter_over_the_wrapper_extends_terminal_observation():
         obs, _, dones, infos = env.step(np.zeros((3, 3), np.float32))
     assert dones.all() and all(info["terminal_observation"].shape == (24,) for info in infos)
     assert obs.shape == (3, 24) and np.all(obs[:, 18:] == 0)
+
+
+def test_single_env_wrapper_is_the_vector_wrapper_for_one_env():
+    """ResidualWrapper on gymnasium.make(id) sees and applies exactly what ResidualActionWrapper does on a vector env
+    of one (same seed, same residuals), with the base named by a "module:attr" string; episodes restart at reset."""
+    kwargs = {"task": "realistic", "max_episode_steps": 20}
+    single = ResidualWrapper(
+        gym.make(REALISTIC, **kwargs), "baselines.pd_compensator:PDCompensator", {"eta": 8.0}, 0.3, True, history=2
+    )
+    venv = QuadSO3TrackVectorEnv(1, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    vector = ResidualActionWrapper(venv, PDCompensator.from_env(venv, eta=8.0), 0.3, True, history=2)
+    assert single.observation_space == vector.single_observation_space and single.observation_space.shape == (30,)
+    assert single.action_space == vector.single_action_space
+    rng = np.random.default_rng(3)
+    for seed in (11, 12):  # two episodes: the history starts afresh at reset
+        o1, _ = single.reset(seed=seed)
+        o2, _ = vector.reset(seed=seed)
+        np.testing.assert_array_equal(o1, o2[0])
+        assert np.all(o1[18:] == 0) and np.any(o1[15:18] != 0)
+        done = False
+        while not done:
+            residual = rng.uniform(-1.5, 1.5, 3).astype(np.float32)
+            o1, r1, term, trunc, _ = single.step(residual)
+            o2, r2, *_ = vector.step(residual[None])
+            np.testing.assert_array_equal(single.last_action, vector.last_action[0])
+            assert r1 == r2[0]
+            done = term or trunc
+            if not done:
+                np.testing.assert_array_equal(o1, o2[0])
+                assert single.observation_space.contains(o1)
+    assert trunc
+
+
+def test_single_env_wrapper_passes_sb3_env_checks_and_names_bad_bases():
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(REALISTIC, max_episode_steps=20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(ResidualWrapper(env, PDCompensator, include_base_action=True, history=1))
+    calls = []
+    w = ResidualWrapper(env, lambda obs: calls.append(obs.shape) or np.full((len(obs), 3), 0.5), scale=0.1)
+    w.reset(seed=0)
+    w.step(np.ones(3))
+    np.testing.assert_allclose(w.last_action, 0.6)
+    assert calls == [(1, 15), (1, 15)]  # one call per observation, on a batch of one
+    with pytest.raises(ValueError, match=r"cannot import module 'baselines\.nope'"):
+        make_base("baselines.nope:Thing", env)
+    with pytest.raises(ValueError, match=r"expected 'module:attr', got 'PDCompensator'"):
+        make_base("PDCompensator", env)
+    with pytest.raises(ValueError, match=r"base_kwargs \['eta'\] need a base class with from_env"):
+        make_base(np.zeros_like, env, {"eta": 1.0})
+    with pytest.raises(TypeError, match=r"base class int has no from_env"):
+        make_base("builtins:int", env)
+    built = PDCompensator.from_env(env)
+    assert make_base(built, env) is built  # a controller already built is used as it is
+    assert isinstance(make_base("baselines.pd_compensator:PDCompensator", env, {"eta": 3.0}), PDCompensator)
+    with pytest.raises(RuntimeError, match="call reset"):
+        ResidualWrapper(gym.make(REALISTIC)).step(np.zeros(3))
+    assert resolve_name("baselines.pd_compensator:PDCompensator") is PDCompensator
 
 
 # -- configs ------------------------------------------------------------------------------------------------------

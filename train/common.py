@@ -64,7 +64,6 @@ from train.config import (
     algorithm_class,
     dump_config,
     load_config,
-    resolve_name,
     sb3_algo_kwargs,
     sb3_policy_kwargs,
 )
@@ -136,26 +135,18 @@ def make_native_env(config: Config, num_envs: int, autoreset_mode: Any = None) -
 
 def _residual_args(config: Config, env: Any) -> dict[str, Any]:
     """Arguments of ResidualActionWrapper / ResidualTransform for ``config`` (the base built for ``env``)."""
+    from quad_env.wrappers import base_reset_hook, make_base
+
     res = config.residual
     if res is None:
         return {"base": None, "scale": 1.0, "include_base_action": False, "history": 0}
-    cls = resolve_name(res.base)
-    base = cls.from_env(env, **res.base_kwargs)
-    hook = None
-    if _is_stateful(base):
-
-        def hook(mask: np.ndarray) -> None:
-            if hasattr(base, "reset") and getattr(base, "num_envs", len(mask)) != len(mask):
-                base.reset(len(mask))  # allocates the state of every env
-            else:
-                base.reset_envs(mask)
-
+    base = make_base(res.base, env, res.base_kwargs)
     return {
         "base": base,
         "scale": res.scale,
         "include_base_action": res.include_base_action,
         "history": res.history,
-        "reset_envs": hook,
+        "reset_envs": base_reset_hook(base) if _is_stateful(base) else None,
     }
 
 

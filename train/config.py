@@ -72,6 +72,7 @@ from pydantic_core import PydanticCustomError
 
 import quad_env  # noqa: F401  (registers the env ids)
 from quad_env.schema import ConfigError, StrictModel, load_yaml, parse_yaml, validate
+from quad_env.wrappers import resolve_name  # ("module:attr", shared with the residual wrappers)
 
 __all__ = [
     "ALGORITHMS",
@@ -316,22 +317,6 @@ def _arguments_of(field: str, model: Callable[[Any], type[_Arguments]]) -> Any:
         return _arguments(model(info.data[field]), kwargs) if field in info.data else kwargs
 
     return pydantic.AfterValidator(check)
-
-
-def resolve_name(spec: str) -> Any:
-    """Import ``"module:attr"`` (``attr`` may be dotted)."""
-    if not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*", spec):
-        raise ValueError(f"expected 'module:attr', got {spec!r}")
-    module_name, attr = spec.split(":")
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(f"cannot import module {module_name!r}: {exc}") from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"module {module_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    return obj
 
 
 def algorithm_class(name: str) -> type:
