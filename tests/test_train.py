@@ -559,6 +559,15 @@ def _evaluate_run(run_dir: Path):
     env = QuadSO3TrackVectorEnv(3, task="realistic", max_episode_steps=60)
     r = rollout(env, common.load_policy(run_dir, env), seed=4_000)
     assert r.error_function.shape == (60, 3) and np.isfinite(r.error_function).all()
+    single = gym.make(REALISTIC, max_episode_steps=20)  # a single env: the same actions as the leaderboard's policy
+    agent, reference = common.load_policy(run_dir, single), leaderboard_policy(run_dir, 1)
+    obs, _ = single.reset(seed=4_001)
+    state = reference_state = None
+    for t in range(20):
+        action, state = agent.predict(obs, state=state, episode_start=t == 0)
+        expected, reference_state = reference.predict(obs[None], reference_state, np.array([t == 0]))
+        np.testing.assert_array_equal(action, expected[0])
+        obs, *_ = single.step(action)
     try:
         from quad_env import leaderboard
     except ImportError:
@@ -618,6 +627,65 @@ def test_load_policy_loads_the_model_it_is_given(ppo_run):
     assert any(not torch.equal(first[k], final[k]) for k in first)  # the two are different models
     with pytest.raises(ValueError, match="a run's models are model.zip, best_model.zip"):
         common.load_policy(ppo_run / "weights.zip", env)
+
+
+def leaderboard_policy(path: Path, num_envs: int):
+    """The policy the leaderboard evaluates for ``--model path``: policy.json's loader on the suite's vector env."""
+    run_dir = path if path.is_dir() else next(d for d in path.parents if (d / "policy.json").is_file())
+    loader = resolve_name(json.loads((run_dir / "policy.json").read_text())["loader"])
+    return loader(path, QuadSO3TrackVectorEnv(num_envs, task="realistic", max_episode_steps=50))
+
+
+def test_load_policy_on_a_single_env_in_a_plain_loop(ppo_run):
+    """``train.load_policy(run, gym.make(id))``: single observations in, single actions out, equal to the
+    leaderboard's policy on the same observations -- base action, history (2 steps), normalization, residual."""
+    from train import load_policy
+
+    env = gym.make(REALISTIC, max_episode_steps=50)
+    with pytest.raises(ValueError, match=r"Unexpected observation shape \(15,\) for Box environment, please use \(30,"):
+        PPO.load(ppo_run / "model.zip").predict(env.reset(seed=0)[0])  # what the loader hides
+    for path in (ppo_run, ppo_run / "checkpoints" / "model_512.zip"):
+        agent, reference = load_policy(path, env), leaderboard_policy(path, 1)
+        residual = 0.0
+        for seed in (4_000, 4_001):  # two episodes: the history starts afresh where episode_start is set
+            obs, _ = env.reset(seed=seed)
+            state, start, done, steps = None, True, False, 0
+            while not done:
+                action, state = agent.predict(obs, state=state, episode_start=start, deterministic=True)
+                expected, _ = reference.predict(obs[None], None, np.array([start]), True)
+                assert action.shape == (3,) and state is None
+                np.testing.assert_array_equal(action, expected[0])
+                residual = max(residual, float(np.abs(action - agent.transform.base_action[0]).max()))
+                obs, _, terminated, truncated, _ = env.step(action)
+                start, done, steps = False, terminated or truncated, steps + 1
+            assert steps == 50
+        assert residual > 1e-3  # the model acts: not only the base controller
+
+
+def test_load_policy_on_a_vector_env_in_a_plain_loop(ppo_run):
+    """``load_policy(run, gymnasium.make_vec(id, num_envs=N))``: batches in, batches out, across autoresets, equal to
+    the leaderboard's policy on the same observations."""
+    envs = gym.make_vec(
+        REALISTIC,
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        max_episode_steps=50,
+    )
+    agent, reference = common.load_policy(ppo_run, envs), leaderboard_policy(ppo_run, 3)
+    obs, _ = envs.reset(seed=4_000)
+    state, starts, ends = None, np.ones(3, dtype=bool), 0
+    for _ in range(120):
+        action, state = agent.predict(obs, state=state, episode_start=starts)
+        expected, _ = reference.predict(obs, None, starts, True)
+        assert action.shape == (3, 3)
+        np.testing.assert_array_equal(action, expected)
+        obs, _, terminated, truncated, _ = envs.step(action)
+        starts = terminated | truncated
+        ends += int(starts.sum())
+    assert ends == 6
+    with pytest.raises(ValueError, match=r"the model takes 30 inputs, the env gives 27 .*privileged"):
+        common.load_policy(ppo_run, gym.make(REALISTIC, privileged=True))
 
 
 def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):

@@ -251,10 +251,12 @@ def _is_recurrent(model: Any) -> bool:
 class ResidualPolicy:
     """A trained model acting on the raw env: what the training env stack did, as one ``predict``.
 
-    ``predict(obs (N, d) raw, state, episode_start, deterministic)`` -> ``(action (N, 3), state)``: the residual
-    transform (base action, observation extension) -> obs normalization (frozen VecNormalize statistics) ->
-    ``model.predict`` -> ``clip(base + scale * residual, -1, 1)``. Episode starts reset the history and any base
-    state; a new batch size starts every env afresh. ``episode_start`` None means no env starts a new episode.
+    ``predict(obs, state, episode_start, deterministic)`` -> ``(action, state)``, for a batch ``(N, d)`` of raw
+    observations (actions ``(N, 3)``) or a single one ``(d,)`` (action ``(3,)``; ``episode_start`` a bool): the
+    residual transform (base action, observation extension) -> obs normalization (frozen VecNormalize statistics)
+    -> ``model.predict`` -> ``clip(base + scale * residual, -1, 1)``. Episode starts reset the history, the
+    recurrent state and any base state; the first call and a new batch size start every env afresh.
+    ``episode_start`` None means no env starts a new episode.
     """
 
     def __init__(self, model: Any, normalizer: Any, transform: Any):
@@ -288,14 +290,18 @@ class ResidualPolicy:
 
 
 def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
-    """The trained policy of a run for ``env`` (the leaderboard's loader, named in policy.json).
+    """The trained agent of a run as a policy on ``env``'s raw observations (also ``train.load_policy``; the
+    leaderboard's loader, named in policy.json).
 
     ``path`` is a run directory, which loads ``best_model.zip`` with ``best_vecnormalize.pkl`` if present, else
     ``model.zip`` with ``vecnormalize.pkl``; or one of the run's models, with its statistics: ``model.zip``,
     ``best_model.zip`` or ``checkpoints/model_<steps>.zip`` (``vecnormalize_<steps>.pkl``). The statistics are
-    for observation normalization only, never updated. The residual base is built from the saved config for
-    ``env`` (``Base.from_env(env, **base_kwargs)``: the nominal inertia of that env's task), so build one policy
-    per env. ``env`` must give the observations the model was trained on.
+    for observation normalization only, never updated. ``env`` is a single env (``gymnasium.make(id)``, possibly
+    wrapped: ``predict`` takes one observation ``(d,)``) or a vector env (``gymnasium.make_vec(id, num_envs=N)``,
+    :class:`quad_env.vector_env.QuadSO3TrackVectorEnv`: observations ``(N, d)``), giving the raw observations the
+    model was trained on (not wrapped in a residual wrapper: the policy adds the base action and history itself).
+    The residual base is built from the saved config for ``env`` (``Base.from_env(env, **base_kwargs)``: the
+    nominal inertia of that env's task), so build one policy per env.
 
     Side effect: lowers ``torch.get_num_threads()`` to the run's ``torch_threads`` (default 1): these networks are
     tiny, so intra-op threads cost more in synchronization than they save, and they compete with the env's.
@@ -311,12 +317,13 @@ def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
     if normalizer is None and (config.normalize.obs or config.normalize.reward):
         raise FileNotFoundError(f"{run_dir}: {stats_path.name} is missing")
     transform = make_residual_transform(config, env)
-    raw_dim = env.single_observation_space.shape[0]
+    space = getattr(env, "single_observation_space", None) or env.observation_space  # vector env or single env
+    raw_dim = space.shape[0]
     if raw_dim + transform.extra_dim != model.observation_space.shape[0]:
         raise ValueError(
             f"{run_dir}: the model takes {model.observation_space.shape[0]} inputs, the env gives {raw_dim} "
             f"(+ {transform.extra_dim} from the residual options); was it trained with other env options "
-            "(privileged)?"
+            "(privileged), or is the env already wrapped in a residual wrapper?"
         )
     return ResidualPolicy(model, normalizer, transform)
 
