@@ -518,6 +518,114 @@ def test_dumped_config_reads_back_equal(tmp_path):
     assert cfg.replace(**{"residual.scale": 0.5}).residual.scale == 0.5
 
 
+# -- bad input: refused before anything is written; nothing left that blocks a re-run ------------------------------
+
+
+def tiny_argv(out: Path, *overrides: str) -> list[str]:
+    argv = [str(REPO / "configs/residual.yaml"), "--out", str(out), "--no-progress-bar"]
+    for item in [*PPO_TINY, *overrides]:
+        argv += ["--set", item]
+    return argv
+
+
+def test_cli_refuses_foreign_env_ids_and_bad_devices_before_writing(ppo_run, tmp_path, capsys):
+    foreign = tmp_path / "foreign.yaml"
+    text = (REPO / "configs/residual.yaml").read_text()
+    foreign.write_text(text.replace("id: QuadSO3Track-Realistic-v0", "id: Pendulum-v1"))
+    runs_dir, out = tmp_path / "runs", tmp_path / "out"
+    cases = [
+        ([str(foreign)], rf"^error: config {foreign}: env\.id: not a quad_env environment; quad_env ids: Quad"),
+        (tiny_argv(out, "env.id=CartPole-v1"), r"^error: config .*: env\.id: not a quad_env environment; quad_env"),
+        (tiny_argv(out, "env.id=Quad-v9"), r"^error: config .*: env\.id: not a registered environment; quad_env"),
+        ([*tiny_argv(out), "--device", "bogus"], r"^error: --device 'bogus': not a torch device; use cpu, cuda, "),
+        ([*tiny_argv(out), "--device", "cuda:7"], r"^error: --device 'cuda:7': (CUDA is not available|there are)"),
+        ([str(foreign), "--device", "bogus"], r"^error: --device 'bogus': not a torch device"),
+    ]
+    for argv, message in cases:
+        assert common.main("ppo", [*argv, "--set", f"output={runs_dir}"]) == 2, argv
+        err = capsys.readouterr().err
+        assert re.search(message, err) and err.count("\n") == 1, err  # one line
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.yaml"]  # no run directory, no output dir
+    files = {p: p.read_bytes() for p in ppo_run.rglob("*") if p.is_file()}
+    assert common.main("ppo", ["--resume", str(ppo_run), "--device", "bogus"]) == 2
+    assert "--device 'bogus': not a torch device" in capsys.readouterr().err
+    assert {p: p.read_bytes() for p in ppo_run.rglob("*") if p.is_file()} == files  # the run untouched
+    with pytest.raises(ValueError, match="not a torch device"):
+        common.train(tiny_config("residual", PPO_TINY, runs_dir), out, device="bogus")
+    assert not out.exists()
+
+
+def test_a_new_run_directory_appears_complete_or_not_at_all(tmp_path, monkeypatch):
+    def broken(config):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(common, "_policy_json", broken)
+    with pytest.raises(OSError, match="disk full"):
+        common.train(tiny_config("residual", PPO_TINY, tmp_path), tmp_path / "run", progress_bar=False)
+    assert list(tmp_path.iterdir()) == []  # neither the run directory nor its temporary twin
+
+
+def test_a_run_stopped_before_its_first_checkpoint_blocks_nothing(runs, capsys):
+    """Killed before its first checkpoint, a run leaves config.yaml and the first evaluation but nothing to resume:
+    a re-run with the same --out (here with --timesteps 300: rounded up to whole rollouts, and recorded so) and
+    --resume both train it afresh in place. A run with a checkpoint is never trained over."""
+    for how in ("rerun", "resume"):
+        run_dir = runs / f"stopped-{how}"
+        cfg = tiny_config("residual", [*PPO_TINY, "n_timesteps=512"], runs)
+        with pytest.raises(Crash):
+            common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(300)])  # checkpoint_freq 512
+        assert (run_dir / "config.yaml").is_file() and (run_dir / "best_model.zip").is_file()
+        assert not (run_dir / "checkpoints/latest.json").exists() and not (run_dir / "model.zip").exists()
+        (run_dir / ".evaluations.json.x1y2.tmp").write_text("{")  # what a kill during an atomic write leaves
+        capsys.readouterr()
+        if how == "rerun":
+            argv = [*tiny_argv(run_dir), "--timesteps", "300"]
+        else:
+            argv = ["--resume", str(run_dir), "--no-progress-bar"]
+        assert common.main("ppo", argv) == 0
+        err = capsys.readouterr().err
+        assert f"note: {run_dir} held a run that stopped before its first checkpoint; training it afresh" in err
+        _check_run(run_dir, "ppo", [512])
+        assert load_config(run_dir / "config.yaml").n_timesteps == 512 == PPO.load(run_dir / "model.zip").num_timesteps
+        steps = [e["steps"] for e in json.loads((run_dir / "evaluations.json").read_text())["evaluations"]]
+        assert steps == [0, 512]
+        assert sorted(p.name for p in (run_dir / "tb").iterdir()) == ["run_0", "stopped-1"]  # the stopped logs kept
+        assert any((run_dir / "tb/stopped-1/run_0").glob("events.out.tfevents.*"))
+        if how == "rerun":
+            assert "note: n_timesteps 300 rounded up to 512: SB3 trains whole rollouts of n_steps * env.n_envs" in err
+    assert common.main("ppo", tiny_argv(run_dir)) == 2
+    assert capsys.readouterr().err == f"error: {run_dir} already holds a run; use --resume {run_dir} or another --out\n"
+
+
+def test_whole_rollouts_round_up_to_what_sb3_runs(tmp_path):
+    ppo = tiny_config("residual", [*PPO_TINY, "n_timesteps=300"], tmp_path)
+    assert common.rollout_size(ppo) == 64 * 4
+    rounded, note = common.whole_rollouts(ppo)
+    assert rounded.n_timesteps == 512 and rounded.replace(n_timesteps=300) == ppo and "300 rounded up to 512" in note
+    assert common.whole_rollouts(rounded) == (rounded, None)
+    sac = tiny_config("sac_residual", [*SAC_TINY, "n_timesteps=1001"], tmp_path)
+    assert common.rollout_size(sac) == 4 and common.whole_rollouts(sac)[0].n_timesteps == 1004
+    sac = sac.replace(**{"algo.train_freq": [2, "step"]})
+    assert common.rollout_size(sac) == 8 and common.whole_rollouts(sac)[0].n_timesteps == 1008
+    episodes = sac.replace(**{"algo.train_freq": [1, "episode"]})
+    assert common.rollout_size(episodes) is None and common.whole_rollouts(episodes) == (episodes, None)
+    recurrent = tiny_config("residual_recurrent", [*RECURRENT_TINY, "n_timesteps=1"], tmp_path)
+    assert common.whole_rollouts(recurrent)[0].n_timesteps == 32 * 4
+    zero = ppo.replace(n_timesteps=0)
+    assert common.whole_rollouts(zero) == (zero, None)
+
+
+def test_config_records_the_steps_that_ran_when_they_cannot_be_known_ahead(runs):
+    """SAC with ``train_freq`` in episodes (one env, as SB3 requires): the run stops after whole 50-step episodes,
+    and config.yaml records the count that ran."""
+    tiny = [*SAC_TINY, "env.n_envs=1", "algo.train_freq=[1, episode]", "algo.learning_starts=50", "n_timesteps=120"]
+    cfg = tiny_config("sac_residual", tiny, runs)
+    assert common.whole_rollouts(cfg) == (cfg, None)  # not known ahead
+    run_dir = common.train(cfg, runs / "sac-episodes", progress_bar=False)
+    ran = SAC.load(run_dir / "model.zip").num_timesteps
+    assert ran == 150 and load_config(run_dir / "config.yaml").n_timesteps == ran
+
+
 # -- zero residual = the base controller ----------------------------------------------------------------------------
 
 
@@ -739,19 +847,51 @@ def test_same_seed_same_training(ppo_run, runs):
     assert [e["iae_iqm"] for e in e1] == [e["iae_iqm"] for e in e2]
 
 
-def test_resume_reaches_the_same_step_count(ppo_run, runs):
+def test_resume_continues_from_the_checkpoint_but_not_bit_for_bit(ppo_run, runs, monkeypatch):
+    """What the README claims: a resumed run starts from the checkpoint's weights, optimizer state and
+    normalization statistics, reaches the uninterrupted run's step count and evaluation steps, and -- on fresh
+    episodes -- ends with other weights than the uninterrupted run."""
     cfg = tiny_config("residual", PPO_TINY, runs)
     run_dir = runs / "ppo-resumed"
     with pytest.raises(Crash):
         common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(1100)])  # after the 1024 checkpoint
     assert not (run_dir / "model.zip").exists()
     assert json.loads((run_dir / "checkpoints/latest.json").read_text())["steps"] == 1024
+    seen = {}
+    original = common._train_and_close
+
+    def spy(model, config, monitor, env, *rest):
+        seen.update(
+            policy=copy.deepcopy(model.policy.state_dict()),
+            optimizer=copy.deepcopy(model.policy.optimizer.state_dict()),
+            stats=copy.deepcopy((env.obs_rms, env.ret_rms)),
+            steps=model.num_timesteps,
+        )
+        return original(model, config, monitor, env, *rest)
+
+    monkeypatch.setattr(common, "_train_and_close", spy)
     assert common.main("ppo", ["--resume", str(run_dir), "--no-progress-bar"]) == 0
+    checkpoint = PPO.load(run_dir / "checkpoints/model_1024.zip")
+    same_run = PPO.load(ppo_run / "checkpoints/model_1024.zip")  # up to the checkpoint, the runs are one
+    for key, value in checkpoint.policy.state_dict().items():
+        torch.testing.assert_close(seen["policy"][key], value, rtol=0, atol=0)
+        torch.testing.assert_close(same_run.policy.state_dict()[key], value, rtol=0, atol=0)
+    adam = checkpoint.policy.optimizer.state_dict()["state"]
+    assert adam and all(float(s["step"]) > 0 for s in adam.values())  # a trained optimizer, not a fresh one
+    torch.testing.assert_close(seen["optimizer"]["state"], adam, rtol=0, atol=0)
+    stats = common._load_vecnormalize(run_dir / "checkpoints/vecnormalize_1024.pkl")
+    for restored, saved in zip(seen["stats"], (stats.obs_rms, stats.ret_rms), strict=True):
+        np.testing.assert_array_equal(restored.mean, saved.mean)
+        np.testing.assert_array_equal(restored.var, saved.var)
+        assert restored.count == saved.count
+    assert seen["steps"] == 1024
     resumed, uninterrupted = PPO.load(run_dir / "model.zip"), PPO.load(ppo_run / "model.zip")
     assert resumed.num_timesteps == uninterrupted.num_timesteps == cfg.n_timesteps
     steps = [e["steps"] for e in json.loads((run_dir / "evaluations.json").read_text())["evaluations"]]
     assert steps == [0, 512, 1024, 1536]  # continued after the checkpoint's evaluations, none repeated
     _check_run(run_dir, "ppo", [512, 1024])
+    final, other = resumed.policy.state_dict(), uninterrupted.policy.state_dict()
+    assert any(not torch.equal(final[k], other[k]) for k in final)  # fresh episodes: not bit-identical
 
 
 def test_resume_sac_restores_the_replay_buffer(runs):

@@ -32,11 +32,18 @@ Run directory (``runs/<name>-<algo>-seed<seed>-<YYYYmmdd-HHMMSS>/`` or ``--out``
                              (what --resume starts from)
     tb/                      TensorBoard logs (SB3's, plus eval/*)
 
-Every file is written atomically (a temporary file in the same directory, then ``os.replace``). Checkpoints are
-taken at the start of a rollout (after the previous update), so ``--resume RUN_DIR`` continues from the latest
-one -- model, VecNormalize statistics, replay buffer, ``num_timesteps``, evaluations so far -- with
-``reset_num_timesteps=False`` and the same total step target: the step count and the schedules equal an
-uninterrupted run's (the env episodes and random streams after the checkpoint differ: SB3 does not save them).
+Every file is written atomically (a temporary file in the same directory, then ``os.replace``), and a new run
+directory appears atomically with its config.yaml and policy.json. Bad input is refused before anything is
+written: the config (:mod:`train.config`; ``env.id`` must be a quad_env id) and ``--device``
+(:func:`check_device`). ``n_timesteps`` is rounded up to whole rollouts (:func:`whole_rollouts`; SB3 would run
+them anyway) and config.yaml records the count that runs. A directory whose run stopped before its first
+checkpoint holds nothing to resume: a re-run with the same ``--out``, or ``--resume``, trains it afresh there.
+
+Checkpoints are taken at the start of a rollout (after the previous update), so ``--resume RUN_DIR`` continues
+from the latest one -- model weights, optimizer state, VecNormalize statistics, replay buffer, ``num_timesteps``,
+evaluations so far -- with ``reset_num_timesteps=False`` and the same total step target: the step count and the
+schedules equal an uninterrupted run's, but the result is not bit-identical (the env episodes and random streams
+after the checkpoint are fresh: SB3 does not save them).
 """
 
 from __future__ import annotations
@@ -44,10 +51,13 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import pickle
+import shutil
 import sys
+import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +66,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 
-from quad_env.files import write_atomic
+from quad_env.files import write_atomic, write_atomic_many
 from quad_env.sim.jit import set_num_threads
 from train.config import (
     ALGORITHMS,
@@ -79,8 +89,11 @@ __all__ = [
     "make_residual_transform",
     "make_training_env",
     "build_model",
+    "check_device",
     "resume",
+    "rollout_size",
     "train",
+    "whole_rollouts",
 ]
 
 POLICY_LOADER = "train.common:load_policy"
@@ -483,6 +496,56 @@ def _plot_curve(records: list[dict[str, Any]], path: Path, config: Config) -> No
 # -- training ---------------------------------------------------------------------------------------------------
 
 
+def check_device(device: str) -> str:
+    """``device`` if torch can use it here (``auto``, ``cpu``, ``cuda``, ``cuda:N``, ``mps``); else a ValueError
+    naming it (SB3 itself would fail late, or fall back to the CPU without a word)."""
+    if device == "auto":
+        return device
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError, ValueError):
+        raise ValueError(f"--device {device!r}: not a torch device; use cpu, cuda, cuda:N, mps or auto") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"--device {device!r}: CUDA is not available here (torch.cuda.is_available() is False)")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(f"--device {device!r}: there are {torch.cuda.device_count()} CUDA devices")
+    if dev.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"--device {device!r}: MPS is not available here")
+    if dev.type not in ("cpu", "cuda", "mps"):
+        raise ValueError(f"--device {device!r}: the trainer runs on cpu, cuda or mps")
+    return device
+
+
+def rollout_size(config: Config) -> int | None:
+    """Env steps (summed over envs) that SB3 collects between two checks of the step budget: PPO and
+    RecurrentPPO ``n_steps * n_envs``, SAC ``train_freq * n_envs`` (None for a ``train_freq`` in episodes). A run
+    ends at the first multiple of it at or above ``n_timesteps``."""
+    if config.algo.name in ("ppo", "recurrent_ppo"):
+        return int(config.algo.get("n_steps")) * config.env.n_envs
+    freq = config.algo.get("train_freq")
+    count, unit = (freq, "step") if isinstance(freq, int) else freq
+    return int(count) * config.env.n_envs if unit == "step" else None
+
+
+def whole_rollouts(config: Config) -> tuple[Config, str | None]:
+    """``config`` with ``n_timesteps`` rounded up to what SB3 will train (whole rollouts, :func:`rollout_size`),
+    and a note saying so (None if nothing changed)."""
+    size = rollout_size(config)
+    if not size or config.n_timesteps % size == 0:
+        return config, None
+    steps = -(-config.n_timesteps // size) * size
+    what = "n_steps" if config.algo.name != "sac" else "train_freq"
+    note = (
+        f"n_timesteps {config.n_timesteps} rounded up to {steps}: SB3 trains whole rollouts of "
+        f"{what} * env.n_envs = {size} env steps"
+    )
+    return config.replace(n_timesteps=steps), note
+
+
+def _note(message: str) -> None:
+    print(f"note: {message}", file=sys.stderr)
+
+
 def _run_dir(config: Config) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     base = Path(config.output) / f"{config.name}-{config.algo.name}-seed{config.seed}-{stamp}"
@@ -506,6 +569,72 @@ def _policy_json(config: Config) -> dict[str, Any]:
     }
 
 
+_BEFORE_CHECKPOINT = ("evaluations.json", "learning_curve.png", "best_model.zip", "best_vecnormalize.pkl")
+"""What a run writes before its first checkpoint (besides config.yaml, policy.json and tb/)."""
+
+
+def _resumable(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a run that got somewhere: a checkpoint (``--resume``) or a final model."""
+    return (run_dir / _CKPT / "latest.json").is_file() or (run_dir / "model.zip").is_file()
+
+
+def _claim_run_dir(run_dir: Path, config: Config) -> str | None:
+    """Give ``run_dir`` its ``config.yaml`` and ``policy.json``; a note if it reuses a stopped run's directory.
+
+    A new directory appears atomically with both files (built under a temporary name, then renamed), so a kill
+    leaves either no run directory or a complete start. A directory holding a run that stopped before its first
+    checkpoint (nothing to resume) is reused: its partial outputs are removed, but its TensorBoard logs are kept as
+    ``tb/stopped-<k>/``. One with a checkpoint or a final model is refused.
+    """
+    files = {"config.yaml": dump_config(config), "policy.json": json.dumps(_policy_json(config), indent=2) + "\n"}
+    if (run_dir / "config.yaml").exists():
+        if _resumable(run_dir):
+            raise FileExistsError(f"{run_dir} already holds a run; use --resume {run_dir} or another --out")
+        for name in _BEFORE_CHECKPOINT:
+            (run_dir / name).unlink(missing_ok=True)
+        for leftover in run_dir.glob(".*.tmp"):  # an atomic write cut short by a kill
+            leftover.unlink()
+        shutil.rmtree(run_dir / _CKPT, ignore_errors=True)  # no latest.json: an unfinished first checkpoint
+        _set_aside_logs(run_dir / "tb")
+        write_atomic_many([(run_dir / name, text) for name, text in files.items()])
+        return f"{run_dir} held a run that stopped before its first checkpoint; training it afresh there"
+    if run_dir.is_dir() and any(run_dir.iterdir()):  # an existing directory of other files: add the run's
+        write_atomic_many([(run_dir / name, text) for name, text in files.items()])
+        return None
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=run_dir.parent, prefix=f".{run_dir.name}.", suffix=".tmp"))
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        tmp.chmod(0o777 & ~umask)  # (mkdtemp makes 0700; mkdir would not)
+        for name, text in files.items():
+            atomic_write(tmp / name, text)
+        os.rename(tmp, run_dir)  # atomic; replaces an empty directory, fails on a non-empty one
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if run_dir.exists():
+            raise FileExistsError(f"{run_dir} appeared while the run was being created; use another --out") from exc
+        raise
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return None
+
+
+def _set_aside_logs(tb: Path) -> None:
+    """Move the TensorBoard logs of a stopped attempt (``tb/run_*``) to ``tb/stopped-<k>/`` (SB3 would append the
+    new run's to them)."""
+    logs = sorted(tb.glob("run_*"))
+    if not logs:
+        return
+    k = 1
+    while (tb / f"stopped-{k}").exists():
+        k += 1
+    (tb / f"stopped-{k}").mkdir()
+    for path in logs:
+        path.rename(tb / f"stopped-{k}" / path.name)
+
+
 def _learn(model: Any, config: Config, monitor: TrainingMonitor, callbacks: Sequence[Any], progress_bar: bool) -> None:
     remaining = max(config.n_timesteps - model.num_timesteps, 0)
     model.learn(
@@ -517,12 +646,16 @@ def _learn(model: Any, config: Config, monitor: TrainingMonitor, callbacks: Sequ
     )
 
 
-def _finish(model: Any, run_dir: Path, monitor: TrainingMonitor) -> None:
-    """Final model and statistics, and a last checkpoint (so that ``--resume --timesteps`` extends the run)."""
+def _finish(model: Any, config: Config, run_dir: Path, monitor: TrainingMonitor) -> None:
+    """Final model and statistics, a last checkpoint (so that ``--resume --timesteps`` extends the run), and the
+    step count that ran in config.yaml if it differs from ``n_timesteps`` (a SAC ``train_freq`` in episodes, a
+    resumed run already past a lowered target)."""
     _save_model(model, run_dir / "model.zip")
     _save_pickle(model.get_vec_normalize_env(), run_dir / "vecnormalize.pkl")
-    if monitor.last_checkpoint != model.num_timesteps:
+    if monitor.last_checkpoint != model.num_timesteps or not (run_dir / _CKPT / "latest.json").exists():
         monitor.checkpoint()
+    if model.num_timesteps != config.n_timesteps:
+        atomic_write(run_dir / "config.yaml", dump_config(config.replace(n_timesteps=int(model.num_timesteps))))
 
 
 def train(
@@ -532,16 +665,21 @@ def train(
     device: str = "cpu",
     progress_bar: bool = True,
     callbacks: Sequence[Any] = (),
+    note: Callable[[str], None] = _note,
 ) -> Path:
     """Train ``config`` into ``run_dir`` (default: a new dir under ``config.output``); returns the run dir.
-    ``callbacks``: extra SB3 callbacks."""
+
+    ``device`` is checked (:func:`check_device`) before anything is written; ``n_timesteps`` is rounded up to
+    whole rollouts (:func:`whole_rollouts`), and config.yaml records the rounded count. ``callbacks``: extra SB3
+    callbacks; ``note``: receives the one-line notes (rounding, a reused directory; default: stderr)."""
+    check_device(device)
+    config, rounded = whole_rollouts(config)
     _set_threads(config)
     run_dir = Path(run_dir) if run_dir is not None else _run_dir(config)
-    if (run_dir / "config.yaml").exists():
-        raise FileExistsError(f"{run_dir} already holds a run; use --resume {run_dir} or another --out")
-    run_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write(run_dir / "config.yaml", dump_config(config))
-    _write_json(run_dir / "policy.json", _policy_json(config))
+    reused = _claim_run_dir(run_dir, config)
+    for message in (rounded, reused):
+        if message:
+            note(message)
     env = make_training_env(config)
     model = build_model(config, env, tensorboard_log=str(run_dir / "tb"), device=device)
     monitor = TrainingMonitor(config, run_dir)
@@ -555,7 +693,7 @@ def _train_and_close(
     """Learn, write the final files, and close the training and evaluation envs whatever happens."""
     try:
         _learn(model, config, monitor, callbacks, progress_bar)
-        _finish(model, run_dir, monitor)
+        _finish(model, config, run_dir, monitor)
     finally:
         env.close()
         monitor.eval_env.close()
@@ -568,14 +706,28 @@ def resume(
     device: str = "cpu",
     progress_bar: bool = True,
     callbacks: Sequence[Any] = (),
+    note: Callable[[str], None] = _note,
 ) -> Path:
-    """Continue the run in ``run_dir`` from its latest checkpoint up to its ``n_timesteps`` (or the given one)."""
+    """Continue the run in ``run_dir`` from its latest checkpoint up to its ``n_timesteps`` (or the given one,
+    rounded up to whole rollouts).
+
+    The model's weights, its optimizer state, the VecNormalize statistics, the replay buffer (SAC), the step count
+    and the evaluations so far come from the checkpoint; the episodes after it are fresh (SB3 saves neither the
+    env state nor the random streams), so the result is not bit-identical to an uninterrupted run's. A run that
+    stopped before its first checkpoint is trained again from step 0 in the same directory.
+    """
+    check_device(device)
     run_dir = Path(run_dir)
     config = load_config(run_dir / "config.yaml")
     if n_timesteps is not None and n_timesteps != config.n_timesteps:
         config = config.replace(n_timesteps=n_timesteps)
-    _set_threads(config)
     ckpt = run_dir / _CKPT
+    if not _resumable(run_dir):
+        return train(config, run_dir, device=device, progress_bar=progress_bar, callbacks=callbacks, note=note)
+    config, rounded = whole_rollouts(config)
+    if rounded:
+        note(rounded)
+    _set_threads(config)
     try:
         latest = json.loads((ckpt / "latest.json").read_text())
     except FileNotFoundError:
@@ -627,10 +779,10 @@ def build_parser(algo: str) -> argparse.ArgumentParser:
     p.add_argument("config", nargs="?", help="YAML config (optional with --resume: the run's config.yaml is used)")
     p.add_argument("--seed", type=int, help="training seed base (100000-899999); overrides the config's seed")
     p.add_argument("--out", help="run directory (default: <output>/<name>-<algo>-seed<seed>-<timestamp>)")
-    p.add_argument("--timesteps", type=int, help="total env steps; overrides n_timesteps")
+    p.add_argument("--timesteps", type=int, help="total env steps, rounded up to whole rollouts; overrides n_timesteps")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. algo.gamma=0.98")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue RUN_DIR from its latest checkpoint")
-    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu (default), cuda, cuda:N, mps, auto")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
     return p
 
@@ -639,6 +791,7 @@ def main(algo: str, argv: Sequence[str] | None = None) -> int:
     """The CLI of ``train.<algo>``."""
     args = build_parser(algo).parse_args(argv)
     try:
+        check_device(args.device)
         if args.resume:
             if args.seed is not None or args.set or args.out:
                 raise ValueError("--resume continues a run as configured; --seed, --set and --out do not apply")
