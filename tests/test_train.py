@@ -6,12 +6,14 @@ not a training run. The trainings use the shipped configs, shrunk with ``--set``
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
 import re
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -30,7 +32,7 @@ from baselines.pd_compensator import PDCompensator  # noqa: E402
 from quad_env.evaluation import rollout  # noqa: E402
 from quad_env.schema import ConfigError, parse_yaml  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
-from quad_env.wrappers import ResidualActionWrapper  # noqa: E402
+from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base, resolve_name  # noqa: E402
 from train import common  # noqa: E402
 from train.config import SEED_RANGES, apply_overrides, dump_config, load_config, parse_config  # noqa: E402
 from train.sb3_vec import SB3VecEnv  # noqa: E402
@@ -264,6 +266,66 @@ def test_sb3_adapter_over_the_wrapper_extends_terminal_observation():
     assert obs.shape == (3, 24) and np.all(obs[:, 18:] == 0)
 
 
+def test_single_env_wrapper_is_the_vector_wrapper_for_one_env():
+    """ResidualWrapper on gymnasium.make(id) sees and applies exactly what ResidualActionWrapper does on a vector env
+    of one (same seed, same residuals), with the base named by a "module:attr" string; episodes restart at reset."""
+    kwargs = {"task": "realistic", "max_episode_steps": 20}
+    single = ResidualWrapper(
+        gym.make(REALISTIC, **kwargs), "baselines.pd_compensator:PDCompensator", {"eta": 8.0}, 0.3, True, history=2
+    )
+    venv = QuadSO3TrackVectorEnv(1, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+    vector = ResidualActionWrapper(venv, PDCompensator.from_env(venv, eta=8.0), 0.3, True, history=2)
+    assert single.observation_space == vector.single_observation_space and single.observation_space.shape == (30,)
+    assert single.action_space == vector.single_action_space
+    rng = np.random.default_rng(3)
+    for seed in (11, 12):  # two episodes: the history starts afresh at reset
+        o1, _ = single.reset(seed=seed)
+        o2, _ = vector.reset(seed=seed)
+        np.testing.assert_array_equal(o1, o2[0])
+        assert np.all(o1[18:] == 0) and np.any(o1[15:18] != 0)
+        done = False
+        while not done:
+            residual = rng.uniform(-1.5, 1.5, 3).astype(np.float32)
+            o1, r1, term, trunc, _ = single.step(residual)
+            o2, r2, *_ = vector.step(residual[None])
+            np.testing.assert_array_equal(single.last_action, vector.last_action[0])
+            assert r1 == r2[0]
+            done = term or trunc
+            if not done:
+                np.testing.assert_array_equal(o1, o2[0])
+                assert single.observation_space.contains(o1)
+    assert trunc
+
+
+def test_single_env_wrapper_passes_sb3_env_checks_and_names_bad_bases():
+    from stable_baselines3.common.env_checker import check_env
+
+    env = gym.make(REALISTIC, max_episode_steps=20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(ResidualWrapper(env, PDCompensator, include_base_action=True, history=1))
+    calls = []
+    w = ResidualWrapper(env, lambda obs: calls.append(obs.shape) or np.full((len(obs), 3), 0.5), scale=0.1)
+    w.reset(seed=0)
+    w.step(np.ones(3))
+    np.testing.assert_allclose(w.last_action, 0.6)
+    assert calls == [(1, 15), (1, 15)]  # one call per observation, on a batch of one
+    with pytest.raises(ValueError, match=r"cannot import module 'baselines\.nope'"):
+        make_base("baselines.nope:Thing", env)
+    with pytest.raises(ValueError, match=r"expected 'module:attr', got 'PDCompensator'"):
+        make_base("PDCompensator", env)
+    with pytest.raises(ValueError, match=r"base_kwargs \['eta'\] need a base class with from_env"):
+        make_base(np.zeros_like, env, {"eta": 1.0})
+    with pytest.raises(TypeError, match=r"base class int has no from_env"):
+        make_base("builtins:int", env)
+    built = PDCompensator.from_env(env)
+    assert make_base(built, env) is built  # a controller already built is used as it is
+    assert isinstance(make_base("baselines.pd_compensator:PDCompensator", env, {"eta": 3.0}), PDCompensator)
+    with pytest.raises(RuntimeError, match="call reset"):
+        ResidualWrapper(gym.make(REALISTIC)).step(np.zeros(3))
+    assert resolve_name("baselines.pd_compensator:PDCompensator") is PDCompensator
+
+
 # -- configs ------------------------------------------------------------------------------------------------------
 
 
@@ -456,6 +518,114 @@ def test_dumped_config_reads_back_equal(tmp_path):
     assert cfg.replace(**{"residual.scale": 0.5}).residual.scale == 0.5
 
 
+# -- bad input: refused before anything is written; nothing left that blocks a re-run ------------------------------
+
+
+def tiny_argv(out: Path, *overrides: str) -> list[str]:
+    argv = [str(REPO / "configs/residual.yaml"), "--out", str(out), "--no-progress-bar"]
+    for item in [*PPO_TINY, *overrides]:
+        argv += ["--set", item]
+    return argv
+
+
+def test_cli_refuses_foreign_env_ids_and_bad_devices_before_writing(ppo_run, tmp_path, capsys):
+    foreign = tmp_path / "foreign.yaml"
+    text = (REPO / "configs/residual.yaml").read_text()
+    foreign.write_text(text.replace("id: QuadSO3Track-Realistic-v0", "id: Pendulum-v1"))
+    runs_dir, out = tmp_path / "runs", tmp_path / "out"
+    cases = [
+        ([str(foreign)], rf"^error: config {foreign}: env\.id: not a quad_env environment; quad_env ids: Quad"),
+        (tiny_argv(out, "env.id=CartPole-v1"), r"^error: config .*: env\.id: not a quad_env environment; quad_env"),
+        (tiny_argv(out, "env.id=Quad-v9"), r"^error: config .*: env\.id: not a registered environment; quad_env"),
+        ([*tiny_argv(out), "--device", "bogus"], r"^error: --device 'bogus': not a torch device; use cpu, cuda, "),
+        ([*tiny_argv(out), "--device", "cuda:7"], r"^error: --device 'cuda:7': (CUDA is not available|there are)"),
+        ([str(foreign), "--device", "bogus"], r"^error: --device 'bogus': not a torch device"),
+    ]
+    for argv, message in cases:
+        assert common.main("ppo", [*argv, "--set", f"output={runs_dir}"]) == 2, argv
+        err = capsys.readouterr().err
+        assert re.search(message, err) and err.count("\n") == 1, err  # one line
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.yaml"]  # no run directory, no output dir
+    files = {p: p.read_bytes() for p in ppo_run.rglob("*") if p.is_file()}
+    assert common.main("ppo", ["--resume", str(ppo_run), "--device", "bogus"]) == 2
+    assert "--device 'bogus': not a torch device" in capsys.readouterr().err
+    assert {p: p.read_bytes() for p in ppo_run.rglob("*") if p.is_file()} == files  # the run untouched
+    with pytest.raises(ValueError, match="not a torch device"):
+        common.train(tiny_config("residual", PPO_TINY, runs_dir), out, device="bogus")
+    assert not out.exists()
+
+
+def test_a_new_run_directory_appears_complete_or_not_at_all(tmp_path, monkeypatch):
+    def broken(config):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(common, "_policy_json", broken)
+    with pytest.raises(OSError, match="disk full"):
+        common.train(tiny_config("residual", PPO_TINY, tmp_path), tmp_path / "run", progress_bar=False)
+    assert list(tmp_path.iterdir()) == []  # neither the run directory nor its temporary twin
+
+
+def test_a_run_stopped_before_its_first_checkpoint_blocks_nothing(runs, capsys):
+    """Killed before its first checkpoint, a run leaves config.yaml and the first evaluation but nothing to resume:
+    a re-run with the same --out (here with --timesteps 300: rounded up to whole rollouts, and recorded so) and
+    --resume both train it afresh in place. A run with a checkpoint is never trained over."""
+    for how in ("rerun", "resume"):
+        run_dir = runs / f"stopped-{how}"
+        cfg = tiny_config("residual", [*PPO_TINY, "n_timesteps=512"], runs)
+        with pytest.raises(Crash):
+            common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(300)])  # checkpoint_freq 512
+        assert (run_dir / "config.yaml").is_file() and (run_dir / "best_model.zip").is_file()
+        assert not (run_dir / "checkpoints/latest.json").exists() and not (run_dir / "model.zip").exists()
+        (run_dir / ".evaluations.json.x1y2.tmp").write_text("{")  # what a kill during an atomic write leaves
+        capsys.readouterr()
+        if how == "rerun":
+            argv = [*tiny_argv(run_dir), "--timesteps", "300"]
+        else:
+            argv = ["--resume", str(run_dir), "--no-progress-bar"]
+        assert common.main("ppo", argv) == 0
+        err = capsys.readouterr().err
+        assert f"note: {run_dir} held a run that stopped before its first checkpoint; training it afresh" in err
+        _check_run(run_dir, "ppo", [512])
+        assert load_config(run_dir / "config.yaml").n_timesteps == 512 == PPO.load(run_dir / "model.zip").num_timesteps
+        steps = [e["steps"] for e in json.loads((run_dir / "evaluations.json").read_text())["evaluations"]]
+        assert steps == [0, 512]
+        assert sorted(p.name for p in (run_dir / "tb").iterdir()) == ["run_0", "stopped-1"]  # the stopped logs kept
+        assert any((run_dir / "tb/stopped-1/run_0").glob("events.out.tfevents.*"))
+        if how == "rerun":
+            assert "note: n_timesteps 300 rounded up to 512: SB3 trains whole rollouts of n_steps * env.n_envs" in err
+    assert common.main("ppo", tiny_argv(run_dir)) == 2
+    assert capsys.readouterr().err == f"error: {run_dir} already holds a run; use --resume {run_dir} or another --out\n"
+
+
+def test_whole_rollouts_round_up_to_what_sb3_runs(tmp_path):
+    ppo = tiny_config("residual", [*PPO_TINY, "n_timesteps=300"], tmp_path)
+    assert common.rollout_size(ppo) == 64 * 4
+    rounded, note = common.whole_rollouts(ppo)
+    assert rounded.n_timesteps == 512 and rounded.replace(n_timesteps=300) == ppo and "300 rounded up to 512" in note
+    assert common.whole_rollouts(rounded) == (rounded, None)
+    sac = tiny_config("sac_residual", [*SAC_TINY, "n_timesteps=1001"], tmp_path)
+    assert common.rollout_size(sac) == 4 and common.whole_rollouts(sac)[0].n_timesteps == 1004
+    sac = sac.replace(**{"algo.train_freq": [2, "step"]})
+    assert common.rollout_size(sac) == 8 and common.whole_rollouts(sac)[0].n_timesteps == 1008
+    episodes = sac.replace(**{"algo.train_freq": [1, "episode"]})
+    assert common.rollout_size(episodes) is None and common.whole_rollouts(episodes) == (episodes, None)
+    recurrent = tiny_config("residual_recurrent", [*RECURRENT_TINY, "n_timesteps=1"], tmp_path)
+    assert common.whole_rollouts(recurrent)[0].n_timesteps == 32 * 4
+    zero = ppo.replace(n_timesteps=0)
+    assert common.whole_rollouts(zero) == (zero, None)
+
+
+def test_config_records_the_steps_that_ran_when_they_cannot_be_known_ahead(runs):
+    """SAC with ``train_freq`` in episodes (one env, as SB3 requires): the run stops after whole 50-step episodes,
+    and config.yaml records the count that ran."""
+    tiny = [*SAC_TINY, "env.n_envs=1", "algo.train_freq=[1, episode]", "algo.learning_starts=50", "n_timesteps=120"]
+    cfg = tiny_config("sac_residual", tiny, runs)
+    assert common.whole_rollouts(cfg) == (cfg, None)  # not known ahead
+    run_dir = common.train(cfg, runs / "sac-episodes", progress_bar=False)
+    ran = SAC.load(run_dir / "model.zip").num_timesteps
+    assert ran == 150 and load_config(run_dir / "config.yaml").n_timesteps == ran
+
+
 # -- zero residual = the base controller ----------------------------------------------------------------------------
 
 
@@ -497,6 +667,15 @@ def _evaluate_run(run_dir: Path):
     env = QuadSO3TrackVectorEnv(3, task="realistic", max_episode_steps=60)
     r = rollout(env, common.load_policy(run_dir, env), seed=4_000)
     assert r.error_function.shape == (60, 3) and np.isfinite(r.error_function).all()
+    single = gym.make(REALISTIC, max_episode_steps=20)  # a single env: the same actions as the leaderboard's policy
+    agent, reference = common.load_policy(run_dir, single), leaderboard_policy(run_dir, 1)
+    obs, _ = single.reset(seed=4_001)
+    state = reference_state = None
+    for t in range(20):
+        action, state = agent.predict(obs, state=state, episode_start=t == 0)
+        expected, reference_state = reference.predict(obs[None], reference_state, np.array([t == 0]))
+        np.testing.assert_array_equal(action, expected[0])
+        obs, *_ = single.step(action)
     try:
         from quad_env import leaderboard
     except ImportError:
@@ -558,6 +737,65 @@ def test_load_policy_loads_the_model_it_is_given(ppo_run):
         common.load_policy(ppo_run / "weights.zip", env)
 
 
+def leaderboard_policy(path: Path, num_envs: int):
+    """The policy the leaderboard evaluates for ``--model path``: policy.json's loader on the suite's vector env."""
+    run_dir = path if path.is_dir() else next(d for d in path.parents if (d / "policy.json").is_file())
+    loader = resolve_name(json.loads((run_dir / "policy.json").read_text())["loader"])
+    return loader(path, QuadSO3TrackVectorEnv(num_envs, task="realistic", max_episode_steps=50))
+
+
+def test_load_policy_on_a_single_env_in_a_plain_loop(ppo_run):
+    """``train.load_policy(run, gym.make(id))``: single observations in, single actions out, equal to the
+    leaderboard's policy on the same observations -- base action, history (2 steps), normalization, residual."""
+    from train import load_policy
+
+    env = gym.make(REALISTIC, max_episode_steps=50)
+    with pytest.raises(ValueError, match=r"Unexpected observation shape \(15,\) for Box environment, please use \(30,"):
+        PPO.load(ppo_run / "model.zip").predict(env.reset(seed=0)[0])  # what the loader hides
+    for path in (ppo_run, ppo_run / "checkpoints" / "model_512.zip"):
+        agent, reference = load_policy(path, env), leaderboard_policy(path, 1)
+        residual = 0.0
+        for seed in (4_000, 4_001):  # two episodes: the history starts afresh where episode_start is set
+            obs, _ = env.reset(seed=seed)
+            state, start, done, steps = None, True, False, 0
+            while not done:
+                action, state = agent.predict(obs, state=state, episode_start=start, deterministic=True)
+                expected, _ = reference.predict(obs[None], None, np.array([start]), True)
+                assert action.shape == (3,) and state is None
+                np.testing.assert_array_equal(action, expected[0])
+                residual = max(residual, float(np.abs(action - agent.transform.base_action[0]).max()))
+                obs, _, terminated, truncated, _ = env.step(action)
+                start, done, steps = False, terminated or truncated, steps + 1
+            assert steps == 50
+        assert residual > 1e-3  # the model acts: not only the base controller
+
+
+def test_load_policy_on_a_vector_env_in_a_plain_loop(ppo_run):
+    """``load_policy(run, gymnasium.make_vec(id, num_envs=N))``: batches in, batches out, across autoresets, equal to
+    the leaderboard's policy on the same observations."""
+    envs = gym.make_vec(
+        REALISTIC,
+        num_envs=3,
+        vectorization_mode="vector_entry_point",
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        max_episode_steps=50,
+    )
+    agent, reference = common.load_policy(ppo_run, envs), leaderboard_policy(ppo_run, 3)
+    obs, _ = envs.reset(seed=4_000)
+    state, starts, ends = None, np.ones(3, dtype=bool), 0
+    for _ in range(120):
+        action, state = agent.predict(obs, state=state, episode_start=starts)
+        expected, _ = reference.predict(obs, None, starts, True)
+        assert action.shape == (3, 3)
+        np.testing.assert_array_equal(action, expected)
+        obs, _, terminated, truncated, _ = envs.step(action)
+        starts = terminated | truncated
+        ends += int(starts.sum())
+    assert ends == 6
+    with pytest.raises(ValueError, match=r"the model takes 30 inputs, the env gives 27 .*privileged"):
+        common.load_policy(ppo_run, gym.make(REALISTIC, privileged=True))
+
+
 def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):
     """With a non-zero residual (random action layer), the loaded policy on raw observations applies the very
     actions the training env stack applied for the model's actions -- across episode boundaries (SAME_STEP)."""
@@ -609,19 +847,51 @@ def test_same_seed_same_training(ppo_run, runs):
     assert [e["iae_iqm"] for e in e1] == [e["iae_iqm"] for e in e2]
 
 
-def test_resume_reaches_the_same_step_count(ppo_run, runs):
+def test_resume_continues_from_the_checkpoint_but_not_bit_for_bit(ppo_run, runs, monkeypatch):
+    """What the README claims: a resumed run starts from the checkpoint's weights, optimizer state and
+    normalization statistics, reaches the uninterrupted run's step count and evaluation steps, and -- on fresh
+    episodes -- ends with other weights than the uninterrupted run."""
     cfg = tiny_config("residual", PPO_TINY, runs)
     run_dir = runs / "ppo-resumed"
     with pytest.raises(Crash):
         common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(1100)])  # after the 1024 checkpoint
     assert not (run_dir / "model.zip").exists()
     assert json.loads((run_dir / "checkpoints/latest.json").read_text())["steps"] == 1024
+    seen = {}
+    original = common._train_and_close
+
+    def spy(model, config, monitor, env, *rest):
+        seen.update(
+            policy=copy.deepcopy(model.policy.state_dict()),
+            optimizer=copy.deepcopy(model.policy.optimizer.state_dict()),
+            stats=copy.deepcopy((env.obs_rms, env.ret_rms)),
+            steps=model.num_timesteps,
+        )
+        return original(model, config, monitor, env, *rest)
+
+    monkeypatch.setattr(common, "_train_and_close", spy)
     assert common.main("ppo", ["--resume", str(run_dir), "--no-progress-bar"]) == 0
+    checkpoint = PPO.load(run_dir / "checkpoints/model_1024.zip")
+    same_run = PPO.load(ppo_run / "checkpoints/model_1024.zip")  # up to the checkpoint, the runs are one
+    for key, value in checkpoint.policy.state_dict().items():
+        torch.testing.assert_close(seen["policy"][key], value, rtol=0, atol=0)
+        torch.testing.assert_close(same_run.policy.state_dict()[key], value, rtol=0, atol=0)
+    adam = checkpoint.policy.optimizer.state_dict()["state"]
+    assert adam and all(float(s["step"]) > 0 for s in adam.values())  # a trained optimizer, not a fresh one
+    torch.testing.assert_close(seen["optimizer"]["state"], adam, rtol=0, atol=0)
+    stats = common._load_vecnormalize(run_dir / "checkpoints/vecnormalize_1024.pkl")
+    for restored, saved in zip(seen["stats"], (stats.obs_rms, stats.ret_rms), strict=True):
+        np.testing.assert_array_equal(restored.mean, saved.mean)
+        np.testing.assert_array_equal(restored.var, saved.var)
+        assert restored.count == saved.count
+    assert seen["steps"] == 1024
     resumed, uninterrupted = PPO.load(run_dir / "model.zip"), PPO.load(ppo_run / "model.zip")
     assert resumed.num_timesteps == uninterrupted.num_timesteps == cfg.n_timesteps
     steps = [e["steps"] for e in json.loads((run_dir / "evaluations.json").read_text())["evaluations"]]
     assert steps == [0, 512, 1024, 1536]  # continued after the checkpoint's evaluations, none repeated
     _check_run(run_dir, "ppo", [512, 1024])
+    final, other = resumed.policy.state_dict(), uninterrupted.policy.state_dict()
+    assert any(not torch.equal(final[k], other[k]) for k in final)  # fresh episodes: not bit-identical
 
 
 def test_resume_sac_restores_the_replay_buffer(runs):
