@@ -3,17 +3,25 @@
 Every result, checkpoint, tuned-gains and leaderboard file of the project is written through these functions:
 the data goes to a temporary file in the destination's directory, is flushed and fsync'ed, and only then replaces
 the destination (``os.replace``, atomic on POSIX); the directory is fsync'ed so the rename survives a power loss.
+A write killed before its rename leaves its temporary file (``.<name>.<random>.tmp``); the next write of that name
+removes those older than :data:`STALE_AFTER`. :func:`check_writable_dir` tells, before any work, whether an output
+directory can be written at all.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import tempfile
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO
 
-__all__ = ["write_atomic", "write_atomic_many"]
+__all__ = ["STALE_AFTER", "check_writable_dir", "write_atomic", "write_atomic_many"]
+
+STALE_AFTER = 60.0
+"""Seconds after its last change when a temporary file of a write that never finished counts as left over."""
 
 Data = str | bytes | Callable[[IO[str]], object]
 """What to write: text, bytes, or a function that writes text to an open file (e.g. ``lambda f: json.dump(x, f)``)."""
@@ -26,9 +34,38 @@ def _file_mode() -> int:
     return 0o666 & ~umask
 
 
+def check_writable_dir(path: str | Path) -> None:
+    """Raise OSError unless files can be written into the directory ``path``: it is a directory this process may
+    write, or it does not exist yet and its nearest existing ancestor is one (the writes create it). Creates
+    nothing; the error's text names the problem (``... is a file, not a directory``, ``... is not writable``)."""
+    path = Path(path)
+    existing = next(p for p in [path, *path.parents] if p.exists() or p.is_symlink())
+    if not existing.is_dir():
+        what = "" if existing == path else f"{path} cannot be created: "
+        raise NotADirectoryError(f"{what}{existing} is a file, not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        where = "" if existing == path else f" ({existing}, where it would be created)"
+        raise PermissionError(f"{path} is not writable{where}")
+
+
+def _remove_stale(path: Path) -> None:
+    """Remove the temporary files of earlier writes of ``path`` that never finished (killed before the rename):
+    the names ``mkstemp`` gives them, unchanged for :data:`STALE_AFTER` s (a write in progress changes its file)."""
+    name = re.compile(re.escape(f".{path.name}.") + r"[a-z0-9_]{8}\.tmp")
+    now = time.time()
+    with os.scandir(path.parent) as entries:
+        for entry in entries:
+            try:
+                if name.fullmatch(entry.name) and now - entry.stat(follow_symlinks=False).st_mtime > STALE_AFTER:
+                    os.unlink(entry.path)
+            except OSError:  # gone already, or not ours to remove
+                pass
+
+
 def _stage(path: Path, data: Data) -> Path:
     """A complete, fsync'ed temporary copy of the new ``path`` in its directory."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.fchmod(fd, _file_mode())
