@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from quad_env import benchmark, leaderboard
+from quad_env.benchmark.html import entrant_styles, inline_markdown
 from quad_env.evaluation import METRICS
 from quad_env.schema import ConfigError, parse_yaml
 from quad_env.tasks import get_task
@@ -448,9 +449,9 @@ def test_html_is_self_contained_with_plots_and_tables(tiny):
     assert len(images) == 2
     for img in images:
         assert base64.b64decode(img.split('"', 1)[0]).startswith(b"\x89PNG")
-    assert "<table>" in page and "<style>" in page and "http" not in page.replace("http-equiv", "")
+    assert '<table class="sortable">' in page and "<style>" in page and "http" not in page.replace("http-equiv", "")
     for name in ("pd_paper", "euler_pd", "zero_torque", "pd_true_inertia"):
-        assert f"<td>{name}</td>" in page
+        assert f'<td class="name">{name}</td>' in page
     md = (out / "leaderboard.md").read_text()
     assert "| 1 | pd_paper | 1 |" in md and "## Privileged entrants (not ranked)" in md
     assert "version t1" in md and "10000000 + 1000 k" in md and "wall time" in md
@@ -474,3 +475,25 @@ def test_no_module_of_the_benchmark_imports_a_private_name():
             if isinstance(node, ast.ImportFrom) and node.module != "__future__":
                 private = [a.name for a in node.names if a.name.startswith("_")]
                 assert not private, f"{path.relative_to(root)} imports {private} from {node.module}"
+
+
+def test_html_tables_sort_and_markdown_renders(tiny):
+    page = (tiny[1] / "leaderboard.html").read_text()
+    assert page.count("<table") == page.count('<table class="sortable">') == 4
+    assert "<script>" in page and "<script src" not in page and 'addEventListener("click"' in page
+    assert "<code>pd_paper</code>" in page and "`" not in page.split("<script>")[0]
+    assert inline_markdown("see `a<b>` and **c** [d](https://x.org/?a=1&b=2)") == (
+        'see <code>a&lt;b&gt;</code> and <strong>c</strong> <a href="https://x.org/?a=1&amp;b=2">d</a>'
+    )
+    assert inline_markdown("`**not bold**` [x](javascript:alert(1)) <i>") == (
+        "<code>**not bold**</code> [x](javascript:alert(1)) &lt;i&gt;"
+    )
+
+
+def test_every_entrant_has_its_own_colour_and_line_style():
+    names = [f"e{i}" for i in range(130)]
+    styles = entrant_styles(names, privileged=["e129"])
+    colours = [tuple(styles[n][0]) for n in names]
+    assert len(set(colours[:60])) == 60  # tab10, tab20's light half, tab20b, tab20c
+    assert len({(tuple(c), str(ls)) for c, ls in styles.values()}) == 130
+    assert styles["e129"][1] == "--" and styles["e0"][1] == "-"

@@ -1,7 +1,11 @@
-"""leaderboard.html: a self-contained page (inline CSS, plots as base64 PNG) with the report's tables and plots.
+"""leaderboard.html: a self-contained page (inline CSS and script, plots as base64 PNG) with the report's tables
+and plots.
 
-Plots: the mean error function over time per task (log scale) and IQM IAE bars with their 95% bootstrap CI per
-task, drawn with matplotlib's object API (no pyplot, so no global backend state).
+Tables sort by a click on a column's header (again: the other way round). Texts written in Markdown (the tables'
+explanations, the footnote, the suite's description) show their inline code, bold and links. Plots: the mean error
+function over time per task (log scale) and IQM IAE bars with their 95% bootstrap CI per task, drawn with
+matplotlib's object API (no pyplot, so no global backend state); every entrant has its own colour and line style
+(:func:`entrant_styles`).
 """
 
 from __future__ import annotations
@@ -10,7 +14,9 @@ import base64
 import html
 import io
 import math
-from collections.abc import Mapping
+import re
+import urllib.parse
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -18,7 +24,46 @@ import numpy as np
 from quad_env.benchmark.scores import privileged_names
 from quad_env.benchmark.tables import footnote, reduced_note, tables
 
-__all__ = ["render_html"]
+__all__ = ["entrant_styles", "inline_markdown", "render_html"]
+
+_CODE = re.compile(r"(`[^`]+`)")
+_BOLD = re.compile(r"\*\*(.+?)\*\*")
+_LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
+_SCHEMES = ("", "http", "https", "mailto")  # a link to anything else (javascript:) stays text
+
+
+def _link(match: re.Match) -> str:
+    text, url = match.groups()
+    if urllib.parse.urlsplit(html.unescape(url)).scheme.lower() not in _SCHEMES:
+        return match[0]
+    return f'<a href="{url}">{text}</a>'
+
+
+def inline_markdown(text: str) -> str:
+    """HTML of a text with inline Markdown: ```code```, ``**bold**`` and ``[links](url)`` (http, https, mailto or
+    relative); everything else is escaped, nothing inside code spans is interpreted."""
+    out = []
+    for i, part in enumerate(_CODE.split(text)):
+        if i % 2:
+            out.append(f"<code>{html.escape(part[1:-1])}</code>")
+        else:
+            out.append(_LINK.sub(_link, _BOLD.sub(r"<strong>\1</strong>", html.escape(part))))
+    return "".join(out)
+
+
+def entrant_styles(names: Sequence[str], privileged: Sequence[str] = ()) -> dict[str, tuple[Any, str]]:
+    """``{name: (colour, line style)}``, distinct for every entrant: matplotlib's tab10, the light half of tab20,
+    tab20b and tab20c (60 colours), then the same colours again with other line styles; privileged entrants are
+    dashed."""
+    from matplotlib import colormaps
+
+    palette = [*colormaps["tab10"].colors, *colormaps["tab20"].colors[1::2]]
+    palette += [*colormaps["tab20b"].colors, *colormaps["tab20c"].colors]
+    styles = ("-", "-.", ":", (0, (5, 1, 1, 1, 1, 1)))
+    return {
+        n: (palette[i % len(palette)], "--" if n in privileged else styles[i // len(palette) % len(styles)])
+        for i, n in enumerate(names)
+    }
 
 
 def _png(fig: Any) -> str:
@@ -29,15 +74,13 @@ def _png(fig: Any) -> str:
 
 def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
     """(caption, base64 PNG): mean error function over time per task (log y), IQM IAE bars with CI whiskers."""
-    from matplotlib import colormaps
     from matplotlib.figure import Figure  # no pyplot: no global backend state
 
     tasks = [t["name"] for t in doc["tasks"]]
     names = [*doc["ranking"], *privileged_names(doc)]
     if not names:
         return []
-    cmap = colormaps["tab10" if len(names) <= 10 else "tab20"]
-    colors = {n: cmap(i % cmap.N) for i, n in enumerate(names)}
+    styles = entrant_styles(names, privileged_names(doc))
     ents = doc["entrants"]
     cols = min(3, len(tasks))
     rows = math.ceil(len(tasks) / cols)
@@ -49,8 +92,8 @@ def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
             res = ents[n]["tasks"][t]
             curve = np.maximum(np.asarray(res["mean_error"], dtype=float), 1e-12)
             time_s = res["dt"] * np.arange(1, len(curve) + 1)
-            style = "--" if ents[n].get("privileged") else "-"
-            ax.semilogy(time_s, curve, style, color=colors[n], lw=1.2, label=n)
+            color, style = styles[n]
+            ax.semilogy(time_s, curve, linestyle=style, color=color, lw=1.2, label=n)
         ax.set_title(t, fontsize=10)
         ax.set_xlabel("t (s)", fontsize=8)
         ax.set_ylabel("mean e(R_d, R)", fontsize=8)
@@ -72,7 +115,7 @@ def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
         hi = np.array([a["iae_iqm_ci"][1] for a in aggs])
         err = np.vstack([np.maximum(iqm - lo, 0.0), np.maximum(hi - iqm, 0.0)])
         hatch = ["//" if ents[n].get("privileged") else "" for n in names]
-        ax.bar(x, iqm, color=[colors[n] for n in names], yerr=err, capsize=3, ecolor="black", log=True, hatch=hatch)
+        ax.bar(x, iqm, color=[styles[n][0] for n in names], yerr=err, capsize=3, ecolor="black", log=True, hatch=hatch)
         ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
         ax.set_title(t, fontsize=10)
         ax.set_ylabel("IQM IAE (s)", fontsize=8)
@@ -97,16 +140,56 @@ body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2e
 h1 { font-size: 1.6em; } h2 { font-size: 1.2em; margin-top: 1.8em; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: right; white-space: nowrap; }
-th { background: #f0f0f0; } td:first-child, th:first-child { text-align: left; }
+th { background: #f0f0f0; } td:first-child, th:first-child, .name { text-align: left; }
 tr:nth-child(even) td { background: #fafafa; }
 .note { background: #fff4d6; border-left: 4px solid #e0a800; padding: 0.5em 1em; }
 .explain, footer { color: #555; font-size: 0.9em; } .scroll { overflow-x: auto; }
 img { max-width: 100%; } code { background: #f3f3f3; padding: 0 0.2em; }
+th { cursor: pointer; user-select: none; } th:hover { background: #e2e2e2; }
+th[aria-sort=ascending]::after { content: " \\25B2"; } th[aria-sort=descending]::after { content: " \\25BC"; }
+"""
+
+# Sorts a table by the column whose header is clicked (or focused and Enter): numbers (the leading number of a
+# cell, "0.0021 [0.0009, 0.0031]") by value, other text alphabetically, empty cells ("—") last either way.
+_SCRIPT = """
+function sortKey(cell) {
+  var text = cell.textContent.trim(), value = parseFloat(text);
+  return isNaN(value) ? text : value;
+}
+function compareKeys(a, b) {
+  var na = typeof a === "number", nb = typeof b === "number";
+  if (na && nb) { return a - b; }
+  if (na !== nb) { return na ? -1 : 1; }
+  return a.localeCompare(b);
+}
+document.querySelectorAll("table.sortable").forEach(function (table) {
+  var heads = Array.prototype.slice.call(table.tHead.rows[0].cells);
+  heads.forEach(function (th, col) {
+    function sort() {
+      var ascending = th.getAttribute("aria-sort") !== "ascending";
+      heads.forEach(function (h) { h.removeAttribute("aria-sort"); });
+      th.setAttribute("aria-sort", ascending ? "ascending" : "descending");
+      var body = table.tBodies[0], rows = Array.prototype.slice.call(body.rows);
+      rows.sort(function (r, s) {
+        var a = sortKey(r.cells[col]), b = sortKey(s.cells[col]);
+        if ((a === "—") !== (b === "—")) { return a === "—" ? 1 : -1; }
+        return ascending ? compareKeys(a, b) : compareKeys(b, a);
+      });
+      rows.forEach(function (r) { body.appendChild(r); });
+    }
+    th.tabIndex = 0;
+    th.title = "sort by this column";
+    th.addEventListener("click", sort);
+    th.addEventListener("keydown", function (e) {
+      if (e.key === "Enter" || e.key === " ") { e.preventDefault(); sort(); }
+    });
+  });
+});
 """
 
 
 def render_html(doc: Mapping[str, Any]) -> str:
-    """leaderboard.html: self-contained (inline CSS, plots as base64 PNG)."""
+    """leaderboard.html: self-contained (inline CSS and script, plots as base64 PNG)."""
     s = doc["suite"]
     esc = html.escape
     title = f"Leaderboard: {s['name']}, version {s['version']}"
@@ -117,14 +200,18 @@ def render_html(doc: Mapping[str, Any]) -> str:
         f"<h1>{esc(title)}</h1>",
     ]
     if s.get("description"):
-        parts.append(f"<p>{esc(s['description'])}</p>")
+        parts.append(f"<p>{inline_markdown(s['description'])}</p>")
     if doc["settings"]["reduced"]:
-        parts.append(f'<p class="note">{esc(reduced_note(doc))}</p>')
+        parts.append(f'<p class="note">{inline_markdown(reduced_note(doc))}</p>')
     for table_title, explain, header, rows in tables(doc):
-        parts.append(f'<h2>{esc(table_title)}</h2><p class="explain">{esc(explain)}</p>')
-        parts.append('<div class="scroll"><table><thead><tr>')
-        parts.append("".join(f"<th>{esc(h)}</th>" for h in header) + "</tr></thead><tbody>")
-        parts += ["<tr>" + "".join(f"<td>{esc(c)}</td>" for c in row) + "</tr>" for row in rows]
+        parts.append(f'<h2>{esc(table_title)}</h2><p class="explain">{inline_markdown(explain)}</p>')
+        parts.append('<div class="scroll"><table class="sortable"><thead><tr>')
+        name = [' class="name"' if h == "entrant" else "" for h in header]  # left-aligned like the first column
+        parts.append("".join(f"<th{a}>{esc(h)}</th>" for a, h in zip(name, header, strict=True)) + "</tr></thead>")
+        parts.append("<tbody>")
+        parts += [
+            "<tr>" + "".join(f"<td{a}>{esc(c)}</td>" for a, c in zip(name, row, strict=True)) + "</tr>" for row in rows
+        ]
         parts.append("</tbody></table></div>")
     plots = _plots(doc)
     if plots:
@@ -132,6 +219,7 @@ def render_html(doc: Mapping[str, Any]) -> str:
     for caption, png in plots:
         parts.append(f'<figure><img alt="{esc(caption)}" src="data:image/png;base64,{png}">')
         parts.append(f'<figcaption class="explain">{esc(caption)}</figcaption></figure>')
-    parts.append("<footer><ol>" + "".join(f"<li>{esc(line)}</li>" for line in footnote(doc)) + "</ol></footer>")
-    parts.append("</body></html>")
+    notes = "".join(f"<li>{inline_markdown(line)}</li>" for line in footnote(doc))
+    parts.append(f"<footer><ol>{notes}</ol></footer>")
+    parts.append(f"<script>{_SCRIPT}</script></body></html>")
     return "\n".join(parts) + "\n"
