@@ -9,6 +9,8 @@ import importlib.resources
 import json
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,9 +18,11 @@ import pytest
 import yaml
 
 from quad_env import benchmark, leaderboard
+from quad_env.benchmark import cli, runner
 from quad_env.benchmark.html import entrant_styles, inline_markdown
 from quad_env.evaluation import METRICS
 from quad_env.schema import ConfigError, parse_yaml
+from quad_env.sim.jit import cache_is_warm
 from quad_env.tasks import get_task
 
 TINY = {
@@ -62,6 +66,15 @@ def exploding_policy(env):
 
     def act(obs):
         raise RuntimeError("boom")
+
+    return act
+
+
+def interrupting_policy(env):
+    """A factory whose policy is interrupted (Ctrl-C) at its first step."""
+
+    def act(obs):
+        raise KeyboardInterrupt
 
     return act
 
@@ -354,7 +367,8 @@ def test_unknown_controller_lists_the_entrants(tiny, tmp_path, capsys):
         run("--suite", tiny[0], "--controller", "pd_papr", "--out", tmp_path / "x")
     assert exc.value.code == 2
     err = capsys.readouterr().err
-    assert "unknown controller 'pd_papr'" in err and "pd_paper, pd_tuned, euler_pd, zero_torque" in err
+    assert "unknown controller 'pd_papr' (did you mean 'pd_paper'?)" in err
+    assert "pd_paper, pd_tuned, euler_pd, zero_torque" in err
     assert "Traceback" not in err and not (tmp_path / "x").exists()
 
 
@@ -386,7 +400,8 @@ def test_unresolvable_policy_names_the_entrant(tmp_path, capsys):
     with pytest.raises(SystemExit):
         run("--suite", suite, "--controller", "ghost", "--out", tmp_path / "x")
     err = capsys.readouterr().err
-    assert "entrant 'ghost'" in err and "no attribute 'Nope'" in err and "ZeroTorque" in err
+    assert "entrant 'ghost': unknown attribute 'Nope'" in err and "of module 'baselines.trivial': " in err
+    assert "ZeroTorque" in err
 
 
 def test_model_via_policy_json_and_a_failing_entrant(tiny, tmp_path, capsys):
@@ -403,10 +418,10 @@ def test_model_via_policy_json_and_a_failing_entrant(tiny, tmp_path, capsys):
     assert code == 1  # the exploding entrant failed; the others are written
     assert CALLS and all(c == (run_dir / "model.zip").resolve() for c in CALLS)  # the loader gets the .zip given
     doc = json.loads((out / "results.json").read_text())
-    assert set(doc["entrants"]) == {"fake", "pd_paper"}  # the reference is evaluated too: scores need it
-    assert doc["settings"]["reduced"] and doc["entrants"]["fake"]["source"] == "model"
+    assert set(doc["entrants"]) == {"fake-final", "pd_paper"}  # the reference is evaluated too: scores need it
+    assert doc["settings"]["reduced"] and doc["entrants"]["fake-final"]["source"] == "model"
     assert doc["runs"][-1]["errors"] == ["tests.test_leaderboard:exploding_policy"]
-    assert doc["scores"]["fake"]["overall"] > 10  # no torque: far worse than the paper's controller
+    assert doc["scores"]["fake-final"]["overall"] > 10  # no torque: far worse than the paper's controller
     assert "entrant 'tests.test_leaderboard:exploding_policy' on task 'nominal': RuntimeError: boom" in (
         capsys.readouterr().err
     )
@@ -421,7 +436,8 @@ def test_a_checkpoint_model_is_an_entrant_of_its_run(tmp_path):
     checkpoint.write_bytes(b"")
     entrant = benchmark.model_entrant(checkpoint)
     assert entrant.run_dir == str(run_dir.resolve()) and entrant.model == str(checkpoint.resolve())
-    assert entrant.name == "run" and entrant.source == "model"
+    assert entrant.name == "run-steps512" and entrant.source == "model"  # never the run's own row
+    assert benchmark.model_entrant(run_dir).name == "run"
     (run_dir / "policy.json").write_text(json.dumps({"loader": "no_colon", "privileged": "yes", "algo": "ppo"}))
     with pytest.raises(benchmark.LeaderboardError, match=r"policy\.json: \n  loader: expected 'module:attr'"):
         benchmark.model_entrant(checkpoint)  # the trainer's own keys (algo) are not the leaderboard's business
@@ -475,6 +491,216 @@ def test_no_module_of_the_benchmark_imports_a_private_name():
             if isinstance(node, ast.ImportFrom) and node.module != "__future__":
                 private = [a.name for a in node.names if a.name.startswith("_")]
                 assert not private, f"{path.relative_to(root)} imports {private} from {node.module}"
+
+
+# -- bad input: one line, status 2, before any evaluation, nothing lost -----------------------------------------
+
+
+@pytest.fixture
+def no_evaluation(monkeypatch):
+    """Fail the test if the CLI starts a rollout."""
+    monkeypatch.setattr(runner, "evaluate_pair", lambda *a, **k: pytest.fail("evaluated despite bad input"))
+
+
+def _one_line_error(capsys, code_info) -> str:
+    assert code_info.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "usage:" not in err and "Traceback" not in err, err
+    return err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--controller", "geometrc"], "unknown controller 'geometrc'"),
+        (["--tasks", "nomnal"], "unknown task 'nomnal' (did you mean 'nominal'?); the suite's tasks: nominal,"),
+        (["--episodes", "0"], "--episodes must lie in [1, 1000], got 0"),
+        (["--suite", "/nonexistent/suite.yaml"], "cannot read suite file /nonexistent/suite.yaml"),
+        (["--model", "/nonexistent/run"], "--model /nonexistent/run: no such file or directory"),
+        (["--model", "."], "policy.json not found"),
+        (["--policy", "no_colon"], "expected 'module:attr'"),
+        (["--policy", "os:getcwdd"], "unknown attribute 'getcwdd' (did you mean 'getcwd'?); the public callables"),
+        (["--suite", "{tmp}/notes.txt"], "expected a mapping of the suite's keys (version, suite, description,"),
+    ],
+)
+def test_bad_arguments_are_one_line_errors(tiny, tmp_path, capsys, no_evaluation, argv, message):
+    (tmp_path / "notes.txt").write_text("not a suite\n")  # YAML: a string
+    suite = [] if "--suite" in argv else ["--suite", tiny[0]]
+    with pytest.raises(SystemExit) as exc:
+        run(*suite, *(a.replace("{tmp}", str(tmp_path)) for a in argv), "--out", tmp_path / "out")
+    assert message in _one_line_error(capsys, exc)
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_that_cannot_be_written_is_refused_before_evaluating(tiny, tmp_path, capsys, no_evaluation, monkeypatch):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("mine")
+    for out, message in [
+        (a_file, f"error: --out {a_file} is a file, not a directory"),
+        (a_file / "sub", f"error: --out {a_file / 'sub'} cannot be created: {a_file} is a file, not a directory"),
+    ]:
+        with pytest.raises(SystemExit) as exc:
+            run("--suite", tiny[0], "--controller", "pd_paper", "--out", out)
+        assert message in _one_line_error(capsys, exc)
+    assert a_file.read_text() == "mine"
+    read_only = tmp_path / "read_only"
+    read_only.mkdir()
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: Path(p) != read_only and real_access(p, mode))  # (root: chmod
+    for out in (read_only, read_only / "new"):  # would not stop it)
+        with pytest.raises(SystemExit) as exc:
+            run("--suite", tiny[0], "--controller", "pd_paper", "--out", out)
+        assert f"error: --out {out} is not writable" in _one_line_error(capsys, exc)
+
+
+def _model_run(root: Path, name: str) -> Path:
+    run_dir = root / name
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "checkpoints" / "model_512.zip").write_bytes(b"")
+    (run_dir / "policy.json").write_text(json.dumps({"loader": "tests.test_leaderboard:fake_loader"}))
+    return run_dir
+
+
+def test_a_model_never_silently_replaces_another_models_row(tiny, tmp_path, capsys):
+    ppo, sac = _model_run(tmp_path / "ppo", "0"), _model_run(tmp_path / "sac", "0")  # both entrants are named "0"
+    out = tmp_path / "out"
+    reduced = ["--suite", tiny[0], "--tasks", "nominal", "--episodes", "2", "--out", out]
+    assert run("--model", ppo, *reduced) == 0
+    assert run("--model", ppo / "checkpoints" / "model_512.zip", *reduced) == 0  # its own row beside the run's
+    doc = json.loads((out / "results.json").read_text())
+    assert set(doc["entrants"]) == {"pd_paper", "0", "0-steps512"}
+    assert doc["entrants"]["0"]["model"] == str(ppo.resolve())
+    before = (out / "results.json").read_bytes()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        run("--model", sac, *reduced)
+    err = _one_line_error(capsys, exc)
+    assert f"'0' is model {ppo.resolve()} there, model {sac.resolve()} now" in err and "--replace" in err
+    assert (out / "results.json").read_bytes() == before
+    assert run("--model", sac, "--replace", *reduced) == 0
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["entrants"]["0"]["model"] == str(sac.resolve()) and "0-steps512" in doc["entrants"]
+    assert run("--model", sac, *reduced) == 0  # the same model again: its row is replaced, as any re-evaluation
+
+
+def test_ctrl_c_keeps_the_entrants_finished_before_it(tiny, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["--suite", tiny[0], "--controller", "pd_paper", "zero_torque", "--tasks", "nominal", "--out", out]
+    code = run(*argv, "--policy", "tests.test_leaderboard:interrupting_policy")
+    assert code == 130
+    doc = json.loads((out / "results.json").read_text())
+    assert set(doc["entrants"]) == {"pd_paper", "zero_torque"} and doc["runs"][-1]["interrupted"]
+    assert "interrupted: kept the entrants finished before it (pd_paper, zero_torque)" in capsys.readouterr().err
+    assert "| pd_paper |" in (out / "leaderboard.md").read_text()
+
+
+def test_outputs_that_cannot_be_written_after_the_run_are_saved_elsewhere(tiny, tmp_path, capsys, monkeypatch):
+    def disk_full(out, doc):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(cli, "write_outputs", disk_full)
+    monkeypatch.setattr(cli.tempfile, "tempdir", str(tmp_path))
+    code = run("--suite", tiny[0], "--controller", "pd_paper", "--tasks", "nominal", "--out", tmp_path / "out")
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and f"the results are saved in {tmp_path}" in err
+    (spare,) = tmp_path.glob("leaderboard-results-*.json")
+    assert json.loads(spare.read_text())["entrants"]["pd_paper"]["tasks"]["nominal"]["aggregate"]["iae_iqm"] > 0
+
+
+# -- what a user sees -------------------------------------------------------------------------------------------
+
+
+def test_cold_cache_says_so_before_evaluating(tiny, tmp_path, capsys, monkeypatch):
+    argv = ["--suite", tiny[0], "--controller", "pd_paper", "--tasks", "nominal", "--episodes", "2"]
+    monkeypatch.setattr(runner, "cache_is_warm", lambda: False)
+    assert run(*argv, "--out", tmp_path / "cold") == 0
+    err = capsys.readouterr().err
+    assert "compiling the simulator's kernels (first run only" in err
+    if "leaderboard:" in err:  # tqdm's bar
+        assert err.index("compiling the simulator") < err.index("leaderboard:")
+    monkeypatch.setattr(runner, "cache_is_warm", lambda: True)
+    assert run(*argv, "--out", tmp_path / "warm") == 0
+    assert "compiling" not in capsys.readouterr().err
+
+
+def test_cache_is_warm_reads_numbas_disk_cache(tiny, tmp_path):
+    assert cache_is_warm()  # the fixture's run compiled (or loaded) both control steps
+    code = "from quad_env.sim.jit import cache_is_warm; print(cache_is_warm())"
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}  # an empty cache
+    assert subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True).stdout == "False\n"
+
+
+def test_time_left_ignores_the_compiling_first_pair(monkeypatch, capsys):
+    assert runner._time_left([], 5) is None and runner._time_left([50.0], 5) is None
+    assert runner._time_left([50.0, 1.0, 3.0, 20.0, 1.0], 10) == 10.0  # the low median of the pairs after the first
+    assert runner._time_left([50.0, 40.0, 2.0], 3) == 6.0  # a second compilation (the other build) does not count
+    clock = iter([0.0, 0.0, 50.0, 50.0, 52.0, 52.0])
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: next(clock))
+    progress = runner._Progress(4)
+    for _ in range(2):
+        progress.start("e", "t")
+        progress.step("e", "t", {"aggregate": {"iae_iqm": 1.0, "failure_rate": 0.0}, "wall_time_s": 1.0})
+    progress.start("e", "t")
+    progress.close()
+    assert progress.durations == [50.0, 2.0]
+    if progress.bar is not None:
+        err = capsys.readouterr().err
+        assert "about 4 s left" in err and "s/pair" not in err  # not tqdm's rate over the compilation
+
+
+def _twelve_tasks(doc: dict) -> dict:
+    """The fixture's results spread over the 12 task names of suite v1, plus a model with a long name."""
+    doc = copy.deepcopy(doc)
+    names = [t.name for t in benchmark.load_suite().tasks]
+    doc["tasks"] = [{"name": n} for n in names]
+    for rec in doc["entrants"].values():
+        results = list(rec["tasks"].values())
+        rec["tasks"] = {n: results[i % len(results)] for i, n in enumerate(names)}
+    doc["entrants"]["ppo_lstm_residual_wide_critic_seed0_2026-12-17T10-00-00_lr3e-4-steps1200000"] = doc["entrants"][
+        "euler_pd"
+    ]
+    doc.update(benchmark.compute_scores(doc))
+    return doc
+
+
+@pytest.mark.parametrize("with_ci", [False, True])
+def test_terminal_ranking_fits_100_columns(tiny, with_ci):
+    doc = _twelve_tasks(tiny[2])
+    if with_ci:
+        for s in doc["scores"].values():
+            s["overall_ci"] = [0.123456, 12345.6]
+    lines = benchmark.terminal_ranking(doc)
+    assert max(map(len, lines)) <= 100, "\n".join(lines)
+    header = next(line for line in lines if line.startswith("rank"))
+    assert header.split() == [
+        "rank",
+        "entrant",
+        "score",
+        *(["95%", "CI"] if with_ci else []),
+        "worst",
+        "task",
+        "(score)",
+        "failures",
+    ]  # fmt: skip (no per-task columns)
+    rows = {line.split()[1]: line.split() for line in lines[lines.index(header) + 1 :] if line[:4].strip()}
+    assert rows["pd_paper"][0] == "1" and rows["pd_paper"][2] == "1"
+    assert rows["pd_true_inertia"][0] == "p" and lines[-1].startswith("p: privileged")
+    assert any(
+        "…" in name and name.endswith("-steps1200000") for name in rows
+    )  # shortened in the middle: the end tells models apart
+    zero = doc["entrants"]["zero_torque"]["tasks"].values()
+    assert rows["zero_torque"][-1] == f"{np.mean([r['aggregate']['failure_rate'] for r in zero]):.1%}"
+    if with_ci:
+        assert "[0.123, 1.23e+04]" in " ".join(lines)
+
+
+def test_the_cli_prints_the_short_ranking(tiny, out_copy, capsys):
+    assert run("--suite", tiny[0], "--controller", "zero_torque", "--out", out_copy) == 0
+    printed = capsys.readouterr().out
+    assert "rank  entrant" in printed and "worst task (score)" in printed
+    assert "IQM IAE [95% CI]" not in printed  # the per-task table is in the pages only
+    assert f"wrote {out_copy}: results.json, leaderboard.md" in printed
 
 
 def test_html_tables_sort_and_markdown_renders(tiny):

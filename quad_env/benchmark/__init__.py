@@ -12,7 +12,8 @@
 - :mod:`~quad_env.benchmark.scores`: scores relative to the reference entrant and the ranking
   (:func:`compute_scores`);
 - :mod:`~quad_env.benchmark.tables`, :mod:`~quad_env.benchmark.markdown`, :mod:`~quad_env.benchmark.html`: the
-  report (tables, leaderboard.md, leaderboard.html with plots);
+  report (tables, leaderboard.md, leaderboard.html with plots, the ranking in short for the terminal:
+  :func:`terminal_ranking`);
 - :mod:`~quad_env.benchmark.cli`: argparse and :func:`main`.
 
 Entrants are named by strings and imported only when the CLI runs, so ``quad_env`` never imports ``baselines``
@@ -24,9 +25,12 @@ from quad_env.benchmark.entrants import Prepared, effective_kwargs, model_entran
 from quad_env.benchmark.html import render_html
 from quad_env.benchmark.markdown import render_markdown
 from quad_env.benchmark.runner import (
+    COLD_CACHE_NOTE,
     RESULTS_FILE,
     RESULTS_FORMAT,
+    EvaluationInterrupted,
     check_mergeable,
+    cold_cache_note,
     evaluate,
     evaluate_pair,
     machine_info,
@@ -50,10 +54,13 @@ from quad_env.benchmark.schema import (
     load_suite,
     parse_suite,
     split_target,
+    unknown_names,
 )
 from quad_env.benchmark.scores import compute_scores
+from quad_env.benchmark.tables import terminal_ranking
 
 __all__ = [
+    "COLD_CACHE_NOTE",
     "DEFAULT_OUT",
     "DEFAULT_SUITE",
     "HELDOUT_MIN",
@@ -62,6 +69,7 @@ __all__ = [
     "SEED_STRIDE",
     "SUITES",
     "Entrant",
+    "EvaluationInterrupted",
     "LeaderboardError",
     "ModelEntrant",
     "PolicyEntrant",
@@ -70,6 +78,7 @@ __all__ = [
     "TaskSpec",
     "check_mergeable",
     "check_seeds",
+    "cold_cache_note",
     "compute_scores",
     "effective_kwargs",
     "evaluate",
@@ -87,5 +96,7 @@ __all__ = [
     "results_header",
     "run_settings",
     "split_target",
+    "terminal_ranking",
+    "unknown_names",
     "write_outputs",
 ]

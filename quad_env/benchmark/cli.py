@@ -10,31 +10,43 @@ Usage::
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`~quad_env.benchmark.DEFAULT_SUITE`),
 ``--controller NAME ...``, ``--model PATH ...``, ``--policy module:callable ...``, ``--tasks NAME ...``,
-``--episodes N``, ``--out DIR`` (default ``results/leaderboard``). Without ``--controller``, ``--model`` or
-``--policy`` every entrant of the suite is evaluated; with any of them, only those (plus the reference entrant when
-``--out`` has no result for it). An entrant whose ``kwargs_file`` does not exist is skipped with a note.
+``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``. Without ``--controller``,
+``--model`` or ``--policy`` every entrant of the suite is evaluated; with any of them, only those (plus the reference
+entrant when ``--out`` has no result for it). An entrant whose ``kwargs_file`` does not exist is skipped with a note.
 
 Outputs in ``--out``: ``results.json`` (everything, see :func:`~quad_env.benchmark.evaluate`), ``leaderboard.md``
-and a self-contained ``leaderboard.html`` (tables and plots as inline PNGs), all written atomically. An existing
-``results.json`` is merged when suite name, version, task digest and run settings agree; otherwise the CLI refuses.
-Exit status 0, or 1 if an entrant raised during its rollouts (the others are still written); usage and suite
-errors exit with status 2 and a message.
+and a self-contained ``leaderboard.html`` (tables and plots as inline PNGs), all written atomically; the terminal
+gets the ranking in short (:func:`~quad_env.benchmark.tables.terminal_ranking`). An existing ``results.json`` is
+merged when suite name, version, task digest and run settings agree; otherwise the CLI refuses. Re-evaluating an
+entrant replaces its row; a row of another origin under the same name (another model, or a suite entrant where a
+model is now) is replaced only with ``--replace``.
+
+Everything that can be checked is checked before the first rollout: the suite, the names, that ``--out`` is a
+writable directory, the merge, every entrant's policy. Ctrl-C keeps the entrants finished so far (written, status
+130); if ``--out`` cannot be written after all, results.json goes to a temporary file, named in the error. Exit
+status 0, or 1 if an entrant raised during its rollouts (the others are still written) or the outputs could not be
+written; usage, suite and output-directory errors exit with status 2 and a one-line message.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from quad_env.benchmark.entrants import effective_kwargs, model_entrant
-from quad_env.benchmark.markdown import markdown_table
 from quad_env.benchmark.runner import (
+    HTML_FILE,
+    MARKDOWN_FILE,
     RESULTS_FILE,
+    EvaluationInterrupted,
     check_mergeable,
+    cold_cache_note,
     evaluate,
     read_results,
     results_header,
@@ -46,12 +58,15 @@ from quad_env.benchmark.schema import (
     SEED_STRIDE,
     Entrant,
     LeaderboardError,
+    ModelEntrant,
     PolicyEntrant,
     Suite,
     TaskSpec,
     load_suite,
+    unknown_names,
 )
-from quad_env.benchmark.tables import tables
+from quad_env.benchmark.tables import terminal_ranking
+from quad_env.files import check_writable_dir
 from quad_env.schema import validate
 
 __all__ = ["DEFAULT_OUT", "main"]
@@ -96,16 +111,19 @@ def _parser() -> argparse.ArgumentParser:
         help="episodes per task (default: the suite's; a different N is a reduced run)",
     )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory (default: %(default)s)")
+    p.add_argument(
+        "--replace",
+        action="store_true",
+        help="replace a row of --out's results that has an entrant's name but another origin (another model)",
+    )
     return p
 
 
-def _select(
-    parser: argparse.ArgumentParser, suite: Suite, args: argparse.Namespace
-) -> tuple[list[Entrant], list[TaskSpec]]:
+def _select(suite: Suite, args: argparse.Namespace) -> tuple[list[Entrant], list[TaskSpec]]:
     by_name = {e.name: e for e in suite.entrants}
-    unknown = [n for n in args.controller if n not in by_name]
+    unknown = unknown_names("controller", args.controller, list(by_name), "the suite's entrants")
     if unknown:
-        parser.error(f"unknown controller {', '.join(map(repr, unknown))}; the suite's entrants: {', '.join(by_name)}")
+        raise LeaderboardError(unknown)
     if args.controller or args.model or args.policy:
         entrants = [by_name[n] for n in dict.fromkeys(args.controller)]
     else:
@@ -117,61 +135,122 @@ def _select(
         entrants.append(model_entrant(path))
     clash = [e.name for e in entrants if e.source != "suite" and e.name in suite_names]
     if clash:
-        parser.error(
+        raise LeaderboardError(
             f"--policy/--model entrant name(s) {', '.join(clash)} clash with the suite's entrants; give the model "
             'another "name" in its policy.json'
         )
     names = [e.name for e in entrants]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
-        parser.error(
+        raise LeaderboardError(
             f"entrant name(s) given twice: {', '.join(dupes)} (a model's name comes from policy.json's \"name\" or "
             "its directory)"
         )
-    task_names = [t.name for t in suite.tasks]
-    unknown = [n for n in args.tasks if n not in task_names]
+    unknown = unknown_names("task", args.tasks, [t.name for t in suite.tasks], "the suite's tasks")
     if unknown:
-        parser.error(f"unknown task {', '.join(map(repr, unknown))}; the suite's tasks: {', '.join(task_names)}")
+        raise LeaderboardError(unknown)
     tasks = [t for t in suite.tasks if not args.tasks or t.name in args.tasks]  # suite order keeps the seeds
     return entrants, tasks
 
 
+def _origin(source: str | None, policy: str | None, model: str | None) -> str:
+    return f"model {model}" if model else f"{source} entrant {policy}"
+
+
+def _check_replacements(entrants: Sequence[Entrant], existing: dict | None, path: Path, replace: bool) -> None:
+    """Refuse (unless ``replace``) to put an entrant into the row of an existing one of another origin."""
+    old = existing["entrants"] if existing else {}
+    clashes = []
+    for e in entrants:
+        model = e.model if isinstance(e, ModelEntrant) else None
+        if e.name in old and (old[e.name].get("source"), old[e.name].get("model")) != (e.source, model):
+            there = _origin(old[e.name].get("source"), old[e.name].get("policy"), old[e.name].get("model"))
+            clashes.append(f"{e.name!r} is {there} there, {_origin(e.source, e.policy, model)} now")
+    if clashes and not replace:
+        raise LeaderboardError(
+            f'{path} already has {"; ".join(clashes)}: give the model another name ("name" in its policy.json), '
+            "use another --out, or pass --replace to replace the row"
+        )
+
+
+def _write(out: Path, doc: dict) -> list[Path]:
+    """:func:`write_outputs`; if that fails, results.json goes to a temporary file, named in the error."""
+    try:
+        return write_outputs(out, doc)
+    except OSError as err:
+        fd, spare = tempfile.mkstemp(prefix="leaderboard-results-", suffix=".json")
+        with open(fd, "w", encoding="utf-8") as f:
+            json.dump(doc, f, indent=1, allow_nan=False)
+        raise OSError(
+            f"cannot write into --out {out}: {err}; the results are saved in {spare} (copy it to "
+            f"{out / RESULTS_FILE}: the next run into {out} merges it and writes the pages)"
+        ) from None
+
+
+def _summary(out: Path, doc: dict) -> None:
+    print("", *terminal_ranking(doc), sep="\n")
+    print(f"\nwrote {out}: {RESULTS_FILE}, {MARKDOWN_FILE} (per-task tables), {HTML_FILE} (tables and plots)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The CLI (see the module docstring). Returns 0, or 1 if an entrant raised during its rollouts (the others
-    are still written); usage and suite errors exit with status 2 and a message."""
+    are still written) or the outputs could not be written, 130 after Ctrl-C; usage, suite and output-directory
+    errors exit with status 2 and a one-line message."""
     t0 = time.perf_counter()
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     args = parser.parse_args(argv)
     command = shlex.join(["python", "-m", "quad_env.leaderboard", *argv])
     try:
+        check_writable_dir(args.out)
+    except OSError as err:
+        parser.exit(2, f"{parser.prog}: error: --out {err}\n")
+    try:
         suite = load_suite(args.suite)
         if args.episodes is not None and not 1 <= args.episodes <= SEED_STRIDE:
-            parser.error(f"--episodes must lie in [1, {SEED_STRIDE}], got {args.episodes}")
-        entrants, tasks = _select(parser, suite, args)
+            raise LeaderboardError(f"--episodes must lie in [1, {SEED_STRIDE}], got {args.episodes}")
+        entrants, tasks = _select(suite, args)
         episodes = suite.episodes if args.episodes is None else args.episodes
         header = results_header(suite, run_settings(suite, tasks, episodes), tasks)
         existing = read_results(args.out)
         if existing is not None:
             check_mergeable(existing, header, args.out / RESULTS_FILE)
+        _check_replacements(entrants, existing, args.out / RESULTS_FILE, args.replace)
         have = set(existing["entrants"]) if existing else set()
         runnable = [e for e in entrants if effective_kwargs(e, suite.directory) is not None]
         for e in entrants:
             if e not in runnable:
                 print(f"note: skipping entrant {e.name!r}: its kwargs_file {e.kwargs_file} does not exist yet")
         if not runnable:
-            parser.error("no entrant left to evaluate")
+            raise LeaderboardError("no entrant left to evaluate")
         if suite.reference not in have and all(e.name != suite.reference for e in runnable):
             print(f"note: also evaluating the reference entrant {suite.reference!r} (scores are relative to it)")
             runnable.insert(0, next(e for e in suite.entrants if e.name == suite.reference))
+        note = cold_cache_note()
+        if note:
+            print(note, file=sys.stderr, flush=True)
         doc, errors = evaluate(suite, runnable, tasks, episodes, existing, command, note=lambda _: None)
-        written = write_outputs(args.out, doc)
     except LeaderboardError as err:
-        parser.error(str(err))
-    for title, _, header, rows in tables(doc):
-        if title != "Scores per task" and title != "Transient and tracking":
-            print(f"\n{title}:", *markdown_table(header, rows), sep="\n")
-    print(f"\nwrote {', '.join(map(str, written))}")
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
+    except EvaluationInterrupted as stop:
+        finished = stop.doc["runs"][-1]["evaluated"]
+        if not finished:
+            print("interrupted before an entrant finished: nothing written", file=sys.stderr)
+            return 130
+        try:
+            _write(args.out, stop.doc)
+        except OSError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 130
+        _summary(args.out, stop.doc)
+        print(f"interrupted: kept the entrants finished before it ({', '.join(finished)})", file=sys.stderr)
+        return 130
+    try:
+        _write(args.out, doc)
+    except OSError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    _summary(args.out, doc)
     if errors:
         print(f"entrants that failed (not written): {', '.join(errors)}", file=sys.stderr)
     print(f"wall time: {time.perf_counter() - t0:.1f} s")

@@ -3,13 +3,16 @@
 Entrants are named by strings and imported only when the CLI runs (:func:`resolve`), so ``quad_env`` never imports
 ``baselines`` or ``train``. A trained model is a run directory holding ``policy.json`` with
 ``{"loader": "module:attr"}``, or a ``.zip`` in it or in its ``checkpoints/`` (:func:`model_entrant`); optional keys
-``"name"`` (default: the directory's name) and ``"privileged"``.
+``"name"`` (default: the directory's name) and ``"privileged"``. A run directory is the entrant ``<name>``; one of
+its model files is ``<name>-best`` (``best_model.zip``), ``<name>-final`` (``model.zip``), ``<name>-steps<N>``
+(``checkpoints/model_<N>.zip``) or ``<name>-<stem>``, so a checkpoint never takes the row of its run.
 """
 
 from __future__ import annotations
 
 import importlib
 import json
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +25,7 @@ from quad_env.benchmark.schema import (
     ModelEntrant,
     RunPolicy,
     split_target,
+    unknown_names,
 )
 from quad_env.schema import load_yaml, validate
 from quad_env.vector_env import QuadSO3TrackVectorEnv
@@ -43,10 +47,8 @@ def resolve(target: str, who: str) -> Any:
     for part in attr.split("."):
         if not hasattr(obj, part):
             names = sorted(n for n in vars(module) if not n.startswith("_") and callable(vars(module)[n]))
-            raise LeaderboardError(
-                f"{who}: module {module_name!r} has no attribute {attr!r}; its public callables: "
-                f"{', '.join(names) or '(none)'}"
-            )
+            problem = unknown_names("attribute", [attr], names, f"the public callables of module {module_name!r}")
+            raise LeaderboardError(f"{who}: {problem}")
         obj = getattr(obj, part)
     if not callable(obj):
         raise LeaderboardError(f"{who}: {target!r} is not callable (need a class with from_env or a factory)")
@@ -76,13 +78,20 @@ def model_entrant(path: str | Path) -> ModelEntrant:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise LeaderboardError(f"--model {given}: cannot read {meta_path}: {err}") from None
     run = validate(RunPolicy, meta, f"--model {given}: {meta_path}")
+    name = run.name if run.name is not None else run_dir.resolve().name
     return ModelEntrant(
-        name=run.name if run.name is not None else run_dir.resolve().name,
+        name=name if given.is_dir() else f"{name}-{_model_label(given.stem)}",
         policy=run.loader,
         privileged=run.privileged,
         model=str(given.resolve()),
         run_dir=str(run_dir.resolve()),
     )
+
+
+def _model_label(stem: str) -> str:
+    """What a model file of a run is, for its entrant's name (see the module docstring)."""
+    steps = re.fullmatch(r"model_(\d+)", stem)
+    return {"best_model": "best", "model": "final"}.get(stem) or (f"steps{steps[1]}" if steps else stem)
 
 
 def effective_kwargs(entrant: Entrant, relative_to: str | Path | None = None) -> dict[str, Any] | None:

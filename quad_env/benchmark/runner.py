@@ -15,6 +15,7 @@ import json
 import math
 import os
 import platform
+import statistics
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -30,14 +31,18 @@ from quad_env.benchmark.schema import SEED_STRIDE, Entrant, LeaderboardError, Mo
 from quad_env.benchmark.scores import compute_scores
 from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
 from quad_env.files import write_atomic_many
+from quad_env.sim.jit import cache_is_warm
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 __all__ = [
+    "COLD_CACHE_NOTE",
     "HTML_FILE",
     "MARKDOWN_FILE",
     "RESULTS_FILE",
     "RESULTS_FORMAT",
+    "EvaluationInterrupted",
     "check_mergeable",
+    "cold_cache_note",
     "evaluate",
     "evaluate_pair",
     "machine_info",
@@ -52,6 +57,24 @@ RESULTS_FORMAT = 1
 
 RESULTS_FILE, MARKDOWN_FILE, HTML_FILE = "results.json", "leaderboard.md", "leaderboard.html"
 """The output files of a run, in its output directory."""
+
+COLD_CACHE_NOTE = "compiling the simulator's kernels (first run only, about 1-2 min on 2 cores)..."
+"""Printed before the first evaluation when numba's disk cache lacks the simulator's kernels."""
+
+
+def cold_cache_note() -> str | None:
+    """:data:`COLD_CACHE_NOTE` if numba's disk cache lacks the compiled control steps
+    (:func:`quad_env.sim.jit.cache_is_warm`), else None."""
+    return None if cache_is_warm() else COLD_CACHE_NOTE
+
+
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`evaluate`: ``doc`` is the results document of the entrants finished before it (merged
+    with the existing results, as a complete run's), ``errors`` the entrants that raised."""
+
+    def __init__(self, doc: dict[str, Any], errors: list[str]):
+        super().__init__("interrupted")
+        self.doc, self.errors = doc, errors
 
 
 def _make_env(suite: Suite, task: TaskSpec, entrant: Entrant, episodes: int) -> QuadSO3TrackVectorEnv:
@@ -141,17 +164,35 @@ def run_settings(suite: Suite, tasks: Sequence[TaskSpec], episodes: int) -> dict
     }
 
 
+def _time_left(durations: Sequence[float], pairs_left: int) -> float | None:
+    """Estimated seconds for the pairs left: the (low) median time of the finished pairs after the first, so
+    compiling the kernels (in the first pair, and in the first of a task that needs the other build) does not count;
+    None until two pairs are done."""
+    return statistics.median_low(durations[1:]) * pairs_left if len(durations) >= 2 else None
+
+
+def _clock(seconds: float) -> str:
+    if seconds < 90:
+        return f"{max(seconds, 1):.0f} s"
+    return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
+
+
 class _Progress:
-    """tqdm over (entrant, task) pairs when importable, else one printed line per pair."""
+    """tqdm over (entrant, task) pairs when importable, else one printed line per pair. The time left is
+    :func:`_time_left`'s, not tqdm's (whose rate would count the compilation)."""
+
+    _FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]"
 
     def __init__(self, total: int):
         self.total, self.done = total, 0
+        self.durations: list[float] = []
+        self.started = time.perf_counter()
         try:
             from tqdm import tqdm
         except ImportError:
             self.bar = None
         else:
-            self.bar = tqdm(total=total, desc="leaderboard", unit="pair", dynamic_ncols=True)
+            self.bar = tqdm(total=total, desc="leaderboard", unit="pair", dynamic_ncols=True, bar_format=self._FORMAT)
 
     def note(self, text: str) -> None:
         """Print to stderr without breaking the bar."""
@@ -160,19 +201,28 @@ class _Progress:
         else:
             print(text, file=sys.stderr, flush=True)
 
+    def _left(self) -> str:
+        left = _time_left(self.durations, self.total - self.done)
+        return "" if left is None else f", about {_clock(left)} left"
+
     def start(self, entrant: str, task: str) -> None:
+        self.started = time.perf_counter()
         if self.bar is not None:
-            self.bar.set_postfix_str(f"{entrant} / {task}")
+            self.bar.set_postfix_str(f"{entrant} / {task}{self._left()}")
 
     def step(self, entrant: str, task: str, result: dict[str, Any] | None, n: int = 1) -> None:
         self.done += n
+        if result is not None:
+            self.durations.append(time.perf_counter() - self.started)
         if self.bar is not None:
+            if self.done >= self.total:
+                self.bar.set_postfix_str("done", refresh=False)
             self.bar.update(n)
         elif result is not None:
             agg = result["aggregate"]
             print(
                 f"[{self.done}/{self.total}] {entrant} / {task}: IQM IAE {agg['iae_iqm']:.4g} s, failures "
-                f"{agg['failure_rate']:.0%} ({result['wall_time_s']:.1f} s)",
+                f"{agg['failure_rate']:.0%} ({result['wall_time_s']:.1f} s{self._left()})",
                 flush=True,
             )
 
@@ -257,7 +307,8 @@ def evaluate(
     note: Callable[[str], None] = print,
 ) -> tuple[dict[str, Any], list[str]]:
     """Evaluate ``entrants`` on ``tasks`` (default: all) and merge into ``existing`` results (already checked
-    with :func:`check_mergeable`). Returns the results document and the names of entrants that raised.
+    with :func:`check_mergeable`). Returns the results document and the names of entrants that raised; Ctrl-C
+    raises :class:`EvaluationInterrupted` with the document of the entrants finished before it.
 
     Document: ``format``, ``suite`` (name, version, digest, description, file), ``settings``, ``reference``,
     ``tasks`` (spec and seed of each), ``machine`` (of the latest run), ``runs`` (command, start, end, wall time,
@@ -265,7 +316,8 @@ def evaluate(
     source, timestamps, wall time, run index, and per task: ``seed``, ``dt``, ``aggregate`` (of
     :func:`quad_env.evaluation.aggregate`), ``episodes`` (per-episode lists of every metric in
     :data:`quad_env.evaluation.METRICS`), ``mean_error`` (error function per step, mean over episodes) and
-    ``wall_time_s``), ``scores`` and ``ranking`` (:func:`~quad_env.benchmark.compute_scores`).
+    ``wall_time_s``), ``scores`` and ``ranking`` (:func:`~quad_env.benchmark.compute_scores`). A run's record says
+    whether it was ``interrupted``.
     """
     tasks = list(suite.tasks if tasks is None else tasks)
     episodes = suite.episodes if episodes is None else episodes
@@ -298,6 +350,7 @@ def evaluate(
 
     new_entrants: dict[str, Any] = {}
     errors: list[str] = []
+    interrupted = False
     progress = _Progress(len(prepared) * len(tasks))
     try:
         for p in prepared:
@@ -330,6 +383,8 @@ def evaluate(
                 record["finished"] = _now()
                 record["wall_time_s"] = round(time.perf_counter() - start, 3)
                 new_entrants[e.name] = record
+    except KeyboardInterrupt:  # keep what is done: the entrants finished so far
+        interrupted = True
     finally:
         progress.close()
 
@@ -345,11 +400,14 @@ def evaluate(
             "machine": machine,
             "evaluated": list(new_entrants),
             "errors": errors,
+            "interrupted": interrupted,
         }
     )
     doc.update(machine=machine, runs=runs, entrants=merged)
     doc.update(compute_scores(doc))
     doc["written"] = _now()
+    if interrupted:
+        raise EvaluationInterrupted(_jsonable(doc), errors)
     return _jsonable(doc), errors
 
 

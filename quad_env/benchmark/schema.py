@@ -20,11 +20,13 @@ default one is :data:`DEFAULT_SUITE`, with its tuned gains in ``suites/tuned/``.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import importlib.resources
 import inspect
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, ClassVar
 
@@ -53,6 +55,7 @@ __all__ = [
     "load_suite",
     "parse_suite",
     "split_target",
+    "unknown_names",
 ]
 
 SUITES = Path(os.fspath(importlib.resources.files(__package__) / "suites"))
@@ -109,6 +112,19 @@ def split_target(target: str) -> tuple[str, str]:
     if not sep or not all(p.isidentifier() for p in [*module.split("."), *attr.split(".")]):
         raise ValueError(f"{_TARGET_FORMAT}, got {target!r}")
     return module, attr
+
+
+def unknown_names(what: str, given: Sequence[str], valid: Sequence[str], valid_are: str) -> str | None:
+    """The message for the names of ``given`` not in ``valid``, with the nearest valid name of each typo and the
+    valid ones (the first 20), or None if all are valid: ``unknown_names("task", ["nominl"], names, "the suite's
+    tasks")`` is ``unknown task 'nominl' (did you mean 'nominal'?); the suite's tasks: nominal, ...``."""
+    unknown = [n for n in dict.fromkeys(given) if n not in valid]
+    if not unknown:
+        return None
+    guesses = [m for n in unknown for m in difflib.get_close_matches(n, valid, n=1)]
+    guess = f" (did you mean {', '.join(map(repr, guesses))}?)" if guesses else ""
+    listing = ", ".join(valid[:20]) + (f" and {len(valid) - 20} more" if len(valid) > 20 else "")
+    return f"unknown {what} {', '.join(map(repr, unknown))}{guess}; {valid_are}: {listing or '(none)'}"
 
 
 def _non_empty(value: str) -> str:
@@ -365,6 +381,11 @@ class Suite(StrictModel):
 
 def parse_suite(data: Any, path: str | Path | None = None) -> Suite:
     """Validate a suite mapping (as loaded from YAML); every problem raises :data:`LeaderboardError`."""
+    if not isinstance(data, dict):  # (not a suite file at all: no need to quote its content back)
+        got = "an empty file" if data is None else f"a YAML {type(data).__name__}"
+        raise LeaderboardError(
+            f"suite {path}: expected a mapping of the suite's keys ({', '.join(Suite.model_fields)}), got {got}"
+        )
     suite = validate(Suite, data, f"suite {path}" if path is not None else "suite")
     suite._path = str(path) if path is not None else None
     return suite

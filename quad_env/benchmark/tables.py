@@ -3,10 +3,12 @@
 Every table is ``(title, explanation, header, rows)`` of text cells: the ranking (overall score, IQM IAE with its
 95% bootstrap CI and failure share per task), scores per task, transient and tracking IAE, and the privileged
 entrants apart. The footnote says which suite, seeds, command and machine produced the numbers.
+:func:`terminal_ranking` is the short form the CLI prints: rank, entrant, overall score, worst task, failure rate.
 """
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -14,7 +16,7 @@ import numpy as np
 
 from quad_env.benchmark.scores import privileged_names
 
-__all__ = ["footnote", "reduced_note", "tables"]
+__all__ = ["footnote", "reduced_note", "tables", "terminal_ranking"]
 
 
 def _g(x: float | None, digits: int = 3) -> str:
@@ -124,3 +126,61 @@ def reduced_note(doc: Mapping[str, Any]) -> str:
         f"Reduced run (tasks: {', '.join(st['tasks'])}; {st['episodes']} episodes per task): not the full "
         "leaderboard, and never merged with it."
     )
+
+
+def _shorten(text: str, width: int) -> str:
+    """``text`` in at most ``width`` characters, its middle elided (names differ at the end: ``run-steps512``)."""
+    if len(text) <= width:
+        return text
+    head = width // 2
+    return text[:head] + "…" + text[len(text) - (width - 1 - head) :]
+
+
+def _worst_task(doc: Mapping[str, Any], name: str) -> str:
+    if name == doc["reference"]:
+        return "(the reference)"
+    per = {t: v for t, v in doc["scores"][name]["tasks"].items() if v is not None}
+    if not per:
+        return "—"
+    worst = max(per, key=per.__getitem__)
+    return f"{worst} {_g(per[worst])}"
+
+
+def terminal_ranking(doc: Mapping[str, Any], width: int = 100) -> list[str]:
+    """The ranking in lines of at most ``width`` characters: rank, entrant, overall score (with its 95% CI where
+    the scores have one, ``overall_ci``), the worst task (highest score) and the failure rate over all episodes;
+    privileged entrants after the ranked ones, marked ``p``. The per-task tables are in the Markdown and HTML
+    pages."""
+    tasks = [t["name"] for t in doc["tasks"]]
+    scores, ents = doc["scores"], doc["entrants"]
+    privileged = privileged_names(doc)
+    with_ci = any(scores[n].get("overall_ci") for n in scores)
+    header = ["rank", "entrant", "score", *(["95% CI"] if with_ci else []), "worst task (score)", "failures"]
+    right = {0, 2, len(header) - 1}  # rank, score, failures
+    rows = []
+    for rank, n in [*((str(i + 1), n) for i, n in enumerate(doc["ranking"])), *(("p", n) for n in privileged)]:
+        ci = scores[n].get("overall_ci")
+        ci_cell = [f"[{_g(ci[0])}, {_g(ci[1])}]" if ci else "—"] if with_ci else []
+        failures = f"{_failure_rate(ents[n], tasks):.1%}"
+        rows.append([rank, n, _g(scores[n]["overall"]), *ci_cell, _worst_task(doc, n), failures])
+    widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(header)]
+    over = sum(widths) + 2 * (len(widths) - 1) - width
+    for col, least in ((1, 16), (len(header) - 2, 20)):  # shorten the entrant names first, then the worst task
+        cut = max(0, min(over, widths[col] - least))
+        widths[col] -= cut
+        over -= cut
+
+    def line(cells: Sequence[str]) -> str:
+        fitted = [(_shorten(c, w), w) for c, w in zip(cells, widths, strict=True)]
+        return "  ".join(c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(fitted)).rstrip()
+
+    ref = doc["reference"]
+    over = f"{len(tasks)} task" + ("s" if len(tasks) != 1 else "")
+    intro = f"Ranking (score: IQM IAE relative to {ref}, geometric mean over {over}; lower is better)"
+    notes = [intro]
+    if doc["settings"]["reduced"]:
+        notes.append(reduced_note(doc))
+    out = [wrapped for note in notes for wrapped in textwrap.wrap(note, width)] + [line(r) for r in [header, *rows]]
+    if privileged:
+        out += textwrap.wrap("p: privileged (observes the true inertia), not ranked.", width)
+    return out
