@@ -93,7 +93,10 @@ leaderboard, copy the suite file (:data:`quad_env.benchmark.DEFAULT_SUITE`) besi
 them as the package's tuned gains, copy the files into ``quad_env/benchmark/suites/tuned/`` of a checkout and
 commit them. The suite's tasks and digest stay the same either way, so the results merge with earlier runs.
 
-Exit status: 0; 1 when a requested controller could not be tuned (the others are still written); 2 for usage errors.
+Exit status: 0; 1 when a requested controller could not be tuned, or its file not written (the error then shows its
+tuned kwargs; the others are still written); 2 for usage errors, reported in one line before anything is evaluated
+(``--out`` must be a writable directory, or creatable); 130 after Ctrl-C, with the files of the controllers finished
+before it written. The first run on a cold numba cache says that it compiles the simulator's kernels first.
 """
 
 from __future__ import annotations
@@ -105,6 +108,7 @@ import inspect
 import math
 import shlex
 import sys
+import textwrap
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -122,14 +126,16 @@ from quad_env.benchmark import (
     LeaderboardError,
     Suite,
     TaskSpec,
+    cold_cache_note,
     compute_scores,
     effective_kwargs,
     evaluate_pair,
     load_suite,
     prepare,
     resolve,
+    unknown_names,
 )
-from quad_env.files import write_atomic
+from quad_env.files import check_writable_dir, write_atomic
 
 __all__ = [
     "CONTROLLERS",
@@ -532,16 +538,16 @@ def tune(
             f"{time.perf_counter() - t0:.0f} s)"
         )
 
+    log(f"[{controller}] {spec.policy}: tuning {', '.join(names)} from {_fmt(names, list(start.values()))}")
     log(
-        f"[{controller}] {spec.policy}: tuning {', '.join(names)} from {_fmt(names, list(start.values()))}, budget "
-        f"{budget} evaluations of {len(objective.tasks)} tasks x {objective.episodes} episodes x {objective.steps} "
-        "steps"
+        f"[{controller}] budget {budget} evaluations, each {len(objective.tasks)} tasks x {objective.episodes} "
+        f"episodes x {objective.steps} steps"
     )
     result = nelder_mead(fun, [start[n] for n in names], [(g.low, g.high) for g in spec.gains], budget, on_eval=on_eval)
     wall = time.perf_counter() - t0
+    log(f"[{controller}] {result.message}; {result.nfev} evaluations, {wall:.0f} s")
     log(
-        f"[{controller}] {result.message}; {result.nfev} evaluations, {wall:.0f} s. Objective {result.fun0:.4f} "
-        f"(published) -> {result.fun:.4f} (tuned) at {_fmt(names, result.x)}"
+        f"[{controller}] objective {result.fun0:.4f} (published) -> {result.fun:.4f} (tuned) at {_fmt(names, result.x)}"
     )
     return TuneResult(
         controller=controller,
@@ -712,8 +718,24 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _write(path: Path, result: TuneResult, suite: Suite, command: str) -> bool:
+    """Write one controller's file; on failure print the tuned kwargs (so the search is not lost) and False."""
+    try:
+        write_tuned(path, result.kwargs, metadata(result, suite, command))
+    except OSError as err:
+        print(
+            f"error: cannot write {path}: {err}; the tuned kwargs of {result.controller!r} were {result.kwargs}",
+            file=sys.stderr,
+            flush=True,
+        )
+        return False
+    print(f"wrote {path}", flush=True)
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """The CLI (module docstring). 0 on success, 1 if a controller could not be tuned, 2 on usage errors."""
+    """The CLI (module docstring). 0 on success, 1 if a controller could not be tuned or written, 2 on usage errors
+    (one line, before any evaluation), 130 after Ctrl-C (the controllers tuned before it are written)."""
     t0 = time.perf_counter()
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
@@ -721,45 +743,56 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = shlex.join(["python", "-m", "baselines.tune", *argv])
     controllers = list(dict.fromkeys(args.controller)) or list(CONTROLLERS)
     try:
+        check_writable_dir(args.out)
+    except OSError as err:
+        parser.exit(2, f"{parser.prog}: error: --out {err}\n")
+    try:
         suite = load_suite(args.suite)
-        names = [t.name for t in suite.tasks]
-        unknown = [n for n in args.tasks if n not in names]
+        unknown = unknown_names("task", args.tasks, [t.name for t in suite.tasks], "the suite's tasks")
         if unknown:
-            parser.error(f"unknown task {', '.join(map(repr, unknown))}; the suite's tasks: {', '.join(names)}")
+            raise TuneError(unknown)
         tasks = [t for t in suite.tasks if not args.tasks or t.name in args.tasks]
         objective = TuningObjective(suite, tasks, args.episodes, args.steps, args.seed_offset)
     except (TuneError, LeaderboardError) as err:
-        parser.error(str(err))
-    print(
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
+    seeds = ", ".join(f"{t}: {a}-{b}" for t, (a, b) in objective.seeds.items())
+    intro = (
         f"tuning {', '.join(controllers)} on suite {suite.name!r} v{suite.version}: {len(tasks)} tasks x "
-        f"{args.episodes} episodes x {args.steps} steps, budget {args.budget}; seeds (task: first-last) "
-        + ", ".join(f"{t}: {a}-{b}" for t, (a, b) in objective.seeds.items()),
-        flush=True,
+        f"{args.episodes} episodes x {args.steps} steps, budget {args.budget}; seeds (task: first-last) {seeds}"
     )
-    t_ref = time.perf_counter()
-    objective.reference_results()
-    print(f"reference {suite.reference!r} evaluated once on these seeds ({time.perf_counter() - t_ref:.1f} s)")
+    print(*textwrap.wrap(intro, 100, subsequent_indent="  "), sep="\n", flush=True)
     failed, summary = [], []
-    for name in controllers:
-        try:
-            result = tune(name, objective, args.budget, log=lambda s: print(s, flush=True))
-        except (TuneError, LeaderboardError) as err:
-            print(f"error: controller {name!r} not tuned: {err}", file=sys.stderr, flush=True)
-            failed.append(name)
-            continue
-        path = write_tuned(args.out / f"{name}.yaml", result.kwargs, metadata(result, suite, command))
-        print(f"wrote {path}", flush=True)
-        summary.append(result)
+    try:
+        note = cold_cache_note()
+        if note:
+            print(note, file=sys.stderr, flush=True)
+        t_ref = time.perf_counter()
+        objective.reference_results()
+        print(f"reference {suite.reference!r} evaluated once on these seeds ({time.perf_counter() - t_ref:.1f} s)")
+        for name in controllers:
+            try:
+                result = tune(name, objective, args.budget, log=lambda s: print(s, flush=True))
+            except (TuneError, LeaderboardError) as err:
+                print(f"error: controller {name!r} not tuned: {err}", file=sys.stderr, flush=True)
+                failed.append(name)
+                continue
+            summary.append(result)
+            if not _write(args.out / f"{name}.yaml", result, suite, command):
+                failed.append(name)
+    except KeyboardInterrupt:
+        done = [r.controller for r in summary if r.controller not in failed]
+        print(f"\ninterrupted; written before it: {', '.join(done) or 'none'}", file=sys.stderr)
+        return 130
     print("\nsummary (objective on the tuning seeds; lower is better, 1 = the reference):")
+    print(f"  {'controller':15s} {'published':>9s} {'tuned':>7s}  {'tuned gains (published)':44s} {'evals':>5s}  time")
     for r in summary:
-        names = list(r.gains_tuned)
+        gains = ", ".join(f"{n}={v:.4g} ({r.gains_published[n]:.4g})" for n, v in r.gains_tuned.items())
         print(
-            f"  {r.controller:15s} {r.objective_published:.4f} -> {r.objective_tuned:.4f}  "
-            f"{_fmt(names, list(r.gains_published.values()))}  ->  {_fmt(names, list(r.gains_tuned.values()))}  "
-            f"({r.search.nfev} evaluations, {r.wall_time_s:.0f} s)"
+            f"  {r.controller:15s} {r.objective_published:9.4f} {r.objective_tuned:7.4f}  {gains:44s} "
+            f"{r.search.nfev:5d}  {r.wall_time_s:.0f} s"
         )
     if failed:
-        print(f"not tuned: {', '.join(failed)}", file=sys.stderr)
+        print(f"not tuned or not written: {', '.join(failed)}", file=sys.stderr)
     print(f"wall time: {time.perf_counter() - t0:.1f} s")
     return 1 if failed else 0
 

@@ -13,6 +13,7 @@ import yaml
 
 from baselines import tune as T
 from quad_env import benchmark
+from quad_env.benchmark import runner
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 TASKS = ("nominal", "realistic_torque_limited")  # suite indices 0 and 10: seeds 0-3 and 10000-10003
@@ -224,6 +225,7 @@ def test_write_is_atomic(tmp_path, monkeypatch):
         (["--episodes", "0"], "must be >= 1"),
         (["--steps", "50"], "transient"),
         (["--tasks", "nope"], "unknown task 'nope'"),
+        (["--tasks", "nomnal"], "unknown task 'nomnal' (did you mean 'nominal'?)"),
         (["--seed-offset", "95000"], "tuning seeds"),
         (["--suite", "/nonexistent/suite.yaml"], "cannot read suite file"),
     ],
@@ -235,6 +237,39 @@ def test_bad_arguments_give_clean_errors(argv, message, capsys, tmp_path):
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
     assert not any(tmp_path.iterdir())
+
+
+@pytest.fixture
+def no_evaluation(monkeypatch):
+    monkeypatch.setattr(T, "evaluate_pair", lambda *a, **k: pytest.fail("evaluated despite bad input"))
+
+
+def test_out_that_cannot_be_written_is_refused_before_tuning(tmp_path, capsys, no_evaluation):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("mine")
+    for out, message in [(a_file, "is a file, not a directory"), (a_file / "sub", "cannot be created")]:
+        with pytest.raises(SystemExit) as exc:
+            T.main(["--controller", "geometric", "--out", str(out)])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert f"error: --out {out} " in err and message in err
+        assert len(err.strip().splitlines()) == 1 and "usage:" not in err  # one line
+    assert a_file.read_text() == "mine"
+
+
+def test_cold_cache_note_and_a_failed_write_loses_no_tuning(tiny_suite, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(runner, "cache_is_warm", lambda: False)
+
+    def disk_full(path, text):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(T, "write_atomic", disk_full)
+    argv = ["--suite", str(tiny_suite), "--controller", "pd_compensator", "--tasks", "nominal"]
+    assert T.main([*argv, "--episodes", "2", "--steps", str(STEPS), "--budget", "1", "--out", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert "compiling the simulator's kernels (first run only" in err
+    assert "No space left on device" in err
+    assert "the tuned kwargs of 'pd_compensator' were {'eta': 8.0, 'xi': 1.0}" in err  # budget 1: the start
 
 
 def test_bad_api_arguments_raise_tune_error(objective):
@@ -260,3 +295,19 @@ def test_every_tuned_gain_is_a_constructor_argument(name):
     for g in spec.gains:
         assert g.name in params, (spec.name, g.name)
         assert 0 < g.low < g.high
+
+
+def test_ctrl_c_keeps_the_controllers_tuned_before_it(tiny_suite, tmp_path, capsys, monkeypatch):
+    real_tune = T.tune
+
+    def interrupted_at_geometric(name, *args, **kwargs):
+        if name == "geometric":
+            raise KeyboardInterrupt
+        return real_tune(name, *args, **kwargs)
+
+    monkeypatch.setattr(T, "tune", interrupted_at_geometric)
+    argv = ["--suite", str(tiny_suite), "--controller", "pd_compensator", "geometric", "--tasks", "nominal"]
+    out = tmp_path / "tuned"
+    assert T.main([*argv, "--episodes", "2", "--steps", str(STEPS), "--budget", "1", "--out", str(out)]) == 130
+    assert sorted(p.name for p in out.iterdir()) == ["pd_compensator.yaml"]
+    assert "interrupted; written before it: pd_compensator" in capsys.readouterr().err
