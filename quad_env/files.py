@@ -36,16 +36,23 @@ def _file_mode() -> int:
 
 def check_writable_dir(path: str | Path) -> None:
     """Raise OSError unless files can be written into the directory ``path``: it is a directory this process may
-    write, or it does not exist yet and its nearest existing ancestor is one (the writes create it). Creates
-    nothing; the error's text names the problem (``... is a file, not a directory``, ``... is not writable``)."""
+    write, or it does not exist yet and its nearest existing ancestor is one (the writes create it). Asks the
+    system (``os.access``), then opens an anonymous temporary file there, which vanishes at once: a file system that
+    refuses new files (``/proc``, read-only) says so even to root. The error's text names the problem (``... is a
+    file, not a directory``, ``... is not writable``)."""
     path = Path(path)
     existing = next(p for p in [path, *path.parents] if p.exists() or p.is_symlink())
     if not existing.is_dir():
         what = "" if existing == path else f"{path} cannot be created: "
         raise NotADirectoryError(f"{what}{existing} is a file, not a directory")
+    where = "" if existing == path else f" ({existing}, where it would be created)"
     if not os.access(existing, os.W_OK | os.X_OK):
-        where = "" if existing == path else f" ({existing}, where it would be created)"
         raise PermissionError(f"{path} is not writable{where}")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as err:
+        raise PermissionError(f"{path} is not writable{where}: {err.strerror or err}") from None
 
 
 def _remove_stale(path: Path) -> None:

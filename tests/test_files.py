@@ -68,3 +68,16 @@ def test_check_writable_dir_names_the_problem(tmp_path, monkeypatch):
     with pytest.raises(PermissionError, match=f"^{tmp_path / 'new'} is not writable \\({tmp_path}, where it would"):
         check_writable_dir(tmp_path / "new")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]  # nothing created
+
+
+def test_a_file_system_that_refuses_new_files_is_not_writable(tmp_path, monkeypatch):
+    if Path("/proc").is_dir():  # procfs takes no new files, from root either
+        with pytest.raises(PermissionError, match="^/proc/out is not writable"):
+            check_writable_dir("/proc/out")
+
+    def read_only(*args, **kwargs):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(files.tempfile, "TemporaryFile", read_only)
+    with pytest.raises(PermissionError, match=f"^{tmp_path} is not writable: Read-only file system$"):
+        check_writable_dir(tmp_path)
