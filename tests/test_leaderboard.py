@@ -22,7 +22,7 @@ from quad_env.benchmark import cli, runner
 from quad_env.benchmark.html import entrant_styles, inline_markdown
 from quad_env.evaluation import METRICS
 from quad_env.schema import ConfigError, parse_yaml
-from quad_env.sim.jit import cache_is_warm
+from quad_env.sim.step import cache_is_warm
 from quad_env.tasks import get_task
 
 TINY = {
@@ -626,7 +626,7 @@ def test_cold_cache_says_so_before_evaluating(tiny, tmp_path, capsys, monkeypatc
 
 def test_cache_is_warm_reads_numbas_disk_cache(tiny, tmp_path):
     assert cache_is_warm()  # the fixture's run compiled (or loaded) both control steps
-    code = "from quad_env.sim.jit import cache_is_warm; print(cache_is_warm())"
+    code = "from quad_env.sim.step import cache_is_warm; print(cache_is_warm())"
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}  # an empty cache
     assert subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True).stdout == "False\n"
 

@@ -31,7 +31,7 @@ from quad_env.benchmark.schema import SEED_STRIDE, Entrant, LeaderboardError, Mo
 from quad_env.benchmark.scores import compute_scores
 from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
 from quad_env.files import write_atomic_many
-from quad_env.sim.jit import cache_is_warm
+from quad_env.sim.step import cache_is_warm
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 __all__ = [
@@ -64,7 +64,7 @@ COLD_CACHE_NOTE = "compiling the simulator's kernels (first run only, about 1-2 
 
 def cold_cache_note() -> str | None:
     """:data:`COLD_CACHE_NOTE` if numba's disk cache lacks the compiled control steps
-    (:func:`quad_env.sim.jit.cache_is_warm`), else None."""
+    (:func:`quad_env.sim.step.cache_is_warm`), else None."""
     return None if cache_is_warm() else COLD_CACHE_NOTE
 
 

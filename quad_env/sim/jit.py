@@ -26,7 +26,6 @@ __all__ = [
     "compiled_entry",
     "prange",
     "set_num_threads",
-    "cache_is_warm",
     "PARALLEL_THRESHOLD",
 ]
 
@@ -131,20 +130,3 @@ def compiled_entry(dispatcher, args: tuple):
 def set_num_threads(n: int) -> None:
     """Threads of the parallel kernels (at most the machine's cores): one process per core wants 1."""
     nb.set_num_threads(max(1, min(int(n), nb.config.NUMBA_NUM_THREADS)))
-
-
-def cache_is_warm() -> bool:
-    """Whether numba's disk cache holds the serial control steps of :mod:`quad_env.sim.step` (full and lean),
-    compiled from their current source by this numba: False on a first run, or after the simulator's source or numba
-    changed, when compiling the kernels takes a minute or more. Reads the cache's index files through numba's own
-    locator and freshness check (source stamp, numba version); compiles and loads nothing. False, too, if an index
-    is unreadable or numba keeps its cache objects elsewhere than numba 0.68 does."""
-    from quad_env.sim import step  # (step imports this module)
-
-    for serial, _ in step._CONTROL:
-        try:
-            if not serial._cache._cache_file._load_index():
-                return False
-        except Exception:  # numba's private cache objects moved, or the index is corrupt
-            return False
-    return True

@@ -31,7 +31,7 @@ from quad_env.sim.metrics import error_function_of, geodesic_angle_of
 from quad_env.sim.references import desired_body_rates_into, sum_of_sines_into
 from quad_env.sim.so3 import exp_into, log_into
 
-__all__ = ["SYM_ROWS", "SYM_COLS", "control_step_kernel", "observe", "is_lean"]
+__all__ = ["SYM_ROWS", "SYM_COLS", "control_step_kernel", "observe", "is_lean", "cache_is_warm"]
 
 SYM_ROWS, SYM_COLS = (0, 1, 2, 0, 0, 1), (0, 1, 2, 1, 2, 2)
 """The entries (xx, yy, zz, xy, xz, yz) of a symmetric 3 x 3 matrix in the observation (``OBS.J``)."""
@@ -203,6 +203,21 @@ _control_parallel_lean = kernel_twin(
 _CONTROL = ((_control_serial, _control_parallel), (_control_serial_lean, _control_parallel_lean))
 """The control steps by ``[lean][parallel]``: a task that uses no optional model (rotor model, latency,
 disturbance, sensor noise, privileged observations) runs the lean ones, compiled without them."""
+
+
+def cache_is_warm() -> bool:
+    """Whether numba's disk cache holds the serial control steps of :mod:`quad_env.sim.step` (full and lean),
+    compiled from their current source by this numba: False on a first run, or after the simulator's source or numba
+    changed, when compiling the kernels takes a minute or more. Reads the cache's index files through numba's own
+    locator and freshness check (source stamp, numba version); compiles and loads nothing. False, too, if an index
+    is unreadable or numba keeps its cache objects elsewhere than numba 0.68 does."""
+    for serial, _ in _CONTROL:
+        try:
+            if not serial._cache._cache_file._load_index():
+                return False
+        except Exception:  # numba's private cache objects moved, or the index is corrupt
+            return False
+    return True
 
 
 def is_lean(config, latency: int) -> bool:
