@@ -290,6 +290,8 @@ class TrackingCore:
         k = ref.amplitude.shape[-1]  # sine terms: a property of the task
         self.J_static[idx] = episodes.J_static
         self.liquid[idx] = episodes.liquid
+        start = self.liquid[idx, layout.LIQUID.start]  # a slosh starts on a control step's start (see PayloadDist)
+        self.liquid[idx, layout.LIQUID.start] = np.ceil(start / self.control_dt - 1e-9) * self.control_dt + 0.0
         self.payload_centre[idx] = episodes.payload_centre
         self.ref_offset[idx] = ref.offset
         for arr, name in ((self.ref_amplitude, "amplitude"), (self.ref_omega, "omega"), (self.ref_phase, "phase")):
@@ -310,7 +312,7 @@ class TrackingCore:
         self.payload_time[idx], self.J_after[idx] = episodes.payload_time, episodes.J_after
         self.command_queue[:, idx] = 0.0
         self.ref_terms[idx] = k
-        self.has_liquid[idx] = self.liquid[idx, 0] > 0
+        self.has_liquid[idx] = self.liquid[idx, layout.LIQUID.mass] > 0
         self._draw_noise(idx)
         self._take_noise(idx)
         self._obs = self._obs.copy()  # never change an observation array already handed out
@@ -361,11 +363,13 @@ class TrackingCore:
         """When this episode's in-episode events happen (s; inf: not in this episode), ``(N,)`` by kind, as
         ``"<kind>_time"``: ``gust_time`` (a step of the external torque, ``tasks.Disturbance``) and
         ``rotor_fault_time`` (a rotor loses efficiency, ``tasks.ActuatorModel``), ``payload_time`` (the payload is
-        picked up or dropped, ``tasks.PayloadDist.change``). A payload change, once done, reads inf."""
+        picked up or dropped, ``tasks.PayloadDist.change``), ``slosh_time`` (a liquid starts to slosh,
+        ``tasks.PayloadDist.slosh_start``; 0: from the start). A payload change, once done, reads inf."""
         return {
             "gust_time": self.disturbance[:, layout.DISTURBANCE.gust_start.start].copy(),
             "rotor_fault_time": self.fault_time.copy(),
             "payload_time": self.payload_time.copy(),
+            "slosh_time": np.where(self.has_liquid, self.liquid[:, layout.LIQUID.start], np.inf),
         }
 
     @property

@@ -151,12 +151,14 @@ def liquid_position(
     omega: np.ndarray | float,
     phase: np.ndarray | float,
     height: np.ndarray | float,
+    start: np.ndarray | float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Liquid CoG p(t) and its exact derivative, each (..., 3) in m and m/s; inputs broadcast.
 
-    p = [r cos(th), r sin(th), height], r = r_max tanh(t / tau), th = omega t + phase (t >= 0 in s).
+    p = [r cos(th), r sin(th), height], r = r_max tanh(s / tau), th = omega s + phase, with s = t - start (s): the
+    liquid sloshes from ``start`` on; before, it rests at p = [0, 0, height].
     """
-    shape, t, params = _broadcast_params(t, r_max, tau, omega, phase, height)
+    shape, t, params = _broadcast_params(t, r_max, tau, omega, phase, height, start)
     p, p_dot = liquid_position_batch(t, params)
     return p.reshape(shape + (3,)), p_dot.reshape(shape + (3,))
 
@@ -170,14 +172,15 @@ def liquid_inertia(
     phase: np.ndarray | float,
     height: np.ndarray | float,
     radius: np.ndarray | float,
+    start: np.ndarray | float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """DeltaJ(t) and DeltaJdot(t), each (..., 3, 3) in kg m^2 and kg m^2/s; all inputs broadcast.
 
-    Solid sphere (mass kg, radius m) about its centre p(t) (see liquid_position), shifted to the body
-    origin by the parallel-axis theorem: DeltaJ = (2/5) m radius^2 I + m (|p|^2 I - p p^T), and
-    DeltaJdot = m (2 (p . pdot) I - pdot p^T - p pdot^T).
+    Solid sphere (mass kg, radius m) about its centre p(t) (see liquid_position, which ``start`` delays), shifted to
+    the body origin by the parallel-axis theorem: DeltaJ = (2/5) m radius^2 I + m (|p|^2 I - p p^T), and
+    DeltaJdot = m (2 (p . pdot) I - pdot p^T - p pdot^T). DeltaJ is continuous at ``start``; DeltaJdot steps.
     """
-    shape, t, params = _broadcast_params(t, mass, r_max, tau, omega, phase, height, radius)
+    shape, t, params = _broadcast_params(t, mass, r_max, tau, omega, phase, height, radius, start)
     dJ, dJ_dot = liquid_inertia_batch(t, params)
     return dJ.reshape(shape + (3, 3)), dJ_dot.reshape(shape + (3, 3))
 

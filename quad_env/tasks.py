@@ -149,6 +149,10 @@ class PayloadDist:
     or release is instantaneous and internal to the vehicle: the angular momentum ``J Omega`` is conserved, so the
     rates jump to ``J_after^-1 J_before Omega`` (and the kinetic energy changes; a grasp loses some, as an
     inelastic collision does).
+
+    ``slosh_start`` (s, a range; default 0: from the start): another event, for the liquid kinds: the liquid rests
+    with its CoG on the body's z axis until a time uniform in this range (at the first control step that starts at
+    or after it), then sloshes as from t = 0. J is continuous at the start; its rate steps.
     """
 
     __repr__ = _compact_repr
@@ -166,6 +170,7 @@ class PayloadDist:
     p_liquid: float = 0.5
     change: str = "none"
     change_time: tuple[float, float] = (1.0, 9.0)  # s
+    slosh_start: tuple[float, float] = (0.0, 0.0)  # s
 
     def __post_init__(self) -> None:
         if self.kind not in PAYLOAD_KINDS:
@@ -197,6 +202,18 @@ class PayloadDist:
         if self.change != "none" and self.kind not in ("scenario", "box", "random_box"):
             raise ValueError(f"payload.change {self.change!r} needs a box payload (scenario, box, random_box)")
         object.__setattr__(self, "change_time", _range("payload.change_time", self.change_time, 0.0, 1e4, "s"))
+        object.__setattr__(self, "slosh_start", _range("payload.slosh_start", self.slosh_start, 0.0, 1e4, "s"))
+        if self.slosh_start[1] > 0 and self.kind not in ("liquid", "random_liquid", "random"):
+            raise ValueError(
+                f"payload.slosh_start needs a liquid payload (liquid, random_liquid, random), not {self.kind!r}"
+            )
+
+    def sample_slosh(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """When each episode's liquid starts to slosh (s; 0: from the start), one draw from each generator if a
+        range is given."""
+        if self.slosh_start[1] == 0:
+            return np.zeros(len(rngs))
+        return _within(self.slosh_start, np.array([rng.random() for rng in rngs]))
 
     def sample_change(self, rngs: Sequence[np.random.Generator]) -> np.ndarray:
         """The time (s) of each episode's payload change (inf: none), one draw from each generator if any."""
@@ -205,7 +222,7 @@ class PayloadDist:
         return _within(self.change_time, np.array([rng.random() for rng in rngs]))
 
     def sample(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Draw one payload from each generator: ``(DeltaJ_static (N, 3, 3), liquid parameters (N, 7), payload
+        """Draw one payload from each generator: ``(DeltaJ_static (N, 3, 3), liquid parameters (N, 8), payload
         centre (N, 3))``, ``N = len(rngs)``.
 
         Liquid parameters are ``(mass, r_max, tau, omega, phase, height, radius)`` as in
@@ -214,8 +231,8 @@ class PayloadDist:
         """
         n, kind = len(rngs), self.kind
         dJ, centre = np.zeros((n, 3, 3)), np.zeros((n, 3))
-        liquid = np.zeros((n, 7))
-        liquid[:, 2] = 1.0  # zero mass (tau = 1 s keeps the formula finite)
+        liquid = np.zeros((n, len(layout.LIQUID)))
+        liquid[:, layout.LIQUID.tau] = 1.0  # zero mass (tau = 1 s keeps the formula finite)
         if kind in ("scenario", "box"):
             if kind == "scenario":
                 box = inertia.SCENARIOS[self.scenario]
@@ -245,7 +262,7 @@ class PayloadDist:
                 ranges = (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega, (0, 2 * np.pi))
                 u = np.array([rng.random(5) for rng, wet in zip(rngs, with_liquid, strict=True) if wet])
                 params = _within(np.array(ranges).T, u)
-            liquid[with_liquid, :5], liquid[with_liquid, 5:] = params, (liq.height, liq.radius)
+            liquid[with_liquid, :5], liquid[with_liquid, 5:7] = params, (liq.height, liq.radius)
             centre[with_liquid] = (0.0, 0.0, liq.height)
         return dJ, liquid, centre
 
@@ -559,7 +576,7 @@ class Episode:
     of them (:meth:`Task.sample_many`). Arrays in SI units."""
 
     J_static: np.ndarray  # (3, 3) kg m^2, plant inertia without the liquid: s * J0 + DeltaJ_box
-    liquid: np.ndarray  # (7,) liquid parameters (mass, r_max, tau, omega, phase, height, radius); mass 0 if none
+    liquid: np.ndarray  # (8,) liquid parameters (quad_env.sim.layout.LIQUID); mass 0 if none
     reference: references.SumOfSines  # N = 1 (N for N episodes)
     R0: np.ndarray  # (3, 3) initial attitude, body -> inertial
     Omega0: np.ndarray  # (3,) rad/s initial body rates
@@ -637,7 +654,7 @@ class Task:
 
         A generator's draws come in a fixed order: payload, inertia scale, reference, initial state, then only
         for the realism options that are on: disturbances, sensor biases, the noise generator's seed, the rotor
-        fault, the payload change. Each
+        fault, the payload change, the slosh's start. Each
         distribution draws from every generator in turn, then maps all the draws at once (this runs at every
         reset of a vector env)."""
         n = len(rngs)
@@ -661,6 +678,7 @@ class Task:
             noise_seeds = tuple(seeds)
         fault_time, efficiency = self.actuator.sample_faults(rngs)
         change_time = self.payload.sample_change(rngs)
+        liquid[:, layout.LIQUID.start] = self.payload.sample_slosh(rngs)
         bare = scale[:, None, None] * inertia.J0
         J_static, J_after = bare + dJ, bare + dJ
         if self.payload.change == "pickup":

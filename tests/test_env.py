@@ -232,7 +232,7 @@ def test_presets_reproduce_the_paper_configurations():
     np.testing.assert_allclose(env.core.J_static[0], inertia.J0)  # the plant keeps J0; the controller is told 0.8 J0
     liq = inertia.SIM4_LIQUID
     np.testing.assert_allclose(
-        env.core.liquid[0], [liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase, liq.height, liq.radius]
+        env.core.liquid[0], [liq.mass, liq.r_max, liq.tau, liq.omega, liq.phase, liq.height, liq.radius, 0.0]
     )
     obs, _ = env.reset(options={"task": "sim1_nominal"})
     np.testing.assert_allclose(obs[OBS_LAYOUT["zeta"]], 0.0, atol=1e-7)  # the paper starts at rest at zeta = 0

@@ -179,7 +179,10 @@ def test_liquid_jdot_matches_finite_difference(t: float) -> None:
     liq = LiquidPayload(mass=0.4, r_max=0.3, tau=2.0, omega=3.0, phase=0.7, height=-0.1, radius=0.08)
     h = 1e-6
     _, dJ_dot = liq.inertia(t)
-    fd = (liq.inertia(t + h)[0] - liq.inertia(t - h)[0]) / (2 * h)
+    if t == 0.0:  # the liquid starts at 0 and rests before: a one-sided second-order difference
+        fd = (-3 * liq.inertia(t)[0] + 4 * liq.inertia(t + h)[0] - liq.inertia(t + 2 * h)[0]) / (2 * h)
+    else:
+        fd = (liq.inertia(t + h)[0] - liq.inertia(t - h)[0]) / (2 * h)
     np.testing.assert_allclose(dJ_dot, fd, rtol=0, atol=1e-8)
     np.testing.assert_array_equal(dJ_dot, dJ_dot.T)
 

@@ -105,7 +105,9 @@ def test_time_offset_shifts_the_reference():
 def test_replace_is_nested_and_rejects_unknown_keys():
     task = tasks.PRESETS["payload"].replace({"payload": {"mass": (0.0, 0.2)}, "nominal_factor": 0.8})
     assert task.payload.kind == "random_box" and task.payload.mass == (0.0, 0.2) and task.nominal_factor == 0.8
-    with pytest.raises(ValueError, match="unknown key task.payload.weight; valid keys: box, change, change_time, kind, liquid"):
+    with pytest.raises(
+        ValueError, match="unknown key task.payload.weight; valid keys: box, change, change_time, kind, liquid"
+    ):
         task.replace({"payload": {"weight": 1}})
     with pytest.raises(ValueError, match="unknown key task.speed"):
         task.replace({"speed": 1})

@@ -23,6 +23,8 @@ __all__ = [
     "liquid_inertia_terms",
     "liquid_inertia_into",
     "liquid_phase_of",
+    "liquid_moving",
+    "START_TOLERANCE",
     "liquid_inertia_batch",
     "liquid_position_batch",
 ]
@@ -96,13 +98,25 @@ def liquid_inertia_terms(th, cos, sin, m, r_max, tau, omega, height, radius) -> 
     return dJ, dJ_dot
 
 
+START_TOLERANCE = 1e-9
+"""s: a time this close below a liquid's ``start`` counts as the start (times accumulate physics steps)."""
+
+
+@inline_kernel
+def liquid_moving(params: np.ndarray, k, t: float) -> bool:
+    """Whether the liquid ``params[k]`` sloshes at time t: from its ``start`` on; before, it rests with its CoG on
+    the body's z axis (the spiral's radius is zero, and so is its rate)."""
+    return t >= params[k, LIQUID.start] - START_TOLERANCE
+
+
 @kernel
-def liquid_inertia_into(th, cos, sin, params: np.ndarray, k, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
+def liquid_inertia_into(th, cos, sin, moving, params: np.ndarray, k, dJ: np.ndarray, dJ_dot: np.ndarray) -> None:
     """DeltaJ, DeltaJdot of the liquid ``params[k]`` (:data:`~quad_env.sim.layout.LIQUID`) into (3, 3) outputs at
-    the time whose phase (:func:`liquid_phase`) is (th, cos, sin)."""
+    the time whose phase (:func:`liquid_phase_of`) is (th, cos, sin), and (``moving``) after its start."""
     q, L = params, LIQUID
+    r_max = q[k, L.r_max] if moving else 0.0
     v, v_dot = liquid_inertia_terms(
-        th, cos, sin, q[k, L.mass], q[k, L.r_max], q[k, L.tau], q[k, L.omega], q[k, L.height], q[k, L.radius]
+        th, cos, sin, q[k, L.mass], r_max, q[k, L.tau], q[k, L.omega], q[k, L.height], q[k, L.radius]
     )
     dJ[0, 0], dJ[0, 1], dJ[0, 2], dJ[1, 0], dJ[1, 1], dJ[1, 2] = v[0], v[1], v[2], v[3], v[4], v[5]
     dJ[2, 0], dJ[2, 1], dJ[2, 2] = v[6], v[7], v[8]
@@ -113,8 +127,10 @@ def liquid_inertia_into(th, cos, sin, params: np.ndarray, k, dJ: np.ndarray, dJ_
 
 @inline_kernel
 def liquid_phase_of(params: np.ndarray, k, t: float) -> tuple[float, float, float]:
-    """:func:`liquid_phase` of the liquid ``params[k]`` at time t."""
-    return liquid_phase(t, params[k, LIQUID.tau], params[k, LIQUID.omega], params[k, LIQUID.phase])
+    """:func:`liquid_phase` of the liquid ``params[k]`` at time t: its motion runs from its ``start`` on, as the
+    motion of a liquid started at 0 would, ``t - start`` later."""
+    q = params
+    return liquid_phase(t - q[k, LIQUID.start], q[k, LIQUID.tau], q[k, LIQUID.omega], q[k, LIQUID.phase])
 
 
 @kernel
@@ -124,18 +140,20 @@ def liquid_inertia_batch(t: np.ndarray, params: np.ndarray) -> tuple[np.ndarray,
     dJ, dJ_dot = np.empty((n, 3, 3)), np.empty((n, 3, 3))
     for k in range(n):
         th, cos, sin = liquid_phase_of(params, k, t[k])
-        liquid_inertia_into(th, cos, sin, params, k, dJ[k], dJ_dot[k])
+        liquid_inertia_into(th, cos, sin, liquid_moving(params, k, t[k]), params, k, dJ[k], dJ_dot[k])
     return dJ, dJ_dot
 
 
 @kernel
 def liquid_position_batch(t: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """p(t_k) and its derivative of the CoG paths ``params[k] = (r_max, tau, omega, phase, height)``, each (M, 3)."""
+    """p(t_k) and its derivative of the CoG paths ``params[k] = (r_max, tau, omega, phase, height, start)``, each
+    (M, 3)."""
     n = t.shape[0]
     p, p_dot = np.empty((n, 3)), np.empty((n, 3))
     for k in range(n):
         q = params[k]
+        r_max = q[0] if t[k] >= q[5] - START_TOLERANCE else 0.0
         p[k, 0], p[k, 1], p[k, 2], p_dot[k, 0], p_dot[k, 1], p_dot[k, 2] = liquid_position(
-            t[k], q[0], q[1], q[2], q[3], q[4]
+            t[k] - q[5], r_max, q[1], q[2], q[3], q[4]
         )
     return p, p_dot

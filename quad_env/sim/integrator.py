@@ -30,7 +30,9 @@ from quad_env.sim.inertia import (
     inv3_into,
     liquid_inertia_into,
     liquid_inertia_terms,
+    liquid_moving,
     liquid_phase,
+    liquid_phase_of,
     liquid_phase_shift,
 )
 from quad_env.sim.jit import (
@@ -432,12 +434,14 @@ def _advance_block(block, state, params, has_liquid, queue, head, config, torque
         if has_liquid[i]:
             any_liquid = True
             q, L = liquid[i], LIQUID
-            ph = liquid_phase(t[j], q[L.tau], q[L.omega], q[L.phase])
+            ph = liquid_phase_of(liquid, i, t[j])
+            # a liquid at rest (before its start, on a control step's start: see core) stays so for the step
+            moving = liquid_moving(liquid, i, t[j])
             _store3(lq, _at(_LWS.phase.start, j), ph)
             _store3(lq, _at(_LWS.phase_step.start, j), liquid_phase(0.5 * h, q[L.tau], q[L.omega], 0.0))
-            _store3(lq, _at(_LWS.liquid.start, j), (q[L.mass], q[L.r_max], q[L.tau]))
+            _store3(lq, _at(_LWS.liquid.start, j), (q[L.mass], q[L.r_max] if moving else 0.0, q[L.tau]))
             _store3(lq, _at(_LWS.liquid.start + 3, j), (q[L.omega], q[L.height], q[L.radius]))
-            liquid_inertia_into(ph[0], ph[1], ph[2], liquid, i, J, J_dot)
+            liquid_inertia_into(ph[0], ph[1], ph[2], moving, liquid, i, J, J_dot)
             for a in range(3):
                 for b in range(3):
                     J[a, b] += J_static[i, a, b]

@@ -96,8 +96,8 @@ MAX_TERMS = 6
 MAX_IMPULSES = 8
 """Random impulses an episode's disturbance may have (the state holds this many start times and torques)."""
 
-LIQUID = rows("Liquid", ["mass", "r_max", "tau", "omega", "phase", "height", "radius"])
-"""A liquid payload's parameters (kg, m, s, rad/s, rad, m, m; see ``quad_env.inertia.liquid_inertia``)."""
+LIQUID = rows("Liquid", ["mass", "r_max", "tau", "omega", "phase", "height", "radius", "start"])
+"""A liquid payload's parameters (kg, m, s, rad/s, rad, m, m, s; see ``quad_env.inertia.liquid_inertia``)."""
 
 ACTUATOR = rows(
     "Actuator", ["thrust", "thrust_coeff", "arm", "drag_ratio", "speed_sq_low", "speed_sq_high", "lag_decay"]

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from quad_env.sim.inertia import liquid_inertia_into, liquid_phase_of
+from quad_env.sim.inertia import liquid_inertia_into, liquid_moving, liquid_phase_of
 from quad_env.sim.integrator import (
     advance_inline,
     advance_inline_lean,
@@ -88,7 +88,7 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
             row[O.Omega_d.start + k], row[O.Omega_d_dot.start + k] = Wd[k], Wdd[k]
         if _ALL_MODELS and config.privileged:
             th, c, s = liquid_phase_of(liquid, i, time[i])
-            liquid_inertia_into(th, c, s, liquid, i, J, J_dot)
+            liquid_inertia_into(th, c, s, liquid_moving(liquid, i, time[i]), liquid, i, J, J_dot)
             for a in range(3):
                 for b in range(3):
                     J[a, b] += J_static[i, a, b]
