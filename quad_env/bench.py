@@ -107,18 +107,7 @@ def physics_core(num_envs: int, seconds: float) -> float:
     bodies["R"][:], bodies["Omega"][:], bodies["J_static"][:] = _bodies(n)
     params = np.zeros(layout.size(layout.PARAMS))
     params[layout.PARAMS.max_torque.start : layout.PARAMS.max_torque.stop] = 2.0
-    config = layout.StepConfig(
-        n_sub=10,
-        h=1e-3,
-        actuator_on=False,
-        disturbance_on=False,
-        payload_change_on=False,
-        impulse_duration=0.02,
-        noise_on=False,
-        privileged=False,
-        max_rate=30.0,
-        max_error_angle=np.inf,
-    )
+    config = layout.StepConfig.plant_only(10, 1e-3)
     torques, flags = np.empty((len(layout.TORQUES), n, 3)), np.empty((len(layout.FLAGS), n), dtype=bool)
     args = (np.zeros((n, 3)), state, params, np.zeros(n, dtype=bool), np.zeros((0, n, 3)), 0, config, torques, flags)
 

@@ -204,18 +204,7 @@ def _advance_args(n, n_sub, h, rates, latency=0, actuator_on=False):
     params[P.max_torque.start : P.max_torque.stop] = 2.0
     actuator = [4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2, np.exp(-h / 0.02)]  # layout.ACTUATOR
     params[P.actuator.start : P.actuator.stop] = actuator
-    config = layout.StepConfig(
-        n_sub=n_sub,
-        h=h,
-        actuator_on=actuator_on,
-        disturbance_on=False,
-        payload_change_on=False,
-        impulse_duration=0.02,
-        noise_on=False,
-        privileged=False,
-        max_rate=30.0,
-        max_error_angle=np.inf,
-    )
+    config = layout.StepConfig.plant_only(n_sub, h)._replace(actuator_on=actuator_on)
     torques, flags = np.empty((3, n, 3)), np.zeros((4, n), dtype=bool)
     queue = rng.normal(size=(latency, n, 3))
     return (action, state, params, np.zeros(n, dtype=bool), queue, 0, config, torques, flags), bodies

@@ -216,3 +216,9 @@ class StepConfig(NamedTuple):
     privileged: bool  # the observation has the true inertia (OBS.J, OBS.J_dot)
     max_rate: float  # rad/s, |Omega| above it terminates
     max_error_angle: float  # rad, an attitude error above it terminates (inf: never)
+
+    @classmethod
+    def plant_only(cls, n_sub: int, h: float) -> StepConfig:
+        """The settings of a bare plant: ``n_sub`` steps of ``h`` s, no optional model, no termination bounds."""
+        off = dict(actuator_on=False, disturbance_on=False, payload_change_on=False, noise_on=False, privileged=False)
+        return cls(n_sub=n_sub, h=h, impulse_duration=0.02, max_rate=np.inf, max_error_angle=np.inf, **off)
