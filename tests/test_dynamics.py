@@ -242,7 +242,7 @@ def test_a_block_given_back_is_unchanged():
     np.copyto(torques[layout.TORQUES.torque_command], np.clip(action, -1.0, 1.0) * 2.0)  # as the driver does first
     moved = [bodies["R"], bodies["Omega"], bodies["rotor_speed"], queue]
     before = [a.copy() for a in moved]
-    block_args = (0, *args[1:])
+    block_args = (0, integrator._plant_views(state, 8), *args[2:])
     assert not integrator._advance_block(*block_args)
     for a, b in zip(moved, before, strict=True):
         np.testing.assert_array_equal(a, b)

@@ -270,8 +270,10 @@ def _no_redo(ws: np.ndarray, n: int, h: float) -> bool:
     return False
 
 
-# The control step's copies, inlined where they are called: compiled once with it, not once more on their own.
-_rkmk4_inlined, _rkmk4_redo_inlined = fast_inline(_rkmk4.py_func), fast_inline(_rkmk4_redo.py_func)
+# The control step's builds: the same loops compiled without fused multiply-adds, as the plant's control step has
+# always integrated (dynamics.step, above, may fuse them: the two agree to rounding). Kernels of their own, called
+# once per physics step of a block: IR-inlined into the block function, their loop was no longer vectorized.
+_rkmk4_plain, _rkmk4_redo_plain = kernel_twin(_rkmk4.py_func, "plain"), kernel_twin(_rkmk4_redo.py_func, "plain")
 
 
 @kernel
@@ -365,12 +367,12 @@ def _change_payload(i, W, J_static, J_after, payload_time) -> None:
     payload_time[i] = np.inf
 
 
-@inline_kernel
+@kernel
 def _stage_inertias(lq: np.ndarray, ws: np.ndarray, has_liquid: np.ndarray, lo: int, B: int, stage: int) -> None:
     """J = J_static + DeltaJ_liquid, its inverse and derivative at the RK4 stage time ``stage`` (1, 2) into the
     workspace rows of the bodies of the block that carry a liquid, from the phase half a step before (which it
-    moves on: the addition formulas, no trigonometry in the substeps). One loop over the block that the compiler
-    vectorizes: the other bodies compute alongside and keep their rows."""
+    moves on: the addition formulas, no trigonometry in the substeps). One loop over the block: the other bodies
+    compute alongside and keep their rows."""
     for j in range(B):
         th, c, s = _load3(lq, _LWS.phase.start * BLOCK + j)
         th_d, c_d, s_d = _load3(lq, _LWS.phase_step.start * BLOCK + j)
@@ -396,18 +398,26 @@ they call are not compiled. A task that uses none of the models runs the lean tw
 which shortens its cold start by 10-20%."""
 
 
+@inline_kernel
+def _plant_views(state, n):
+    """The fields of ``STATE`` that the plant reads and writes, as views, in the order :func:`_advance_block` unpacks
+    them: made once per control step by the drivers (a view made in each block is a reference count on the one state
+    buffer, and the blocks run in parallel)."""
+    S = STATE
+    return (view(state, n, S.R), view(state, n, S.Omega), view(state, n, S.time), view(state, n, S.J_static),
+            view(state, n, S.liquid), view(state, n, S.disturbance), view(state, n, S.rotor_speed),
+            view(state, n, S.fault_time), view(state, n, S.rotor_efficiency), view(state, n, S.payload_time),
+            view(state, n, S.J_after))  # fmt: skip
+
+
 @kernel
-def _advance_block(block, state, params, has_liquid, queue, head, config, torques, flags):
+def _advance_block(block, plant, params, has_liquid, queue, head, config, torques, flags):
     """Bodies ``block * BLOCK ...`` of :func:`_advance` (one unit of its parallel loop). Returns False if a body's
     step left the series' range: this build (``_redo = _no_redo``) then leaves the block as it found it, for
     :func:`advance_exact` (``_redo = _rkmk4_redo``), which redoes such steps with the closed forms. The closed
     forms are compiled only when first needed: they were a sixth of a cold start."""
     n, latency = has_liquid.shape[0], queue.shape[0]
-    R, W, time = view(state, n, STATE.R), view(state, n, STATE.Omega), view(state, n, STATE.time)
-    J_static, liquid = view(state, n, STATE.J_static), view(state, n, STATE.liquid)
-    disturbance, rotor_speed = view(state, n, STATE.disturbance), view(state, n, STATE.rotor_speed)
-    fault_time, efficiency = view(state, n, STATE.fault_time), view(state, n, STATE.rotor_efficiency)
-    payload_time, J_after = view(state, n, STATE.payload_time), view(state, n, STATE.J_after)
+    R, W, time, J_static, liquid, disturbance, rotor_speed, fault_time, efficiency, payload_time, J_after = plant
     actuator = params[PARAMS.actuator.start : PARAMS.actuator.stop]
     command, applied = torques[TORQUES.torque_command], torques[TORQUES.torque]
     disturbance_mean, saturated = torques[TORQUES.disturbance_torque], flags[FLAGS.actuator_saturated]
@@ -499,7 +509,7 @@ def _advance_block(block, state, params, has_liquid, queue, head, config, torque
         if any_liquid:  # the step's start is the previous step's end (stage 2, kept below)
             for stage in range(1, 3):
                 _stage_inertias(lq, ws, has_liquid, lo, B, stage)
-        if _rkmk4_inlined(ws, B, h) and not _redo(ws, B, h):
+        if _rkmk4_plain(ws, B, h) and not _redo(ws, B, h):
             if _ALL_MODELS:
                 _give_back(rotor_speed, queue, lo, head, speeds, slots)
             return False
@@ -523,7 +533,7 @@ def _advance_block(block, state, params, has_liquid, queue, head, config, torque
 
 
 _redo = _no_redo
-_advance_block_exact = kernel_twin(_advance_block.py_func, "exact", _redo=_rkmk4_redo_inlined)
+_advance_block_exact = kernel_twin(_advance_block.py_func, "exact", _redo=_rkmk4_redo_plain)
 _advance_block_lean = kernel_twin(_advance_block.py_func, "lean", _ALL_MODELS=False)
 
 
@@ -542,6 +552,7 @@ def _advance(action, state, params, has_liquid, queue, head, config, torques, fl
     blocks of :data:`BLOCK` (in parallel when compiled with ``parallel=True``).
     """
     n = action.shape[0]
+    plant = _plant_views(state, n)
     max_torque, command = params[PARAMS.max_torque.start : PARAMS.max_torque.stop], torques[TORQUES.torque_command]
     pending = flags[FLAGS.pending]
     for i in range(n):
@@ -552,7 +563,7 @@ def _advance(action, state, params, has_liquid, queue, head, config, torques, fl
         for k in range(3):
             command[i, k] = min(max(action[i, k], -1.0), 1.0) * max_torque[k]
     for block in prange((n + BLOCK - 1) // BLOCK):
-        done = _advance_block(block, state, params, has_liquid, queue, head, config, torques, flags)
+        done = _advance_block(block, plant, params, has_liquid, queue, head, config, torques, flags)
         for i in range(block * BLOCK, min(n, (block + 1) * BLOCK)):
             pending[i] = not done
     for i in range(n):
@@ -566,10 +577,10 @@ def advance_exact(state, params, has_liquid, queue, head, config, torques, flags
     """Finish a control step that :func:`advance`'s drivers left pending (status 2): the blocks whose
     ``flags.pending`` is set, from their start (the same arguments, less the action), redoing the steps that left
     the series' range with the closed forms."""
-    pending = flags[FLAGS.pending]
+    pending, plant = flags[FLAGS.pending], _plant_views(state, has_liquid.shape[0])
     for block in range((has_liquid.shape[0] + BLOCK - 1) // BLOCK):
         if pending[block * BLOCK]:
-            _advance_block_exact(block, state, params, has_liquid, queue, head, config, torques, flags)
+            _advance_block_exact(block, plant, params, has_liquid, queue, head, config, torques, flags)
 
 
 advance_serial = kernel(_advance)
