@@ -103,10 +103,15 @@ def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
 def step_info(out, torques, flags) -> dict:
     """The info of a step, named as the rows of its results (``STEP_OUT`` but the total reward, ``TORQUES``, and
     ``FLAGS.actuator_saturated``): arrays over the batch, or one env's values."""
-    info = {name: out[row] for name, row in STEP_OUT._asdict().items() if name != "reward"}
-    info.update((name, torques[row]) for name, row in TORQUES._asdict().items())
+    info = {name: out[row] for name, row in _INFO_OUT}
+    for name, row in _INFO_TORQUES:
+        info[name] = torques[row]
     info["actuator_saturated"] = flags[FLAGS.actuator_saturated]
     return info
+
+
+_INFO_OUT = tuple((name, row) for name, row in STEP_OUT._asdict().items() if name != "reward")
+_INFO_TORQUES = tuple(TORQUES._asdict().items())
 
 
 class TrackingCore:
