@@ -367,12 +367,13 @@ def _change_payload(i, W, J_static, J_after, payload_time) -> None:
     payload_time[i] = np.inf
 
 
-@kernel
+@inline_kernel
 def _stage_inertias(lq: np.ndarray, ws: np.ndarray, has_liquid: np.ndarray, lo: int, B: int, stage: int) -> None:
     """J = J_static + DeltaJ_liquid, its inverse and derivative at the RK4 stage time ``stage`` (1, 2) into the
     workspace rows of the bodies of the block that carry a liquid, from the phase half a step before (which it
-    moves on: the addition formulas, no trigonometry in the substeps). One loop over the block: the other bodies
-    compute alongside and keep their rows."""
+    moves on: the addition formulas, no trigonometry in the substeps). One loop over the block that the compiler
+    vectorizes where it is inlined (the block's own workspaces cannot alias): the other bodies compute alongside and
+    keep their rows."""
     for j in range(B):
         th, c, s = _load3(lq, _LWS.phase.start * BLOCK + j)
         th_d, c_d, s_d = _load3(lq, _LWS.phase_step.start * BLOCK + j)
