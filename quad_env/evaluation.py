@@ -6,18 +6,25 @@ are run through :func:`rollout`, one vector env batch per task.
 
 Metrics of an episode (:func:`episode_metrics`), from the error function ``e`` of eq 69 sampled at every control
 step: ``iae`` (eq 70, :func:`quad_env.metrics.iae`: the rectangle rule ``sum |e| dt``) over the whole episode,
-``iae_transient`` over its first ``transient`` seconds and ``iae_tracking`` over the rest (the two add up to
-``iae``); ``max_error``; ``final_error`` (mean ``e`` over the last second); ``rms_angle_deg`` (geodesic angle);
+``iae_transient`` over its transient windows and ``iae_tracking`` over the rest (the two add up to ``iae``);
+``max_error``; ``final_error`` (mean ``e`` over the last second); ``rms_angle_deg`` (geodesic angle);
 ``rms_rate_error`` (rad/s); ``rms_torque`` (N m, the norm of the applied control torque); ``saturation`` (fraction
 of steps with an action component at the limit or a saturated rotor); ``failed`` (the episode terminated). A failed
 episode counts ``e = 2`` (the maximum) and the last rates and torques for every step after its end, so failing
 never pays.
+
+Transient windows of an episode (``transient`` seconds, the suite's ``transient``): the control steps whose end time
+``t`` (``Rollout.time``) has ``t <= transient`` (the start), and those with ``t_e < t <= t_e + transient`` after
+each of the episode's in-episode events at a finite time ``t_e`` (:data:`EVENTS`: a torque gust, a rotor fault, a
+payload pick-up or drop, a liquid starting to slosh; the env's reset info, recorded in ``Rollout.events``). Windows
+that overlap count once; a slosh from the start (``slosh_time`` 0) adds nothing to the first window. Times are
+compared to within 1 ns.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -26,7 +33,17 @@ from scipy import stats
 from quad_env.metrics import iae
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
-__all__ = ["Rollout", "rollout", "as_callable", "episode_metrics", "aggregate", "METRICS", "CVAR_ALPHA"]
+__all__ = [
+    "Rollout",
+    "rollout",
+    "as_callable",
+    "transient_steps",
+    "episode_metrics",
+    "aggregate",
+    "METRICS",
+    "EVENTS",
+    "CVAR_ALPHA",
+]
 
 METRICS = (
     "iae",
@@ -41,6 +58,13 @@ METRICS = (
     "failed",
 )
 """Per-episode metrics, in reporting order (see the module docstring)."""
+
+EVENTS = ("gust_time", "rotor_fault_time", "payload_time", "slosh_time")
+"""The reset info's in-episode event times (s, ``(N,)``; inf: no such event in that episode) that
+:func:`rollout` records: see ``quad_env.core.TrackingCore.event_times``."""
+
+_TIME_TOLERANCE = 1e-9
+"""s: step end times and event times closer than this are equal."""
 
 CVAR_ALPHA = 0.5
 """CVaR level: the mean IAE of the worst half of the episodes."""
@@ -65,7 +89,9 @@ def as_callable(policy: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
 class Rollout:
     """Per-step records of one batch of episodes, arrays ``(T, N)`` (``torque``, ``action``: ``(T, N, 3)``).
 
-    Steps after an env's episode ended are marked False in ``alive`` (their values are not meaningful).
+    Steps after an env's episode ended are marked False in ``alive`` (their values are not meaningful). ``events``
+    maps names of :data:`EVENTS` to the episodes' event times ``(N,)`` (s, inf: none; empty: no events, as for a
+    rollout recorded without them).
     """
 
     time: np.ndarray  # (T,) s, time at the end of each step
@@ -80,6 +106,7 @@ class Rollout:
     terminated: np.ndarray  # (N,) bool, the episode ended by termination (failure)
     observations: np.ndarray  # (T + 1, N, obs_dim), including the initial one
     dt: float  # s, control step
+    events: Mapping[str, np.ndarray] = field(default_factory=dict)  # (N,) s per event kind, from the reset info
 
     def iae(self) -> np.ndarray:
         """IAE of the error function (eq 70) per episode, ``(N,)``, with ``e = 2`` after a failure."""
@@ -90,13 +117,15 @@ def rollout(
     env: QuadSO3TrackVectorEnv, policy: Any, seed: int | list[int] | None = None, num_steps: int | None = None
 ) -> Rollout:
     """Run one episode in each of the env's ``num_envs`` slots (reset with ``seed``) for ``num_steps`` steps
-    (default: the env's ``max_episode_steps``). Envs that terminate early stop being recorded."""
+    (default: the env's ``max_episode_steps``). Envs that terminate early stop being recorded. The episodes'
+    in-episode event times (:data:`EVENTS`) are taken from the reset info."""
     core = env.core
     steps = num_steps if num_steps is not None else core.max_episode_steps
     if steps is None:
         raise ValueError("num_steps must be given for an env without max_episode_steps")
     act = as_callable(policy)
-    obs, _ = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed)
+    events = {k: np.array(info[k], dtype=np.float64) for k in EVENTS if k in info}
     n = env.num_envs
     alive = np.ones(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
@@ -127,6 +156,7 @@ def rollout(
         observations=np.array(observations),
         terminated=terminated,
         dt=core.control_dt,
+        events=events,
         **{k: stack[k] for k in keys if k != "time"},
         action=stack["action"],
         reward=stack["reward"],
@@ -140,8 +170,24 @@ def _hold_last(x: np.ndarray, alive: np.ndarray) -> np.ndarray:
     return np.take_along_axis(x, last.reshape(last.shape + (1,) * (x.ndim - alive.ndim)), axis=0)
 
 
+def transient_steps(r: Rollout, transient: float = 1.0) -> np.ndarray:
+    """``(T, N)`` bool: the steps of each episode in its transient windows (``transient`` s at the start and after
+    each event of ``r.events``; see the module docstring)."""
+    t = r.time[:, None]
+    n = r.error_function.shape[1]
+    early = np.broadcast_to(t <= transient + _TIME_TOLERANCE, (len(r.time), n)).copy()
+    for name, times in r.events.items():
+        t_e = np.asarray(times, dtype=np.float64)
+        if t_e.shape != (n,):
+            raise ValueError(f"events[{name!r}] must have one time per episode, shape ({n},), got {t_e.shape}")
+        t_e = np.where(np.isfinite(t_e), t_e, np.inf)  # NaN: no event either
+        early |= (t > t_e + _TIME_TOLERANCE) & (t <= t_e + transient + _TIME_TOLERANCE)
+    return early
+
+
 def episode_metrics(r: Rollout, transient: float = 1.0) -> dict[str, np.ndarray]:
-    """The metrics of every episode of a rollout, each ``(N,)`` (see the module docstring)."""
+    """The metrics of every episode of a rollout, each ``(N,)`` (see the module docstring); ``transient`` (s) is
+    the length of each transient window."""
     if not 0.0 < transient < r.time[-1]:
         raise ValueError(f"transient must lie in (0, {r.time[-1]:.3g}) s (the episode length), got {transient}")
     e = np.where(r.alive, r.error_function, 2.0)
@@ -149,7 +195,7 @@ def episode_metrics(r: Rollout, transient: float = 1.0) -> dict[str, np.ndarray]
     rate = _hold_last(r.rate_error, r.alive)
     torque = np.linalg.norm(_hold_last(r.torque, r.alive), axis=-1)
     at_limit = np.any(np.abs(_hold_last(r.action, r.alive)) >= 1.0, axis=-1) | _hold_last(r.actuator_saturated, r.alive)
-    early = (r.time <= transient + 1e-9)[:, None]
+    early = transient_steps(r, transient)
     last_second = (r.time > r.time[-1] - 1.0 + 1e-9)[:, None]
     return {
         "iae": iae(e, r.dt, axis=0),

@@ -1,12 +1,14 @@
 """The evaluator: determinism, metric definitions against metrics.py, aggregation against hand computations."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy import stats
 
 from baselines.pd_compensator import PDCompensator
 from quad_env import metrics, so3
-from quad_env.evaluation import CVAR_ALPHA, aggregate, episode_metrics, rollout
+from quad_env.evaluation import CVAR_ALPHA, EVENTS, Rollout, aggregate, episode_metrics, rollout, transient_steps
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 
@@ -67,3 +69,71 @@ def test_aggregate_against_hand_computed_values():
     assert agg["iae_mean_ci"][1] > agg["iae_iqm_ci"][1]
     assert aggregate({"iae": iae, "failed": np.zeros(8)}, seed=3)["iae_iqm_ci"] == (lo, hi)  # deterministic
     assert stats.trim_mean(iae, 0.25) == pytest.approx(agg["iae_iqm"])
+
+
+# -- transient windows after in-episode events ------------------------------------------------------------------
+
+
+def _hand_rollout(events, steps=10, n=3, dt=0.1):
+    """A Rollout of fixed arrays: step k (0-based) of episode i has e = (k + 1) * 10^-i, ends at t = (k + 1) dt."""
+    e = np.arange(1, steps + 1)[:, None] * 10.0 ** -np.arange(n)[None, :]
+    zeros, zeros3 = np.zeros((steps, n)), np.zeros((steps, n, 3))
+    return Rollout(
+        time=np.arange(1, steps + 1) * dt, error_function=e, geodesic_angle=zeros, rate_error=zeros, torque=zeros3,
+        action=zeros3, actuator_saturated=zeros.astype(bool), reward=zeros, alive=np.ones((steps, n), dtype=bool),
+        terminated=np.zeros(n, dtype=bool), observations=np.zeros((steps + 1, n, 4)), dt=dt, events=events,
+    )  # fmt: skip
+
+
+def test_the_transient_windows_follow_each_event():
+    """transient 0.2 s: steps ending at 0.1 and 0.2 s, then (t_e, t_e + 0.2] after each finite event time."""
+    events = {
+        "gust_time": np.array([0.5, np.inf, 0.0]),  # episode 0: 0.6, 0.7
+        "payload_time": np.array([0.6, np.inf, np.inf]),  # episode 0: 0.7 (again), 0.8
+        "rotor_fault_time": np.array([np.inf, 0.85, np.nan]),  # episode 1: 0.9, 1.0 (NaN: none)
+        "slosh_time": np.array([np.inf, np.inf, 0.0]),  # from the start: nothing new (nor the gust at 0)
+    }
+    r = _hand_rollout(events)
+    windows = {0: [0, 1, 5, 6, 7], 1: [0, 1, 8, 9], 2: [0, 1]}  # 0-based steps
+    expected = np.zeros((10, 3), dtype=bool)
+    for i, steps in windows.items():
+        expected[steps, i] = True
+    np.testing.assert_array_equal(transient_steps(r, 0.2), expected)
+    m = episode_metrics(r, transient=0.2)
+    e = r.error_function
+    for i, steps in windows.items():
+        rest = [k for k in range(10) if k not in steps]
+        assert m["iae_transient"][i] == pytest.approx(e[steps, i].sum() * 0.1, rel=1e-14)
+        assert m["iae_tracking"][i] == pytest.approx(e[rest, i].sum() * 0.1, rel=1e-14)
+    np.testing.assert_allclose(m["iae_transient"] + m["iae_tracking"], m["iae"], rtol=1e-14)
+    # by hand, e = (k + 1) 10^-i: episode 0 (1 + 2 + 6 + 7 + 8) 0.1, episode 1 (1 + 2 + 9 + 10) 0.01, episode 2 0.003
+    np.testing.assert_allclose(m["iae_transient"], [2.4, 0.22, 0.003], rtol=1e-13)
+
+
+def test_no_events_leave_the_start_only_and_bad_events_are_refused():
+    plain = episode_metrics(_hand_rollout({}), transient=0.2)
+    none = episode_metrics(_hand_rollout({"gust_time": np.full(3, np.inf)}), transient=0.2)
+    np.testing.assert_array_equal(plain["iae_transient"], none["iae_transient"])
+    np.testing.assert_allclose(plain["iae_transient"], 0.3 * 10.0 ** -np.arange(3), rtol=1e-13)  # (1 + 2) 0.1
+    with pytest.raises(ValueError, match=r"events\['gust_time'\] must have one time per episode, shape \(3,\)"):
+        episode_metrics(_hand_rollout({"gust_time": np.zeros(2)}), transient=0.2)
+
+
+def test_a_gust_puts_the_second_after_it_into_the_transient():
+    task = {"preset": "nominal", "disturbance": {"gust_magnitude": [0.1, 0.1], "gust_time": [3.0, 3.0]}}
+    env = QuadSO3TrackVectorEnv(num_envs=3, task=task, max_episode_steps=500)
+    r = rollout(env, PDCompensator.from_env(env), seed=7)
+    assert set(r.events) == set(EVENTS)
+    np.testing.assert_array_equal(r.events["gust_time"], [3.0, 3.0, 3.0])
+    assert np.all(np.isinf(r.events["rotor_fault_time"]))
+    m = episode_metrics(r, transient=1.0)
+    window = (r.time <= 1.0 + 1e-9) | ((r.time > 3.0 + 1e-9) & (r.time <= 4.0 + 1e-9))
+    assert window.sum() == 200  # steps 1-100 and 301-400 (dt = 10 ms)
+    e = r.error_function
+    np.testing.assert_allclose(m["iae_transient"], metrics.iae(e[window], r.dt, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(m["iae_tracking"], metrics.iae(e[~window], r.dt, axis=0), rtol=1e-12)
+    after, before = e[(r.time > 3.0) & (r.time <= 3.5)], e[(r.time > 2.5) & (r.time <= 3.0)]
+    assert np.all(after.mean(axis=0) > before.mean(axis=0))  # the gust does disturb: it is a transient
+    plain = episode_metrics(replace(r, events={}), transient=1.0)  # the start only, as before the events counted
+    np.testing.assert_allclose(plain["iae_transient"], metrics.iae(e[:100], r.dt, axis=0), rtol=1e-12)
+    assert np.all(m["iae_transient"] > plain["iae_transient"])
