@@ -321,7 +321,7 @@ class TuningObjective:
             "reference": ref,
             "entrants": {ref: {"tasks": self.reference_results()}, name: {"tasks": dict(results)}},
         }
-        s = compute_scores(doc)["scores"][name]
+        s = compute_scores(doc, intervals=False)["scores"][name]
         if s["overall"] is None:
             raise TuneError(f"the reference {ref!r} has a zero IQM IAE on some task; scores are undefined")
         return float(s["overall"]), {t: float(v) for t, v in s["tasks"].items()}

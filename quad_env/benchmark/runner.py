@@ -52,8 +52,10 @@ __all__ = [
     "write_outputs",
 ]
 
-RESULTS_FORMAT = 1
-"""Layout version of results.json (not the suite's version)."""
+RESULTS_FORMAT = 2
+"""Layout version of results.json (not the suite's version). 2: paired scores with bootstrap CIs and pairwise wins
+(:func:`~quad_env.benchmark.compute_scores`), transient IAEs that include the time after in-episode events; 1:
+unpaired scores (ratios of IQM IAEs), transients of the episode's start only."""
 
 RESULTS_FILE, MARKDOWN_FILE, HTML_FILE = "results.json", "leaderboard.md", "leaderboard.html"
 """The output files of a run, in its output directory."""
@@ -276,7 +278,11 @@ def check_mergeable(existing: Mapping[str, Any], header: Mapping[str, Any], path
     """Refuse (LeaderboardError) to merge into results of another suite, version, task digest or settings."""
     hint = "results are only merged within one suite version and identical run settings; use another --out"
     if existing.get("format") != RESULTS_FORMAT:
-        raise LeaderboardError(f"{path} has results format {existing.get('format')!r}, not {RESULTS_FORMAT}; {hint}")
+        raise LeaderboardError(
+            f"{path} has results format {existing.get('format')!r}, not {RESULTS_FORMAT}: its scores and transient "
+            f"IAEs are defined otherwise (format {RESULTS_FORMAT} pairs the episodes and counts the time after "
+            f"in-episode events as transient); {hint}"
+        )
     old, new = existing.get("suite", {}), header["suite"]
     if old.get("name") != new["name"]:
         raise LeaderboardError(f"{path} holds suite {old.get('name')!r}, this run is suite {new['name']!r}; {hint}")
@@ -316,8 +322,8 @@ def evaluate(
     source, timestamps, wall time, run index, and per task: ``seed``, ``dt``, ``aggregate`` (of
     :func:`quad_env.evaluation.aggregate`), ``episodes`` (per-episode lists of every metric in
     :data:`quad_env.evaluation.METRICS`), ``mean_error`` (error function per step, mean over episodes) and
-    ``wall_time_s``), ``scores`` and ``ranking`` (:func:`~quad_env.benchmark.compute_scores`). A run's record says
-    whether it was ``interrupted``.
+    ``wall_time_s``), ``scores``, ``ranking`` and ``wins`` (:func:`~quad_env.benchmark.compute_scores`). A run's
+    record says whether it was ``interrupted``.
     """
     tasks = list(suite.tasks if tasks is None else tasks)
     episodes = suite.episodes if episodes is None else episodes
