@@ -248,6 +248,40 @@ def test_results_layout(tiny):
     assert res["aggregate"]["iae_iqm"] > 0 and doc["machine"]["cpu_count"] >= 1
     assert doc["entrants"]["pd_paper"]["kwargs"] == {"eta": 8.0, "xi": 1.0}
     assert doc["scores"]["pd_paper"]["overall"] == pytest.approx(1.0)
+    assert doc["format"] == benchmark.RESULTS_FORMAT == 2
+
+
+def test_paired_scores_and_wins_in_the_results(tiny):
+    """The scores are compute_scores' of the stored episodes, with CIs; every two entrants have a verdict."""
+    _, out, doc = tiny
+    assert {k: doc[k] for k in ("scores", "ranking", "wins")} == json.loads(json.dumps(benchmark.compute_scores(doc)))
+    euler = doc["scores"]["euler_pd"]
+    for head in ("overall", "transient", "tracking"):
+        low, high = euler[f"{head}_ci"]
+        assert low <= euler[head] <= high
+    assert set(euler["tasks"]) == set(euler["tasks_ci"]) == {"nominal", "pitch90", "liquid"}
+    win = doc["wins"]["pd_paper"]["zero_torque"]
+    assert (win["overall"], win["tasks_won"], win["tasks_lost"]) == (-1, 3, 0) and win["ratio"] < 0.2
+    assert doc["wins"]["zero_torque"]["pd_paper"]["overall"] == 1
+    assert set(doc["wins"]) == set(doc["entrants"])  # the privileged entrant is compared too
+    md = (out / "leaderboard.md").read_text()
+    assert "## Pairwise wins" in md and "| entrant | pd_paper | euler_pd | zero_torque |" in md
+    row = next(line for line in md.splitlines() if line.startswith("| zero_torque | ▼ "))
+    assert row.endswith("| — |") and "(0/3)" in row.split("|")[2]
+    assert "| pd_true_inertia (p) |" in md  # the privileged entrant's row in the per-task tables, marked
+
+
+def test_refuses_results_of_the_previous_format(tiny, out_copy, capsys, no_evaluation):
+    path = out_copy / "results.json"
+    old = json.loads(path.read_text())
+    old["format"] = 1
+    path.write_text(json.dumps(old))
+    before = path.read_bytes()
+    with pytest.raises(SystemExit) as exc:
+        run("--suite", tiny[0], "--controller", "zero_torque", "--out", out_copy)
+    err = _one_line_error(capsys, exc)
+    assert f"{path} has results format 1, not 2: its scores and transient IAEs are defined otherwise" in err
+    assert "another --out" in err and path.read_bytes() == before
 
 
 def test_evaluation_is_deterministic(tiny, tmp_path):
@@ -462,14 +496,15 @@ def test_html_is_self_contained_with_plots_and_tables(tiny):
     _, out, doc = tiny
     page = (out / "leaderboard.html").read_text()
     images = page.split('src="data:image/png;base64,')[1:]
-    assert len(images) == 2
+    assert len(images) == 3  # the scores with their CIs, the error over time, the IQM IAE bars
     for img in images:
         assert base64.b64decode(img.split('"', 1)[0]).startswith(b"\x89PNG")
     assert '<table class="sortable">' in page and "<style>" in page and "http" not in page.replace("http-equiv", "")
     for name in ("pd_paper", "euler_pd", "zero_torque", "pd_true_inertia"):
         assert f'<td class="name">{name}</td>' in page
     md = (out / "leaderboard.md").read_text()
-    assert "| 1 | pd_paper | 1 |" in md and "## Privileged entrants (not ranked)" in md
+    assert "| 1 | pd_paper | 1.00 [1.0, 1.0] | 1.00 [1.0, 1.0] | 1.00 [1.0, 1.0] |" in md  # the reference
+    assert "## Privileged entrants (not ranked)" in md and "stratified bootstrap" in md
     assert "version t1" in md and "10000000 + 1000 k" in md and "wall time" in md
 
 
@@ -649,7 +684,7 @@ def test_time_left_ignores_the_compiling_first_pair(monkeypatch, capsys):
         assert "about 4 s left" in err and "s/pair" not in err  # not tqdm's rate over the compilation
 
 
-def _twelve_tasks(doc: dict) -> dict:
+def _twelve_tasks(doc: dict, intervals: bool = True) -> dict:
     """The fixture's results spread over the 12 task names of suite v1, plus a model with a long name."""
     doc = copy.deepcopy(doc)
     names = [t.name for t in benchmark.load_suite().tasks]
@@ -660,31 +695,23 @@ def _twelve_tasks(doc: dict) -> dict:
     doc["entrants"]["ppo_lstm_residual_wide_critic_seed0_2026-12-17T10-00-00_lr3e-4-steps1200000"] = doc["entrants"][
         "euler_pd"
     ]
-    doc.update(benchmark.compute_scores(doc))
+    doc.update(benchmark.compute_scores(doc, intervals=intervals))
     return doc
 
 
 @pytest.mark.parametrize("with_ci", [False, True])
 def test_terminal_ranking_fits_100_columns(tiny, with_ci):
-    doc = _twelve_tasks(tiny[2])
+    doc = _twelve_tasks(tiny[2], intervals=with_ci)
     if with_ci:
-        for s in doc["scores"].values():
-            s["overall_ci"] = [0.123456, 12345.6]
+        doc["scores"]["zero_torque"]["overall_ci"] = [0.123456, 12345.6]
     lines = benchmark.terminal_ranking(doc)
     assert max(map(len, lines)) <= 100, "\n".join(lines)
     header = next(line for line in lines if line.startswith("rank"))
-    assert header.split() == [
-        "rank",
-        "entrant",
-        "score",
-        *(["95%", "CI"] if with_ci else []),
-        "worst",
-        "task",
-        "(score)",
-        "failures",
-    ]  # fmt: skip (no per-task columns)
+    ci = ["[95%", "CI]"] if with_ci else []
+    assert header.split() == ["rank", "entrant", "overall", *ci, "transient", *ci, "tracking", *ci, "failures"]
     rows = {line.split()[1]: line.split() for line in lines[lines.index(header) + 1 :] if line[:4].strip()}
-    assert rows["pd_paper"][0] == "1" and rows["pd_paper"][2] == "1"
+    assert rows["pd_paper"][:3] == ["1", "pd_paper", "1.00"]
+    assert rows["pd_paper"][3:5] == (["[1.0,", "1.0]"] if with_ci else ["1.00", "1.00"])
     assert rows["pd_true_inertia"][0] == "p" and lines[-1].startswith("p: privileged")
     assert any(
         "…" in name and name.endswith("-steps1200000") for name in rows
@@ -692,20 +719,22 @@ def test_terminal_ranking_fits_100_columns(tiny, with_ci):
     zero = doc["entrants"]["zero_torque"]["tasks"].values()
     assert rows["zero_torque"][-1] == f"{np.mean([r['aggregate']['failure_rate'] for r in zero]):.1%}"
     if with_ci:
-        assert "[0.123, 1.23e+04]" in " ".join(lines)
+        assert "[0.12, 1.2e4]" in " ".join(lines)
 
 
 def test_the_cli_prints_the_short_ranking(tiny, out_copy, capsys):
     assert run("--suite", tiny[0], "--controller", "zero_torque", "--out", out_copy) == 0
     printed = capsys.readouterr().out
-    assert "rank  entrant" in printed and "worst task (score)" in printed
+    assert "rank  entrant" in printed and "overall [95% CI]" in printed
     assert "IQM IAE [95% CI]" not in printed  # the per-task table is in the pages only
     assert f"wrote {out_copy}: results.json, leaderboard.md" in printed
 
 
 def test_html_tables_sort_and_markdown_renders(tiny):
     page = (tiny[1] / "leaderboard.html").read_text()
-    assert page.count("<table") == page.count('<table class="sortable">') == 4
+    assert page.count("<table") == page.count('<table class="sortable">') == 6
+    assert '<td class="win">▲ ' in page and '<td class="loss">▼ ' in page  # pd_paper against zero_torque
+    assert "\\u25B2" in page.split("<script>")[1]  # the sort skips a verdict's mark
     assert "<script>" in page and "<script src" not in page and 'addEventListener("click"' in page
     assert "<code>pd_paper</code>" in page and "`" not in page.split("<script>")[0]
     assert inline_markdown("see `a<b>` and **c** [d](https://x.org/?a=1&b=2)") == (

@@ -2,10 +2,11 @@
 and plots.
 
 Tables sort by a click on a column's header (again: the other way round). Texts written in Markdown (the tables'
-explanations, the footnote, the suite's description) show their inline code, bold and links. Plots: the mean error
-function over time per task (log scale) and IQM IAE bars with their 95% bootstrap CI per task, drawn with
-matplotlib's object API (no pyplot, so no global backend state); every entrant has its own colour and line style
-(:func:`entrant_styles`).
+explanations, the footnote, the suite's description) show their inline code, bold and links; the cells of the
+pairwise-wins table are coloured by their verdict (win, loss, undecided). Plots: the headline scores with their 95%
+CIs (overall, transient, tracking; log scale), the mean error function over time per task (log scale) and IQM IAE
+bars with their 95% bootstrap CI per task, drawn with matplotlib's object API (no pyplot, so no global backend
+state); every entrant has its own colour and line style (:func:`entrant_styles`).
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.benchmark.scores import privileged_names
-from quad_env.benchmark.tables import footnote, reduced_note, tables
+from quad_env.benchmark.scores import HEADLINES, privileged_names
+from quad_env.benchmark.tables import WIN_MARKS, footnote, reduced_note, tables
 
 __all__ = ["entrant_styles", "inline_markdown", "render_html"]
 
@@ -72,8 +73,38 @@ def _png(fig: Any) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
+def _score_plot(doc: Mapping[str, Any], names: Sequence[str], styles: Mapping[str, tuple[Any, str]]) -> str | None:
+    """The headline scores with their CIs, one panel each, entrants top-down in ranking order (None: no scores)."""
+    from matplotlib.figure import Figure
+
+    scores = doc["scores"]
+    if not any(scores[n][h] is not None for n in names for h in HEADLINES):
+        return None
+    fig = Figure(figsize=(13.0, 1.2 + 0.32 * len(names)), layout="constrained")
+    axes = fig.subplots(1, len(HEADLINES), sharey=True, squeeze=False).ravel()
+    y = np.arange(len(names))
+    for ax, head in zip(axes, HEADLINES, strict=True):
+        for i, n in enumerate(names):
+            value, ci = scores[n][head], scores[n].get(f"{head}_ci")
+            if value is None:
+                continue
+            err = [[value - ci[0]], [ci[1] - value]] if ci else None
+            color = styles[n][0]
+            marker = "D" if doc["entrants"][n].get("privileged") else "o"
+            ax.errorbar([value], [i], xerr=err, fmt=marker, color=color, ecolor=color, capsize=3, ms=5)
+        ax.axvline(1.0, color="0.4", lw=0.8, ls="--")
+        ax.set_xscale("log")
+        ax.set_title(f"{head} (ratio to {doc['reference']})", fontsize=10)
+        ax.tick_params(labelsize=8)
+        ax.grid(True, axis="x", which="major", alpha=0.3)
+    axes[0].set_yticks(y, names, fontsize=8)
+    axes[0].set_ylim(len(names) - 0.5, -0.5)  # the best on top
+    return _png(fig)
+
+
 def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
-    """(caption, base64 PNG): mean error function over time per task (log y), IQM IAE bars with CI whiskers."""
+    """(caption, base64 PNG): the headline scores with their CIs, mean error function over time per task (log y),
+    IQM IAE bars with CI whiskers."""
     from matplotlib.figure import Figure  # no pyplot: no global backend state
 
     tasks = [t["name"] for t in doc["tasks"]]
@@ -82,6 +113,7 @@ def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
         return []
     styles = entrant_styles(names, privileged_names(doc))
     ents = doc["entrants"]
+    scores = _score_plot(doc, names, styles)
     cols = min(3, len(tasks))
     rows = math.ceil(len(tasks) / cols)
 
@@ -124,7 +156,7 @@ def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
     for ax in axes[len(tasks) :]:
         ax.set_axis_off()
     bars = _png(fig)
-    return [
+    plots = [
         (
             "Error function over time: mean over episodes (a failed episode counts e = 2 after its end); dashed: "
             "privileged.",
@@ -132,6 +164,13 @@ def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
         ),
         ("IQM IAE per task with 95% bootstrap CI whiskers (log scale); hatched: privileged.", bars),
     ]
+    if scores is not None:
+        caption = (
+            f"Overall, transient and tracking scores (paired ratios to {doc['reference']}, log scale; the dashed line "
+            "is 1, left of it is better) with their 95% stratified bootstrap CIs; diamonds: privileged."
+        )
+        plots.insert(0, (caption, scores))
+    return plots
 
 
 _CSS = """
@@ -144,16 +183,19 @@ th { background: #f0f0f0; } td:first-child, th:first-child, .name { text-align: 
 tr:nth-child(even) td { background: #fafafa; }
 .note { background: #fff4d6; border-left: 4px solid #e0a800; padding: 0.5em 1em; }
 .explain, footer { color: #555; font-size: 0.9em; } .scroll { overflow-x: auto; }
+td.win { background: #d9f2dc !important; color: #14532d; } td.loss { background: #f9dcdc !important; color: #7f1d1d; }
+td.tie { color: #666; }
 img { max-width: 100%; } code { background: #f3f3f3; padding: 0 0.2em; }
 th { cursor: pointer; user-select: none; } th:hover { background: #e2e2e2; }
 th[aria-sort=ascending]::after { content: " \\25B2"; } th[aria-sort=descending]::after { content: " \\25BC"; }
 """
 
 # Sorts a table by the column whose header is clicked (or focused and Enter): numbers (the leading number of a
-# cell, "0.0021 [0.0009, 0.0031]") by value, other text alphabetically, empty cells ("—") last either way.
+# cell, "0.0021 [0.0009, 0.0031]", or the one after a verdict's mark, "▲ 0.91 (3/0)") by value, other text
+# alphabetically, empty cells ("—") last either way.
 _SCRIPT = """
 function sortKey(cell) {
-  var text = cell.textContent.trim(), value = parseFloat(text);
+  var text = cell.textContent.trim(), value = parseFloat(text.replace(/^[\\u25B2\\u25BC\\u00B7] /, ""));
   return isNaN(value) ? text : value;
 }
 function compareKeys(a, b) {
@@ -188,6 +230,15 @@ document.querySelectorAll("table.sortable").forEach(function (table) {
 """
 
 
+_VERDICT_CLASSES = {WIN_MARKS[-1]: "win", WIN_MARKS[1]: "loss", WIN_MARKS[0]: "tie"}
+
+
+def _verdict_class(cell: str) -> str:
+    """The class attribute of a pairwise-wins cell by its mark (``▲ 0.91 (3/0)``: win), else nothing."""
+    cls = _VERDICT_CLASSES.get(cell[:1]) if cell[1:2] == " " else None
+    return f' class="{cls}"' if cls else ""
+
+
 def render_html(doc: Mapping[str, Any]) -> str:
     """leaderboard.html: self-contained (inline CSS and script, plots as base64 PNG)."""
     s = doc["suite"]
@@ -210,7 +261,10 @@ def render_html(doc: Mapping[str, Any]) -> str:
         parts.append("".join(f"<th{a}>{esc(h)}</th>" for a, h in zip(name, header, strict=True)) + "</tr></thead>")
         parts.append("<tbody>")
         parts += [
-            "<tr>" + "".join(f"<td{a}>{esc(c)}</td>" for a, c in zip(name, row, strict=True)) + "</tr>" for row in rows
+            "<tr>"
+            + "".join(f"<td{a or _verdict_class(c)}>{esc(c)}</td>" for a, c in zip(name, row, strict=True))
+            + "</tr>"
+            for row in rows
         ]
         parts.append("</tbody></table></div>")
     plots = _plots(doc)

@@ -11,7 +11,8 @@ __all__ = ["markdown_table", "render_markdown"]
 
 
 def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> list[str]:
-    align = ["---:" if h in ("rank", "overall score", "overall", "failure rate") else "---" for h in header]
+    """A Markdown table: the entrant column left-aligned, every other (numbers) right-aligned."""
+    align = ["---" if h == "entrant" else "---:" for h in header]
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(align) + " |"]
     return lines + ["| " + " | ".join(c.replace("|", "\\|") for c in row) + " |" for row in rows]
 
