@@ -114,6 +114,12 @@ _INFO_OUT = tuple((name, row) for name, row in STEP_OUT._asdict().items() if nam
 _INFO_TORQUES = tuple(TORQUES._asdict().items())
 
 
+def _queue_slots(task: Task) -> int:
+    """Slots of the latency queue for ``task``: one more than its largest latency (each physics step writes its
+    command in before it takes out the one of ``latency`` steps before), none without latency."""
+    return task.max_latency + 1 if task.max_latency > 0 else 0
+
+
 class TrackingCore:
     """N attitude-tracking episodes advanced in lockstep. Arrays are float64; observations float32."""
 
@@ -184,7 +190,7 @@ class TrackingCore:
         self.noise_rngs: list[np.random.Generator | None] = [None] * n
         self.noise_chunk = np.zeros((n, NOISE_CHUNK, 6))
         self.noise_pos = np.zeros(n, dtype=np.int64)
-        self.command_queue = np.zeros((self.task.latency, n, 3))
+        self.command_queue = np.zeros((_queue_slots(self.task), n, 3))
         self.queue_head = 0
         self.has_liquid = np.zeros(n, dtype=np.bool_)
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
@@ -221,8 +227,8 @@ class TrackingCore:
                 f"task {task.name!r}: initial.angle up to {task.initial.angle[1]:.3g} rad reaches max_error_angle "
                 f"= {self.max_error_angle:.3g} rad; lower it or raise max_error_angle"
             )
-        if hasattr(self, "command_queue") and self.command_queue.shape[0] != task.latency:
-            self.command_queue = np.zeros((task.latency, self.num_envs, 3))
+        if hasattr(self, "command_queue") and self.command_queue.shape[0] != _queue_slots(task):
+            self.command_queue = np.zeros((_queue_slots(task), self.num_envs, 3))
             self.queue_head = 0
         self.task = task
         self.nominal_inertia = task.nominal_inertia
@@ -237,12 +243,10 @@ class TrackingCore:
             "drag_ratio": act.drag_ratio,
             "speed_sq_low": act.speed_range[0] ** 2,
             "speed_sq_high": act.speed_range[1] ** 2,
-            "lag_decay": np.exp(-self.physics_dt / act.time_constant),
         }
         params = {
             "max_torque": self.max_torque,
             "actuator": [actuator[name] for name in layout.ACTUATOR._fields],
-            "noise_std": [task.noise.attitude_std, task.noise.rate_std],
             "weights": self._weights,
             "obs_low": [],
         }
@@ -260,7 +264,7 @@ class TrackingCore:
             max_rate=self.max_rate,
             max_error_angle=self._max_error_angle,
         )
-        self._lean = step.is_lean(self._config, task.latency)
+        self._lean = step.is_lean(self._config, _queue_slots(task))
         self._step_args: tuple | None = None  # rebuilt on the next step (arrays are assigned only here and in init)
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -309,6 +313,9 @@ class TrackingCore:
         self.steps[idx] = 0
         self.disturbance[idx] = episodes.disturbance
         self.sensor_bias[idx] = episodes.sensor_bias
+        self.noise_std[idx] = episodes.noise_std
+        self.latency[idx] = episodes.latency
+        self.lag_decay[idx] = np.exp(-self.physics_dt / episodes.lag)
         for i, seed in zip(idx, episodes.noise_seed, strict=True):
             self.noise_rngs[i] = None if seed is None else np.random.default_rng(seed)
         self.noise_pos[idx] = NOISE_CHUNK  # the chunk is drawn on first use
@@ -441,9 +448,9 @@ class TrackingCore:
                           torques, flags)  # fmt: skip
             self._step_kernel(*args[:7], True, *args[8:])
         self._obs = obs
-        latency = self.command_queue.shape[0]
-        if latency:
-            self.queue_head = (self.queue_head + self.n_substeps) % latency
+        slots = self.command_queue.shape[0]
+        if slots:
+            self.queue_head = (self.queue_head + self.n_substeps) % slots
         return out, torques, flags
 
     @staticmethod

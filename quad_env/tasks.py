@@ -72,6 +72,28 @@ def _range(name: str, value: Any, low: float, high: float, unit: str) -> tuple[f
     return lo, hi
 
 
+def _level(name: str, value: Any, low: float, high: float, unit: str = "") -> float | tuple[float, float]:
+    """A level that is either one value or a range ``(low, high)`` drawn from per episode, validated inside
+    ``[low, high]``: a number stays a number (so a task's description, and the suite digest, stay as they were)."""
+    if isinstance(value, Sequence | np.ndarray) and not isinstance(value, str):
+        return _range(name, value, low, high, unit)
+    return real(name, value, low, high, unit)
+
+
+def _bounds(level: float | tuple[float, float]) -> tuple[float, float]:
+    """``(low, high)`` of a :func:`_level` (a single value is ``(value, value)``)."""
+    return (level, level) if np.ndim(level) == 0 else (level[0], level[1])
+
+
+def _draw_level(level: float | tuple[float, float], rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    """One value of ``level`` per generator: a uniform draw from each if it is a range of positive width, else the
+    value (no draw)."""
+    lo, hi = _bounds(level)
+    if hi == lo:
+        return np.full(len(rngs), float(lo))
+    return _within((lo, hi), np.array([rng.random() for rng in rngs]))
+
+
 def _within(pair: tuple[float, float], u: float | np.ndarray) -> float | np.ndarray:
     """Uniform draws ``u`` in [0, 1) mapped into ``pair = (low, high)`` as numpy's ``uniform`` maps them:
     ``low + (high - low) * u``, the same numbers."""
@@ -379,7 +401,8 @@ class ActuatorModel:
     ``time_constant``; the applied torque is the mixing of the actual speeds. Defaults: the paper's vehicle (Lee,
     Leok & McClamroch 2010: arm d = 0.315 m, k/b = 8.004e-4 m, 4.34 kg), with b chosen so that hover is at
     515 rad/s and the top speed gives twice the hover thrust. Its yaw authority is small (about 0.034 N m at
-    hover): a realistic limit.
+    hover): a realistic limit. ``time_constant`` may be a range ``(low, high)``: each episode then draws its own
+    lag, uniformly.
 
     ``fault_loss`` (range, a fraction): a rotor fault, an event within the episode: at a time uniform in
     ``fault_time`` (s) one random rotor loses this fraction of its efficiency (its thrust and drag, ``b`` and ``k``
@@ -395,7 +418,7 @@ class ActuatorModel:
     drag_ratio: float = 8.004e-4  # m, k / b
     mass: float = 4.34  # kg, the hover thrust carries this weight
     speed_range: tuple[float, float] = (100.0, 730.0)  # rad/s
-    time_constant: float = 0.02  # s, motor lag
+    time_constant: float | tuple[float, float] = 0.02  # s, motor lag (a range: drawn per episode)
     fault_loss: tuple[float, float] = (0.0, 0.0)  # fraction of one rotor's efficiency lost at the fault
     fault_time: tuple[float, float] = (1.0, 9.0)  # s
 
@@ -410,9 +433,10 @@ class ActuatorModel:
             ("thrust_coeff", 1e-8, 1e-2, "N/(rad/s)^2"),
             ("drag_ratio", 1e-5, 0.1, "m"),
             ("mass", 0.1, 100.0, "kg"),
-            ("time_constant", 1e-4, 1.0, "s"),
         ):
             object.__setattr__(self, name, real(f"actuator.{name}", getattr(self, name), lo, hi, unit))
+        lag = _level("actuator.time_constant", self.time_constant, 1e-4, 1.0, "s")
+        object.__setattr__(self, "time_constant", lag)
         speeds = _range("actuator.speed_range", self.speed_range, 0.0, 1e4, "rad/s")
         hover = np.sqrt(self.mass * 9.81 / (4 * self.thrust_coeff))
         if not speeds[0] < hover < speeds[1]:
@@ -448,22 +472,29 @@ class SensorNoise:
     The observed attitude is ``R exp(hat(b_R + n_R))`` and the observed rate ``Omega + b_W + n_W``: white Gaussian
     ``n`` with the given per-axis standard deviations, drawn each control step, and biases ``b`` of the given
     magnitudes in a random direction, constant over an episode. Rad and rad/s.
+
+    Each of the four levels is one value or a range ``(low, high)``: then each episode draws its own level,
+    uniformly, so the noise an episode has is not known in advance (a controller can only measure it).
     """
 
     __repr__ = _compact_repr
 
-    attitude_std: float = 0.0
-    rate_std: float = 0.0
-    attitude_bias: float = 0.0
-    rate_bias: float = 0.0
+    attitude_std: float | tuple[float, float] = 0.0
+    rate_std: float | tuple[float, float] = 0.0
+    attitude_bias: float | tuple[float, float] = 0.0
+    rate_bias: float | tuple[float, float] = 0.0
 
     def __post_init__(self) -> None:
-        for name, hi in (("attitude_std", 0.5), ("rate_std", 5.0), ("attitude_bias", 0.5), ("rate_bias", 5.0)):
-            object.__setattr__(self, name, real(f"noise.{name}", getattr(self, name), 0.0, hi))
+        for name, hi, unit in (
+            ("attitude_std", 0.5, "rad"), ("rate_std", 5.0, "rad/s"), ("attitude_bias", 0.5, "rad"),
+            ("rate_bias", 5.0, "rad/s"),
+        ):  # fmt: skip
+            object.__setattr__(self, name, _level(f"noise.{name}", getattr(self, name), 0.0, hi, unit))
 
     @property
     def enabled(self) -> bool:
-        return self.attitude_std > 0 or self.rate_std > 0 or self.attitude_bias > 0 or self.rate_bias > 0
+        return any(_bounds(getattr(self, name))[1] > 0 for name in ("attitude_std", "rate_std", "attitude_bias",
+                                                                       "rate_bias"))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -477,6 +508,10 @@ class Disturbance:
     ``gust_magnitude`` (range, N m): a gust, an event within the episode: at a time uniform in ``gust_time`` (s) the
     external torque steps by a torque of this magnitude in a random direction, and keeps it to the episode's end
     (it takes effect from the first physics step that starts at or after that time).
+
+    ``axis_scale``: every torque above is multiplied by it per body axis after it is drawn (a quadrotor's yaw
+    authority is small, and so are the yaw moments of the air around it: ``(1, 1, 0.1)`` keeps a disturbance within
+    what the rotor model can answer about z).
     """
 
     __repr__ = _compact_repr
@@ -489,8 +524,16 @@ class Disturbance:
     impulse_duration: float = 0.02
     gust_magnitude: tuple[float, float] = (0.0, 0.0)
     gust_time: tuple[float, float] = (1.0, 9.0)
+    axis_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
+        try:
+            scale = tuple(real(f"disturbance.axis_scale[{k}]", v, 0.0, 1.0) for k, v in enumerate(self.axis_scale))
+        except TypeError:
+            scale = ()
+        if len(scale) != 3:
+            raise ValueError(f"disturbance.axis_scale must be three factors in [0, 1], got {self.axis_scale!r}")
+        object.__setattr__(self, "axis_scale", scale)
         object.__setattr__(self, "gust_time", _range("disturbance.gust_time", self.gust_time, 0.0, 1e4, "s"))
         for name in ("constant", "sine_amplitude", "impulse_magnitude", "gust_magnitude"):
             object.__setattr__(self, name, _range(f"disturbance.{name}", getattr(self, name), 0.0, 10.0, "N m"))
@@ -516,7 +559,7 @@ class Disturbance:
 
         A generator draws, in this order: the constant's magnitude and direction, the sines' amplitudes, signs,
         frequencies and phases, then (impulses only) the gaps between impulses, their magnitudes and directions,
-        then (gusts only) the gust's time, magnitude and direction.
+        then (gusts only) the gust's time, magnitude and direction. The torques are then scaled by ``axis_scale``.
         """
         n, m = len(rngs), MAX_IMPULSES
         magnitude, amplitude, sines = np.empty((n, 1)), np.empty((n, 3)), np.empty((n, 6))
@@ -548,6 +591,10 @@ class Disturbance:
         if gusts:
             gust_start = _within(self.gust_time, gust[:, :1])
             gust_torque = _within(self.gust_magnitude, gust[:, 1:]) * _units(gust_direction)
+        if self.axis_scale != (1.0, 1.0, 1.0):
+            scale = np.array(self.axis_scale)
+            const, amplitude, gust_torque = const * scale, amplitude * scale, gust_torque * scale
+            pulses = (pulses.reshape(n, m, 3) * scale).reshape(n, m * 3)
         return np.hstack((const, amplitude, omega, phase, starts, pulses, gust_start, gust_torque))
 
 
@@ -588,6 +635,9 @@ class Episode:
     rotor_efficiency: np.ndarray  # (4,) the rotors' efficiencies from the fault on
     payload_time: float  # s, the payload change (PayloadDist.change); inf: none
     J_after: np.ndarray  # (3, 3) kg m^2, J_static from the payload change on
+    noise_std: np.ndarray  # (2,) white noise standard deviations of the attitude (rad) and rate (rad/s)
+    latency: int  # physics steps between a command and its effect
+    lag: float  # s, the rotors' time constant (ActuatorModel.time_constant)
 
     def __getitem__(self, i: int) -> Episode:
         """Episode ``i`` of ``N``."""
@@ -596,7 +646,8 @@ class Episode:
         return Episode(
             self.J_static[i], self.liquid[i], references.SumOfSines._trusted(*rows), self.R0[i], self.Omega0[i],
             self.payload_centre[i], self.disturbance[i], self.sensor_bias[i], self.noise_seed[i], self.fault_time[i],
-            self.rotor_efficiency[i], self.payload_time[i], self.J_after[i],
+            self.rotor_efficiency[i], self.payload_time[i], self.J_after[i], self.noise_std[i], self.latency[i],
+            self.lag[i],
         )  # fmt: skip
 
 
@@ -615,7 +666,7 @@ class Task:
     actuator: ActuatorModel = field(default_factory=ActuatorModel)
     noise: SensorNoise = field(default_factory=SensorNoise)
     disturbance: Disturbance = field(default_factory=Disturbance)
-    latency: int = 0  # physics steps between a command and its effect
+    latency: int | tuple[int, int] = 0  # physics steps between a command and its effect; a range: drawn per episode
 
     def __post_init__(self) -> None:
         for name, cls in (
@@ -633,8 +684,22 @@ class Task:
                 raise ValueError(f"{name} must be a {cls.__name__} or a mapping, got {type(value).__name__}")
         object.__setattr__(self, "nominal_factor", real("nominal_factor", self.nominal_factor, 0.5, 1.5))
         object.__setattr__(self, "inertia_scale", _range("inertia_scale", self.inertia_scale, 0.5, 2.0, ""))
-        if not (isinstance(self.latency, int | np.integer) and 0 <= self.latency <= 100):
-            raise ValueError(f"latency must be an integer in [0, 100] physics steps, got {self.latency!r}")
+        latency = self.latency
+        pair = isinstance(latency, Sequence | np.ndarray) and not isinstance(latency, str)
+        values = list(latency) if pair else [latency]
+        if not (
+            len(values) == (2 if pair else 1) and values[0] <= values[-1]
+            and all(isinstance(v, int | np.integer) and not isinstance(v, bool) and 0 <= v <= 100 for v in values)
+        ):  # fmt: skip
+            raise ValueError(
+                f"latency must be an integer in [0, 100] physics steps, or a range (low, high) of them, got {latency!r}"
+            )
+        object.__setattr__(self, "latency", (int(values[0]), int(values[1])) if pair else int(latency))
+
+    @property
+    def max_latency(self) -> int:
+        """The largest latency (physics steps) an episode of this task may have."""
+        return int(_bounds(self.latency)[1])
 
     @property
     def nominal_inertia(self) -> np.ndarray:
@@ -654,7 +719,8 @@ class Task:
 
         A generator's draws come in a fixed order: payload, inertia scale, reference, initial state, then only
         for the realism options that are on: disturbances, sensor biases, the noise generator's seed, the rotor
-        fault, the payload change, the slosh's start. Each
+        fault, the payload change, the slosh's start, then for each level given as a range (a per-episode level):
+        the noise's two standard deviations, the two bias magnitudes, the latency, the rotor lag. Each
         distribution draws from every generator in turn, then maps all the draws at once (this runs at every
         reset of a vector env)."""
         n = len(rngs)
@@ -673,12 +739,18 @@ class Task:
             for g, rng in zip(normals, rngs, strict=True):
                 rng.standard_normal(out=g)  # the directions of the two biases
                 seeds.append(int(rng.integers(2**63)))
-            noise = self.noise
-            bias = np.hstack((noise.attitude_bias * _units(normals[:, :3]), noise.rate_bias * _units(normals[:, 3:])))
             noise_seeds = tuple(seeds)
         fault_time, efficiency = self.actuator.sample_faults(rngs)
         change_time = self.payload.sample_change(rngs)
         liquid[:, layout.LIQUID.start] = self.payload.sample_slosh(rngs)
+        noise = self.noise
+        noise_std = np.stack([_draw_level(noise.attitude_std, rngs), _draw_level(noise.rate_std, rngs)], axis=1)
+        bias_magnitude = [_draw_level(noise.attitude_bias, rngs)[:, None], _draw_level(noise.rate_bias, rngs)[:, None]]
+        if self.noise.enabled:
+            bias = np.hstack((bias_magnitude[0] * _units(normals[:, :3]), bias_magnitude[1] * _units(normals[:, 3:])))
+        low, high = _bounds(self.latency)
+        latency = np.array([rng.integers(low, high + 1) for rng in rngs]) if high > low else np.full(n, low)
+        lag = _draw_level(self.actuator.time_constant, rngs)
         bare = scale[:, None, None] * inertia.J0
         J_static, J_after = bare + dJ, bare + dJ
         if self.payload.change == "pickup":
@@ -687,7 +759,7 @@ class Task:
             J_after = bare
         return Episode(
             J_static, liquid, ref, R0, Omega0, centre, dist, bias, noise_seeds, fault_time, efficiency, change_time,
-            J_after,
+            J_after, noise_std, latency, lag,
         )  # fmt: skip
 
 
@@ -741,8 +813,29 @@ PRESETS: dict[str, Task] = {
         ),
         latency=5,
     ),
+    # Real sensing and actuation with levels drawn per episode (the benchmark's suite v2 builds on it): the rotor
+    # model with a lag of 10-40 ms, sensor noise from a tenth to twice the realistic task's, biases, 0-8 ms of
+    # latency and small external torques (weak about yaw, as the rotors are).
+    "real": Task(
+        "real",
+        reference=ReferenceDist(
+            "random_smooth", {"max_angle": 0.5, "max_rate": 0.8, "omega_range": (0.2, 2.0), "axis_scale": (1, 1, 0.1)}
+        ),
+        initial=_SMALL_INITIAL,
+        inertia_scale=(1.0, 1.25),
+        actuator=ActuatorModel(enabled=True, time_constant=(0.01, 0.04)),
+        noise=SensorNoise(
+            attitude_std=(0.0005, 0.01), rate_std=(0.002, 0.04), attitude_bias=(0.0, 0.01), rate_bias=(0.0, 0.02)
+        ),
+        disturbance=Disturbance(
+            constant=(0.0, 0.02), sine_amplitude=(0.0, 0.01), impulse_rate=0.2, impulse_magnitude=(0.0, 0.2),
+            axis_scale=(1.0, 1.0, 0.1),
+        ),  # fmt: skip
+        latency=(0, 8),
+    ),
 }
-"""Named tasks. ``sim*`` reproduce the paper's simulations; the others back the registered environments."""
+"""Named tasks. ``sim*`` reproduce the paper's simulations; ``real`` is the base of the benchmark's ranked tasks;
+the others back the registered environments."""
 
 
 def get_task(task: str | Task | Mapping[str, Any]) -> Task:

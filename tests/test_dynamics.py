@@ -198,11 +198,12 @@ def _advance_args(n, n_sub, h, rates, latency=0, actuator_on=False):
     bodies["R"][:] = so3.exp(rng.normal(size=(n, 3)))
     bodies["Omega"][:] = rates * so3.exp(rng.normal(size=(n, 3)))[:, 0]
     bodies["J_static"][:], bodies["rotor_speed"][:] = J3, 515.0
+    bodies["lag_decay"][:], bodies["latency"][:] = np.exp(-h / 0.02), max(latency - 1, 0)  # (a queue of latency slots)
     action = rng.uniform(-1.0, 1.0, size=(n, 3))
     params = np.zeros(layout.size(layout.PARAMS))
     P = layout.PARAMS
     params[P.max_torque.start : P.max_torque.stop] = 2.0
-    actuator = [4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2, np.exp(-h / 0.02)]  # layout.ACTUATOR
+    actuator = [4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2]  # layout.ACTUATOR
     params[P.actuator.start : P.actuator.stop] = actuator
     config = layout.StepConfig.plant_only(n_sub, h)._replace(actuator_on=actuator_on)
     torques, flags = np.empty((3, n, 3)), np.zeros((4, n), dtype=bool)

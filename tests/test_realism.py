@@ -191,6 +191,11 @@ def test_same_seed_same_noise_and_disturbances_and_vector_equals_single():
         (lambda: tasks.Disturbance(impulse_rate=-1.0), "disturbance.impulse_rate must lie in"),
         (lambda: tasks.Task(latency=-1), r"latency must be an integer in \[0, 100\]"),
         (lambda: tasks.Task(latency=2.5), "latency must be an integer"),
+        (lambda: tasks.Task(latency=(3, 1)), r"or a range \(low, high\) of them, got \(3, 1\)"),
+        (lambda: tasks.Task(latency=(0, 101)), "latency must be an integer in"),
+        (lambda: tasks.SensorNoise(attitude_std=(0.02, 0.01)), r"noise.attitude_std must satisfy 0.0 <= low <= high"),
+        (lambda: tasks.SensorNoise(rate_bias=(0.0, 9.0)), r"noise.rate_bias must satisfy .* <= 5.0 rad/s"),
+        (lambda: tasks.ActuatorModel(time_constant=(0.01, 2.0)), r"actuator.time_constant must satisfy"),
     ],
 )
 def test_invalid_realism_options_raise_named_errors(make, match):
@@ -258,3 +263,79 @@ def test_a_rotor_fault_scales_one_rotors_thrust_and_drag_from_its_time():
     with pytest.raises(ValueError, match="actuator.fault_loss needs the rotor model"):
         tasks.ActuatorModel(fault_loss=(0.2, 0.5))
     assert QuadSO3TrackEnv(task="realistic").reset(seed=0)[1]["rotor_fault_time"] == np.inf
+
+
+# -- levels drawn per episode ----------------------------------------------------------------------------------------
+
+LEVELS = {
+    "noise": {"attitude_std": (0.001, 0.02), "rate_std": (0.005, 0.1), "attitude_bias": (0.0, 0.01),
+              "rate_bias": (0.0, 0.05)},
+    "actuator": {"enabled": True, "time_constant": (0.01, 0.05)},
+    "latency": (0, 6),
+}  # fmt: skip
+
+
+def test_a_single_value_and_the_range_of_one_value_give_the_same_episodes():
+    """A level given as one value draws nothing; a range of zero width neither: the same episodes, bit for bit."""
+    actions = np.random.default_rng(0).uniform(-0.2, 0.2, size=(25, 3))
+    fixed = {"noise": {"attitude_std": 0.01, "rate_bias": 0.03}, "actuator": {"enabled": True}, "latency": 3}
+    ranges = {"noise": {"attitude_std": (0.01, 0.01), "rate_bias": [0.03, 0.03]},
+              "actuator": {"enabled": True, "time_constant": (0.02, 0.02)}, "latency": (3, 3)}  # fmt: skip
+    a, _, _ = _run(QuadSO3TrackEnv(task=_task(**fixed)), actions)
+    b, _, _ = _run(QuadSO3TrackEnv(task=_task(**ranges)), actions)
+    np.testing.assert_array_equal(a, b)
+    assert repr(_task(**fixed)).count("latency=3") == 1  # a single value stays a number (the suite digest too)
+
+
+def test_levels_are_drawn_per_episode_from_their_ranges():
+    env = QuadSO3TrackVectorEnv(num_envs=64, task=_task(**LEVELS))
+    env.reset(seed=2)
+    core = env.core
+    std, bias = core.noise_std, core.sensor_bias
+    assert np.all((std[:, 0] >= 0.001) & (std[:, 0] <= 0.02)) and np.all((std[:, 1] >= 0.005) & (std[:, 1] <= 0.1))
+    assert np.ptp(std[:, 0]) > 0.01 and np.ptp(std[:, 1]) > 0.05  # spread over the range
+    assert np.all(np.linalg.norm(bias[:, :3], axis=1) <= 0.01 + 1e-15)
+    assert np.all(np.linalg.norm(bias[:, 3:], axis=1) <= 0.05 + 1e-15)
+    assert set(core.latency.astype(int)) == set(range(7))  # every whole number of the range, both ends included
+    assert core.command_queue.shape[0] == 7  # one slot more than the largest latency
+    lag = -core.physics_dt / np.log(core.lag_decay)  # the time constants back
+    assert np.all((lag >= 0.01 - 1e-12) & (lag <= 0.05 + 1e-12)) and np.ptp(lag) > 0.02
+    again = QuadSO3TrackVectorEnv(num_envs=64, task=_task(**LEVELS))
+    again.reset(seed=2)
+    np.testing.assert_array_equal(again.core.noise_std, std)  # a seed fixes the levels
+
+
+def test_each_episode_has_its_own_latency():
+    """Envs of one batch with different latencies delay the command by their own number of physics steps."""
+    task = _task(latency=(0, 5))
+    env = QuadSO3TrackVectorEnv(num_envs=24, task=task, control_dt=1e-3)
+    env.reset(seed=1)
+    latency = env.core.latency.astype(int)
+    assert set(latency) == set(range(6))
+    commands = np.random.default_rng(4).uniform(-0.5, 0.5, size=(15, 24, 3))
+    applied = np.array([env.step(c)[4]["torque"] for c in commands])
+    for i, d in enumerate(latency):
+        expected = np.vstack((np.zeros((d, 3)), commands[: 15 - d, i])) * 2.0
+        np.testing.assert_allclose(applied[:, i], expected, atol=1e-15)
+
+
+def test_each_episode_has_its_own_noise_level_and_rotor_lag():
+    """The measured rates' white noise has each episode's standard deviation; each episode's rotors follow a step
+    of the command with their own time constant."""
+    task = _task(noise={"rate_std": (0.01, 0.2)}, initial={"angle": (0, 0), "rate": (0, 0)})
+    env = QuadSO3TrackVectorEnv(num_envs=6, task=task)
+    env.reset(seed=3)
+    errors = []
+    for _ in range(800):
+        obs, *_ = env.step(np.zeros((6, 3)))
+        errors.append(obs[:, 3:6] - env.core.Omega)
+    np.testing.assert_allclose(np.std(errors, axis=(0, 2)), env.core.noise_std[:, 1], rtol=0.06)
+    lagged = _task(actuator={"enabled": True, "time_constant": (0.005, 0.1)}, initial={"angle": (0, 0), "rate": (0, 0)})
+    env = QuadSO3TrackVectorEnv(num_envs=4, task=lagged, control_dt=1e-3)
+    env.reset(seed=0)
+    decay = env.core.lag_decay.copy()
+    assert np.ptp(-env.core.physics_dt / np.log(decay)) > 0.03  # time constants far apart
+    roll = np.array([env.step(np.tile([0.01, 0.0, 0.0], (4, 1)))[4]["torque"][:, 0] for _ in range(200)])
+    # the speeds approach their targets as 1 - decay^m after m steps; near hover the torque follows them linearly
+    m = np.arange(1, 201)[:, None]
+    np.testing.assert_allclose(roll / 0.02, 1 - decay[None, :] ** m, atol=0.01)

@@ -284,6 +284,7 @@ class Suite(StrictModel):
     version: str  # a change of tasks, episode length, transient or seeds is a new version
     suite: Name  # the suite's name; results merge only within one name and version
     description: Text = ""
+    ranked: bool = True  # False: a track whose scores are reported without a ranking (version 1, the ideal track)
     episode_steps: Annotated[int, pydantic.Field(ge=1)]  # control steps per episode
     episodes: Annotated[int, pydantic.Field(ge=1, le=SEED_STRIDE)]  # per task, one vector env batch
     heldout_seed: int
@@ -392,5 +393,9 @@ def parse_suite(data: Any, path: str | Path | None = None) -> Suite:
 
 
 def load_suite(path: str | Path = DEFAULT_SUITE) -> Suite:
-    """Read and validate a suite file (:data:`LeaderboardError`, a ValueError, on any problem)."""
+    """Read and validate a suite file (:data:`LeaderboardError`, a ValueError, on any problem). A name without a
+    file of that name, such as ``v1``, is a suite of the package (:data:`SUITES`)."""
+    packaged = SUITES / f"{path}.yaml"
+    if not Path(path).exists() and Path(path).name == str(path) and packaged.exists():
+        path = packaged
     return parse_suite(load_yaml(path, "suite file"), path)

@@ -321,7 +321,7 @@ def step_batch(R, W, torque, J, J_dot, h):
 def _keep(rotor_speed, queue, lo, head, speeds, slots) -> None:
     """Copy what :func:`_advance_block` changes in place, so that it can give a block back unchanged: the rotor
     speeds of bodies ``lo, lo + 1, ...`` into ``speeds`` (``(B, 4)``, or ``(0, 4)`` without the rotor model) and
-    their entries of the queue's slots ``head, head + 1, ...`` (mod latency) into ``slots`` (``(count, B, 3)``,
+    their entries of the queue's slots ``head, head + 1, ...`` (mod its length) into ``slots`` (``(count, B, 3)``,
     the slots a control step uses). Element by element: a slice assignment would compile numba's shape-error
     formatting, seconds of a cold start. A kernel of its own: inlined, these loops cost about half a second of
     one."""
@@ -407,8 +407,8 @@ def _plant_views(state, n):
     S = STATE
     return (view(state, n, S.R), view(state, n, S.Omega), view(state, n, S.time), view(state, n, S.J_static),
             view(state, n, S.liquid), view(state, n, S.disturbance), view(state, n, S.rotor_speed),
-            view(state, n, S.fault_time), view(state, n, S.rotor_efficiency), view(state, n, S.payload_time),
-            view(state, n, S.J_after))  # fmt: skip
+            view(state, n, S.lag_decay), view(state, n, S.fault_time), view(state, n, S.rotor_efficiency),
+            view(state, n, S.payload_time), view(state, n, S.J_after), view(state, n, S.latency))  # fmt: skip
 
 
 @kernel
@@ -417,8 +417,9 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
     step left the series' range: this build (``_redo = _no_redo``) then leaves the block as it found it, for
     :func:`advance_exact` (``_redo = _rkmk4_redo``), which redoes such steps with the closed forms. The closed
     forms are compiled only when first needed: they were a sixth of a cold start."""
-    n, latency = has_liquid.shape[0], queue.shape[0]
-    R, W, time, J_static, liquid, disturbance, rotor_speed, fault_time, efficiency, payload_time, J_after = plant
+    n, slots_in_queue = has_liquid.shape[0], queue.shape[0]
+    (R, W, time, J_static, liquid, disturbance, rotor_speed, lag_decay, fault_time, efficiency, payload_time, J_after,
+     latency) = plant
     actuator = params[PARAMS.actuator.start : PARAMS.actuator.stop]
     command, applied = torques[TORQUES.torque_command], torques[TORQUES.torque]
     disturbance_mean, saturated = torques[TORQUES.disturbance_torque], flags[FLAGS.actuator_saturated]
@@ -426,7 +427,7 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
     lo = block * BLOCK
     B = min(n, lo + BLOCK) - lo
     if _ALL_MODELS:  # what the models change in place, kept to give the block back unchanged
-        speeds, slots = np.empty((B if config.actuator_on else 0, 4)), np.empty((min(n_sub, latency), B, 3))
+        speeds, slots = np.empty((B if config.actuator_on else 0, 4)), np.empty((min(n_sub, slots_in_queue), B, 3))
         _keep(rotor_speed, queue, lo, head, speeds, slots)
     ws, tau = np.empty(_WS_ROWS * BLOCK), np.empty((3, B))  # the workspace; the torque of a substep
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
@@ -476,10 +477,13 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
     for s in range(n_sub):
         for j in range(B):
             i = lo + j
-            if _ALL_MODELS and latency > 0:
-                slot = (head + s) % latency
+            if _ALL_MODELS and slots_in_queue > 0:  # the command in, the one issued latency[i] steps before out
+                slot = (head + s) % slots_in_queue
+                past = (slot + slots_in_queue - int(latency[i])) % slots_in_queue
                 for k in range(3):
-                    tau[k, j], queue[slot, i, k] = queue[slot, i, k], command[i, k]
+                    queue[slot, i, k] = command[i, k]
+                for k in range(3):
+                    tau[k, j] = queue[past, i, k]
             else:
                 for k in range(3):
                     tau[k, j] = command[i, k]
@@ -490,7 +494,7 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
                 )  # fmt: skip
                 for r in range(4):
                     target = np.sqrt(speed_sq[r])
-                    rotor_speed[i, r] = target + (rotor_speed[i, r] - target) * actuator[A.lag_decay]
+                    rotor_speed[i, r] = target + (rotor_speed[i, r] - target) * lag_decay[i]
                     speed_sq[r] = rotor_speed[i, r] * rotor_speed[i, r]
                 if t[j] >= fault_time[i]:  # a rotor has lost efficiency: less thrust and drag for its speed
                     for r in range(4):
@@ -544,8 +548,10 @@ def _advance(action, state, params, has_liquid, queue, head, config, torques, fl
     The command is ``clip(action, -1, 1) * max_torque`` (N m, written to ``torques.torque_command``). Returns 0,
     having changed nothing, if ``action`` has a non-finite entry, else 1; or 2 if some blocks of bodies are left
     for :func:`advance_exact`, which their bodies' ``flags.pending`` mark (a body's step left the series' range,
-    ``|Omega| h`` large: never at the env's defaults). Per physics step: the command issued ``queue.shape[0]``
-    steps earlier (the latency queue, a ring buffer at ``head``), through the rotor model (``PARAMS.actuator``),
+    ``|Omega| h`` large: never at the env's defaults). Per physics step: the command issued ``STATE.latency``
+    steps earlier (the latency queue: a ring buffer at ``head`` whose slots outnumber every body's latency; each
+    step writes the command in at ``head + s`` first), through the rotor model (``PARAMS.actuator``, the body's lag
+    ``STATE.lag_decay``),
     plus the disturbance torque at the step's start, held over the step; the liquid's inertia at the RK4 stage
     times (its phase exact at the control step's start, then shifted half a physics step at a time by the
     addition formulas, which agree with the direct evaluation to about 1e-15 over a control step). Writes the
@@ -596,10 +602,10 @@ _ADVANCE = ((advance_serial, advance_parallel), (advance_serial_lean, advance_pa
 """The drivers by ``[lean][parallel]``."""
 
 
-def uses_optional_models(config, latency: int) -> bool:
+def uses_optional_models(config, queue_slots: int) -> bool:
     """Whether a control step needs the hot loop's full build (the rotor model, the disturbance, a payload change
     or a latency queue), or can run the ``lean`` one (see :data:`_ALL_MODELS`)."""
-    return bool(config.actuator_on or config.disturbance_on or config.payload_change_on or latency > 0)
+    return bool(config.actuator_on or config.disturbance_on or config.payload_change_on or queue_slots > 0)
 
 
 def advance(action, state, params, has_liquid, queue, head, config, torques, flags) -> bool:

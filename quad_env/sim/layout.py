@@ -99,11 +99,9 @@ MAX_IMPULSES = 8
 LIQUID = rows("Liquid", ["mass", "r_max", "tau", "omega", "phase", "height", "radius", "start"])
 """A liquid payload's parameters (kg, m, s, rad/s, rad, m, m, s; see ``quad_env.inertia.liquid_inertia``)."""
 
-ACTUATOR = rows(
-    "Actuator", ["thrust", "thrust_coeff", "arm", "drag_ratio", "speed_sq_low", "speed_sq_high", "lag_decay"]
-)
-"""The rotor model's constants: hover thrust (N), b, d, k / b (eq 11), squared speed limits ((rad/s)^2) and the
-first-order lag's decay per physics step, ``exp(-h / time_constant)``."""
+ACTUATOR = rows("Actuator", ["thrust", "thrust_coeff", "arm", "drag_ratio", "speed_sq_low", "speed_sq_high"])
+"""The rotor model's constants: hover thrust (N), b, d, k / b (eq 11) and squared speed limits ((rad/s)^2). The
+lag is an episode's (``STATE.lag_decay``)."""
 
 DISTURBANCE = fields(
     "Disturbance",
@@ -132,6 +130,8 @@ STATE = fields(
         ("liquid", (len(LIQUID),)),  # LIQUID
         ("disturbance", (size(DISTURBANCE),)),  # DISTURBANCE
         ("rotor_speed", (4,)),  # rad/s, actuator model state
+        ("lag_decay", ()),  # the rotors' first-order lag: decay per physics step, exp(-h / time_constant)
+        ("latency", ()),  # physics steps between a command and its effect (a whole number; < the queue's length)
         ("fault_time", ()),  # s, from when the rotors have rotor_efficiency (inf: never)
         ("rotor_efficiency", (4,)),  # the rotors' efficiencies (thrust and drag per squared speed) after the fault
         ("payload_time", ()),  # s, the payload changes at the first control step from then on (inf: never)
@@ -141,6 +141,7 @@ STATE = fields(
         ("ref_omega", (3, MAX_TERMS)),  # rad/s
         ("ref_phase", (3, MAX_TERMS)),  # rad
         ("sensor_bias", (6,)),  # attitude (rad) and rate (rad/s) biases
+        ("noise_std", (2,)),  # attitude (rad) and rate (rad/s) white noise standard deviations
         ("noise", (6,)),  # standard-normal draws of the current observation's white noise
     ],
 )
@@ -171,7 +172,6 @@ PARAMS = fields(
     [
         ("max_torque", (3,)),  # N m per axis: torque = clip(action, -1, 1) * max_torque
         ("actuator", (len(ACTUATOR),)),  # ACTUATOR
-        ("noise_std", (2,)),  # attitude (rad), rate (rad/s) white noise
         ("weights", (len(REWARD_WEIGHTS),)),  # REWARD_WEIGHTS
         ("obs_low", (0,)),  # then the observation's bounds: low (obs_dim entries), high (obs_dim)
     ],

@@ -49,9 +49,9 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
     offset, amplitude = view(state, n, STATE.ref_offset), view(state, n, STATE.ref_amplitude)
     omega, phase = view(state, n, STATE.ref_omega), view(state, n, STATE.ref_phase)
     bias, noise = view(state, n, STATE.sensor_bias), view(state, n, STATE.noise)
+    noise_std = view(state, n, STATE.noise_std)
     J_static, liquid = view(state, n, STATE.J_static), view(state, n, STATE.liquid)
     terms = counters[COUNTERS.ref_terms]
-    noise_std = params[PARAMS.noise_std.start : PARAMS.noise_std.stop]
     weights = params[PARAMS.weights.start : PARAMS.weights.stop]
     low, high = params[PARAMS.obs_low.start : PARAMS.obs_low.start + d], params[PARAMS.obs_low.start + d :]
     max_rate, max_error_angle = config.max_rate, config.max_error_angle
@@ -70,13 +70,13 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
         desired_body_rates_into(z, zd, zdd, Wd, Wdd, jr, jr_dot)
         if _ALL_MODELS and config.noise_on:
             for k in range(3):
-                v[k] = bias[i, k] + noise_std[0] * noise[i, k]
+                v[k] = bias[i, k] + noise_std[i, 0] * noise[i, k]
             exp_into(v, E)
             for a in range(3):
                 for b in range(3):
                     Rm[a, b] = R[i, a, 0] * E[0, b] + R[i, a, 1] * E[1, b] + R[i, a, 2] * E[2, b]
             for k in range(3):
-                row[O.Omega.start + k] = W[i, k] + bias[i, 3 + k] + noise_std[1] * noise[i, 3 + k]
+                row[O.Omega.start + k] = W[i, k] + bias[i, 3 + k] + noise_std[i, 1] * noise[i, 3 + k]
         else:
             for a in range(3):
                 row[O.Omega.start + a] = W[i, a]
@@ -220,9 +220,9 @@ def cache_is_warm() -> bool:
     return True
 
 
-def is_lean(config, latency: int) -> bool:
+def is_lean(config, queue_slots: int) -> bool:
     """Whether a task's control step can run the ``lean`` build (no optional model in use)."""
-    return not (config.noise_on or config.privileged or uses_optional_models(config, latency))
+    return not (config.noise_on or config.privileged or uses_optional_models(config, queue_slots))
 
 
 def control_step_kernel(args: tuple, lean: bool):

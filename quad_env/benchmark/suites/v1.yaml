@@ -1,7 +1,8 @@
-# The quad_env benchmark suite: held-out tasks on which controllers and trained policies are compared.
+# The quad_env benchmark suite, version 1: the ideal / paper track, held-out tasks under ideal sensing and
+# actuation (plus three realistic ones). Scored, not ranked: the ranked suite is version 2 (v2.yaml).
 #
-#   python -m quad_env.leaderboard                      # every entrant below, every task
-#   python -m quad_env.leaderboard --controller geometric --model runs/ppo_residual/0
+#   python -m quad_env.leaderboard --suite v1                      # every entrant below, every task
+#   python -m quad_env.leaderboard --suite v1 --controller geometric --model runs/ppo_residual/0
 #
 # The suite is versioned. Any change to the tasks, the episode length, the transient or the seeds is a new suite
 # and must come with a new `version`. results.json stores a digest of the resolved tasks (quad_env.tasks.Task
@@ -11,6 +12,7 @@
 
 version: "1"
 suite: quad_so3_track  # name of the suite; results.json files merge only within one name and version
+ranked: false  # the ideal / paper track: scored, not ranked (the ranked suite is v2.yaml, under real conditions)
 description: >-
   Attitude tracking on SO(3) with payloads, modelling error and realism options; 12 held-out tasks, 32 episodes
   each, 10 s per episode.
