@@ -14,8 +14,9 @@ process), ``--tasks NAME ...`` (default every task of the suite), ``--episodes N
 
 Objective
 ---------
-Exactly the leaderboard's overall score: the geometric mean over the suite's tasks of ``IQM IAE (candidate) /
-IQM IAE (reference)``, the reference being the suite's ``reference`` entrant (``pd_paper``, the published gains).
+Exactly the leaderboard's overall score: the geometric mean over the suite's tasks of the paired per-task ratio
+``exp(IQM over episodes of log(IAE (candidate) / IAE (reference)))`` on the same episodes, the reference being the
+suite's ``reference`` entrant (``pd_paper``, the published gains).
 Every (controller, task) pair is run by :func:`quad_env.benchmark.evaluate_pair` (the leaderboard's env, rollout,
 ``episode_metrics`` with the suite's transient and ``aggregate``) and scored by
 :func:`quad_env.benchmark.compute_scores`; nothing of the scoring is re-implemented here. Lower is better; the
@@ -323,7 +324,7 @@ class TuningObjective:
         }
         s = compute_scores(doc, intervals=False)["scores"][name]
         if s["overall"] is None:
-            raise TuneError(f"the reference {ref!r} has a zero IQM IAE on some task; scores are undefined")
+            raise TuneError(f"the scores against the reference {ref!r} are undefined on some task (a missing episode IAE)")
         return float(s["overall"]), {t: float(v) for t, v in s["tasks"].items()}
 
     def __call__(self, policy: str, kwargs: Mapping[str, Any]) -> tuple[float, dict[str, float]]:
@@ -593,8 +594,8 @@ def metadata(result: TuneResult, suite: Suite, command: str) -> dict[str, Any]:
         "kwargs_file_of": spec.tuned_entrant,
         "published_entrant": spec.published_entrant,
         "objective": (
-            f"leaderboard overall score: geometric mean over the tasks of IQM IAE / IQM IAE of {suite.reference} "
-            "(lower is better; 1 = the reference), on the tuning seeds below"
+            "leaderboard overall score: geometric mean over the tasks of exp(IQM of the per-episode log(IAE / IAE of "
+            f"{suite.reference})) (lower is better; 1 = the reference), on the tuning seeds below"
         ),
         "objective_published": _r(result.objective_published),
         "objective_tuned": _r(result.objective_tuned),

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from scipy import stats
 
 from baselines import tune as T
 from quad_env import benchmark
@@ -73,11 +74,15 @@ def test_tuned_gains_no_worse_than_published_on_the_tuning_seeds(tuned, objectiv
 
 
 def test_objective_is_the_leaderboard_score(objective, suite):
-    """Geometric mean over tasks of IQM IAE ratios to the reference, recomputed from evaluate_pair aggregates."""
+    """Geometric mean over tasks of the paired per-task ratios to the reference (exp of the IQM of the per-episode
+    log-ratios), recomputed from evaluate_pair's per-episode IAEs."""
     kwargs = {"k_R": 12.0, "k_Omega": 2.0, "scale_with_inertia": True}
     results = objective.run("baselines.geometric:GeometricLee", kwargs)
     ref = objective.reference_results()
-    ratios = [results[t]["aggregate"]["iae_iqm"] / ref[t]["aggregate"]["iae_iqm"] for t in TASKS]
+    ratios = [
+        math.exp(stats.trim_mean(np.log(np.divide(results[t]["episodes"]["iae"], ref[t]["episodes"]["iae"])), 0.25))
+        for t in TASKS
+    ]
     overall, per_task = objective.score(results)
     assert overall == pytest.approx(math.exp(np.mean(np.log(ratios))), rel=1e-12)
     assert per_task == pytest.approx(dict(zip(TASKS, ratios, strict=True)), rel=1e-12)
