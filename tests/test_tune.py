@@ -24,7 +24,7 @@ QUIET = lambda s: None  # noqa: E731
 
 @pytest.fixture(scope="module")
 def suite():
-    return benchmark.load_suite()
+    return benchmark.load_suite("v1")
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +40,8 @@ def tuned(objective):
 
 @pytest.fixture
 def tiny_suite(tmp_path):
-    """The real suite file with only two tasks (the entrants unchanged)."""
-    data = yaml.safe_load(benchmark.DEFAULT_SUITE.read_text())
+    """Suite v1's file with only two tasks (the entrants unchanged)."""
+    data = yaml.safe_load((benchmark.SUITES / "v1.yaml").read_text())
     data["tasks"] = [t for t in data["tasks"] if t["name"] in TASKS]
     path = tmp_path / "suite.yaml"
     path.write_text(yaml.safe_dump(data))

@@ -52,7 +52,7 @@ def test_wheel_installs_and_runs_the_leaderboard(tmp_path):
     assert "wrote" in done.stdout
     doc = json.loads((out / "results.json").read_text())
     assert Path(doc["suite"]["file"]).is_relative_to(venv)  # the installed package data, not the checkout
-    assert doc["suite"]["digest"] == "7eca922c6f2d1e09" and doc["settings"]["tasks"] == ["nominal"]
+    assert doc["suite"]["digest"] == "8f2fe09712751db9" and doc["settings"]["tasks"] == ["nominal"]
     assert doc["scores"]["pd_paper"]["overall"] == pytest.approx(1.0)
     assert {p.name for p in out.iterdir()} == {"results.json", "leaderboard.md", "leaderboard.html"}
     assert sorted(p.name for p in ROOT.iterdir()) == before  # nothing (build/, *.egg-info) left in the checkout

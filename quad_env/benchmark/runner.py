@@ -240,6 +240,7 @@ def results_header(suite: Suite, settings: dict[str, Any], tasks: Sequence[TaskS
         "suite": {
             "name": suite.name,
             "version": suite.version,
+            "ranked": suite.ranked,
             "digest": suite.digest(),
             "description": suite.description,
             "file": suite.path,

@@ -14,8 +14,10 @@ Seeds: task ``k`` (0-based, in suite order) is reset with ``heldout_seed + SEED_
 batch gets ``heldout_seed + SEED_STRIDE k + i``; held-out seeds are ``>= HELDOUT_MIN`` (10,000,000), disjoint from
 the tuning, training and validation seeds (all below 1,000,000).
 
-The suites shipped with the package are package data in ``suites/`` beside this module (:data:`SUITES`); the
-default one is :data:`DEFAULT_SUITE`, with its tuned gains in ``suites/tuned/``.
+The suites shipped with the package are package data in ``suites/`` beside this module (:data:`SUITES`), loadable
+by name (``load_suite("v1")``); the default one is :data:`DEFAULT_SUITE` (version 2), with its tuned gains in
+``suites/tuned_v2/``. A suite with ``ranked: false`` (version 1, the ideal track) is scored, and its report lists the
+entrants by score without ranking them.
 """
 
 from __future__ import annotations
@@ -61,8 +63,10 @@ __all__ = [
 SUITES = Path(os.fspath(importlib.resources.files(__package__) / "suites"))
 """The suite files shipped with the package (package data, installed as files beside the modules)."""
 
-DEFAULT_SUITE = SUITES / "v1.yaml"
-"""The benchmark suite ``quad_so3_track`` version 1; its ``kwargs_file`` entries point into ``tuned/`` beside it."""
+DEFAULT_SUITE = SUITES / "v2.yaml"
+"""The ranked benchmark suite ``quad_so3_track`` version 2 (real sensing and actuation, events within the episode);
+its ``kwargs_file`` entries point into ``tuned_v2/`` beside it. ``v1.yaml`` (``load_suite("v1")``) is the unranked
+ideal track, with its gains in ``tuned/``."""
 
 HELDOUT_MIN = 10_000_000
 """Seeds at or above this are held out for the leaderboard. Tuning 0-99,999, training 100,000-899,999 and

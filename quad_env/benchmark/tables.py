@@ -121,16 +121,21 @@ def tables(doc: Mapping[str, Any]) -> list[tuple[str, str, list[str], list[list[
         f"[95% CI]: percentile bootstrap ({RESAMPLES} resamples, seed {SEED}), stratified for the overall scores: "
         "episodes resampled within each task, independently across tasks."
     )
+    ranked = doc["suite"].get("ranked", True)
+    unranked_note = "" if ranked else (
+        f"Suite version {doc['suite']['version']} is an unranked track: its entrants are listed by overall score, "
+        "not ranked. "
+    )  # fmt: skip
     out = [
         (
-            "Ranking",
-            f"{paired} Transient: the same overall score of the IAE over the transient windows (the first "
+            "Ranking" if ranked else "Scores (unranked track)",
+            f"{unranked_note}{paired} Transient: the same overall score of the IAE over the transient windows (the first "
             f"{transient} s, and {transient} s after each in-episode event: gust, rotor fault, payload pick-up or "
             f"drop, start of sloshing); tracking: of the IAE over the rest of the episode. {bootstrap} Failure "
             "rate: share of all episodes that failed (terminated), counted with e = 2 after the failure.",
             ["rank", "entrant", f"overall{ci_head}", f"transient{ci_head}", f"tracking{ci_head}", "failure rate"],
             [
-                [str(i + 1), n, *_headline_cells(scores[n]), _failure_rate(ents[n], tasks)]
+                [str(i + 1) if ranked else "·", n, *_headline_cells(scores[n]), _failure_rate(ents[n], tasks)]
                 for i, n in enumerate(doc["ranking"])
             ],
         )
@@ -252,7 +257,9 @@ def terminal_ranking(doc: Mapping[str, Any], width: int = 100) -> list[str]:
     header = ["rank", "entrant", *(f"{h}{ci_head}" for h in HEADLINES), "failures"]
     right = {0, len(header) - 1}  # rank, failures
     rows = []
-    for rank, n in [*((str(i + 1), n) for i, n in enumerate(doc["ranking"])), *(("p", n) for n in privileged)]:
+    ranked = doc["suite"].get("ranked", True)
+    order = ((str(i + 1) if ranked else "·", n) for i, n in enumerate(doc["ranking"]))
+    for rank, n in [*order, *(("p", n) for n in privileged)]:
         rows.append([rank, n, *_headline_cells(scores[n]), _failure_rate(ents[n], tasks)])
     widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(header)]
     over = sum(widths) + 2 * (len(widths) - 1) - width
@@ -268,6 +275,10 @@ def terminal_ranking(doc: Mapping[str, Any], width: int = 100) -> list[str]:
         f"Ranking (scores: paired per-episode IAE ratios to {ref} on the same episodes, IQM per task, geometric mean "
         f"over {over}; lower is better; transient: after the start and each in-episode event, tracking: the rest)"
     )
+    if not ranked:
+        intro = f"Not ranked: suite version {doc['suite']['version']} is an unranked track. " + intro.replace(
+            "Ranking (", "Scores (", 1
+        )
     notes = [intro]
     if doc["settings"]["reduced"]:
         notes.append(reduced_note(doc))
