@@ -83,6 +83,9 @@ argument        default             unit       meaning
 ``eig_bounds``  (0.5, 4.0)          -          eigenvalue box of ``J_hat`` relative to ``J0``'s extreme eigenvalues
 ==============  ==================  =========  =================================================================
 
+``attitude_filter`` (default None, off): the base class's complementary filter (:mod:`baselines.filters`); the
+control law and the estimator then read its estimates of ``R`` and ``Omega``.
+
 ``c = k_s = 8`` puts the linearized error poles at ``-8, -8``, the same as the paper's controller with ``eta = 8``,
 ``xi = 1`` (``baselines.pd_compensator``), so what the defaults add to it is the adaptation, not bandwidth; the
 leaderboard's ``adaptive_tuned`` entrant is where bandwidth is tuned. ``max_torque`` (N m) and ``dt`` (s, the
@@ -105,6 +108,9 @@ above in numbers): ``docs/results/adaptive.md``; scores on the benchmark suite: 
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -177,8 +183,9 @@ class AdaptiveGeometric(Controller):
         w0: float = 0.2,
         s0: float = 0.3,
         eig_bounds: tuple[float, float] = (0.5, 4.0),
+        attitude_filter: Mapping[str, Any] | None = None,
     ):
-        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt)
+        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
         for name, value in (("c", c), ("k_s", k_s), ("w0", w0)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
@@ -224,6 +231,7 @@ class AdaptiveGeometric(Controller):
         mask = np.asarray(mask, dtype=bool).reshape(-1)
         self.theta_hat[mask] = self.theta0
         self._started[mask] = False
+        super().reset_envs(mask)
 
     @property
     def J_hat(self) -> np.ndarray:

@@ -6,14 +6,31 @@ A controller maps a batch of observations ``(N, obs_dim)`` (layout ``quad_env.co
 per env, allocated by :meth:`Controller.reset` and re-initialized per row by :meth:`Controller.reset_envs`.
 :meth:`Controller.predict` has stable-baselines3's signature, so ``evaluate_policy`` and our evaluator treat
 controllers and trained models alike.
+
+Options every controller accepts (base-class keywords, forwarded by each subclass):
+
+* ``attitude_filter`` (default None: off): a complementary filter on SO(3) between the sensors and the control law,
+  ``{"kind": "complementary", "attitude_cutoff": 10.0, "rate_cutoff": 40.0, "rate_filter": "alpha_beta"}``
+  (cutoffs in rad/s; :mod:`baselines.filters`). :meth:`Controller.__call__` (and so :meth:`Controller.predict`)
+  passes each raw observation through it and :meth:`Controller.torque` sees the estimates; calling
+  :meth:`Controller.torque` directly bypasses it.
+
+Per-env state. Options that keep state (the filter; the integral action and disturbance observer of
+:mod:`baselines.integral`, where a controller has them) are registered with :meth:`Controller._add_state`;
+:meth:`Controller.reset` and :meth:`Controller.reset_envs` reset them with the controller, and
+:attr:`Controller.stateful` tells a caller (a residual wrapper, for one) that the controller must be called exactly
+once per step and told of new episodes. Subclasses that override :meth:`Controller.reset_envs` call
+``super().reset_envs(mask)``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
+from baselines.filters import AttitudeFilter
 from quad_env.core import OBS_LAYOUT
 
 __all__ = ["Controller", "split_obs"]
@@ -26,15 +43,23 @@ def split_obs(obs: np.ndarray) -> dict[str, np.ndarray]:
 
 
 class Controller:
-    """Base class of the classical controllers. Subclasses implement :meth:`torque` (and :meth:`reset_envs` if
-    they keep state).
+    """Base class of the classical controllers. Subclasses implement :meth:`torque`; per-env state is kept in
+    objects registered with :meth:`_add_state`, or by overriding :meth:`reset` and :meth:`reset_envs` (which then
+    call ``super()``'s).
 
     Arguments: ``nominal_inertia`` (3, 3) kg m^2, the inertia the controller is told (the env's
     ``nominal_inertia``, never the plant's); ``max_torque`` (N m, scalar or per axis) to normalize torques into
-    actions; ``dt`` (s) the control step, for controllers that integrate.
+    actions; ``dt`` (s) the control step, for controllers that integrate; ``attitude_filter`` (None or a mapping of
+    :class:`baselines.filters.AttitudeFilter` options; the module docstring).
     """
 
-    def __init__(self, nominal_inertia: np.ndarray, max_torque: float | np.ndarray = 2.0, dt: float = 0.01):
+    def __init__(
+        self,
+        nominal_inertia: np.ndarray,
+        max_torque: float | np.ndarray = 2.0,
+        dt: float = 0.01,
+        attitude_filter: Mapping[str, Any] | None = None,
+    ):
         J = np.asarray(nominal_inertia, dtype=np.float64)
         if J.shape != (3, 3) or not np.all(np.isfinite(J)):
             raise ValueError(f"nominal_inertia must be a finite (3, 3) matrix, got shape {J.shape}")
@@ -46,6 +71,10 @@ class Controller:
             raise ValueError(f"dt must be finite and > 0 s, got {dt}")
         self.dt = float(dt)
         self.num_envs = 0
+        self._state_parts: list[Any] = []  # per-env state objects with reset(n) and reset_envs(mask)
+        self.attitude_filter = AttitudeFilter.from_options(attitude_filter, self.J, self.dt)
+        self._add_state(self.attitude_filter)
+        self.measured_obs: np.ndarray | None = None  # with a filter: the raw observation of the current step
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> Controller:
@@ -55,13 +84,31 @@ class Controller:
 
     # -- state ---------------------------------------------------------------------------------------------------
 
+    def _add_state(self, part: Any) -> None:
+        """Register a per-env state object (``reset(n)``, ``reset_envs(mask)``; None: nothing)."""
+        if part is not None:
+            self._state_parts.append(part)
+
+    @property
+    def stateful(self) -> bool:
+        """Whether the controller keeps per-env state (an option that keeps state, or a subclass's own
+        :meth:`reset_envs`): then call it once per step, on the observations the env returned, and reset it."""
+        return bool(self._state_parts) or type(self).reset_envs is not Controller.reset_envs
+
     def reset(self, num_envs: int) -> None:
         """Allocate state for ``num_envs`` envs and start all of them afresh."""
         self.num_envs = int(num_envs)
+        for part in self._state_parts:
+            part.reset(self.num_envs)
         self.reset_envs(np.ones(self.num_envs, dtype=bool))
 
     def reset_envs(self, mask: np.ndarray) -> None:
-        """Re-initialize the state of the envs where ``mask`` is True (new episodes). Stateless: nothing."""
+        """Re-initialize the state of the envs where ``mask`` is True (new episodes): the registered state
+        objects' rows. Stateless (no option that keeps state): nothing."""
+        if self._state_parts:
+            mask = np.asarray(mask, dtype=bool).reshape(-1)
+            for part in self._state_parts:
+                part.reset_envs(mask)
 
     # -- control -------------------------------------------------------------------------------------------------
 
@@ -70,13 +117,28 @@ class Controller:
         raise NotImplementedError
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """Normalized action ``(N, 3)`` in [-1, 1] for observations ``(N, obs_dim)``."""
+        """Normalized action ``(N, 3)`` in [-1, 1] for observations ``(N, obs_dim)``: one control step.
+
+        With ``attitude_filter``, the raw observation (kept as :attr:`measured_obs`) goes through the filter first,
+        and the filter is told the torque commanded (``clip(action) * max_torque``, what the env applies)."""
         obs = np.asarray(obs)
         if obs.ndim != 2:
             raise ValueError(f"obs must have shape (N, obs_dim), got {obs.shape}")
         if obs.shape[0] != self.num_envs:
             self.reset(obs.shape[0])
-        return np.clip(self.torque(obs) / self.max_torque, -1.0, 1.0).astype(np.float32)
+        if self.attitude_filter is None:
+            return np.clip(self.torque(obs) / self.max_torque, -1.0, 1.0).astype(np.float32)
+        self.measured_obs = obs
+        action = np.clip(self.torque(self.attitude_filter.update(obs)) / self.max_torque, -1.0, 1.0)
+        action = action.astype(np.float32)
+        self.attitude_filter.record(action.astype(np.float64) * self.max_torque)
+        return action
+
+    def applied(self, tau: np.ndarray) -> np.ndarray:
+        """The torque ``(N, 3)`` N m the env applies for the command ``tau``: ``clip(tau / max_torque, -1, 1)``
+        rounded to float32 (the action), times ``max_torque``; for controllers that remember their output."""
+        action = np.clip(tau / self.max_torque, -1.0, 1.0).astype(np.float32)
+        return action.astype(np.float64) * self.max_torque
 
     def predict(
         self,

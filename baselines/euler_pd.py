@@ -48,6 +48,9 @@ function reaches 0.026 (about 19 deg), where the SO(3) controller stays below 6e
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from baselines.base import Controller, split_obs
@@ -145,7 +148,8 @@ class EulerPD(Controller):
     the paper's controller, 8 rad/s and 1). ``reference_branch``: ``"principal"`` extracts the reference's angles
     like the measured ones (pitch in [-90, 90] deg); ``"small_roll"`` keeps the reference on the triple with small
     roll, continuous through 90 deg pitch (:func:`small_roll_branch`). Singular at 90 deg pitch by design; see the
-    module docstring for what each branch does on Sim 2.
+    module docstring for what each branch does on Sim 2. ``attitude_filter``: the base class's complementary filter
+    (:mod:`baselines.filters`; default None, off).
     """
 
     def __init__(
@@ -156,8 +160,9 @@ class EulerPD(Controller):
         eta: float = 8.0,
         xi: float = 1.0,
         reference_branch: str = "principal",
+        attitude_filter: Mapping[str, Any] | None = None,
     ):
-        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt)
+        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
         if reference_branch not in REFERENCE_BRANCHES:
             raise ValueError(f"reference_branch must be one of {REFERENCE_BRANCHES}, got {reference_branch!r}")
         self.reference_branch = reference_branch

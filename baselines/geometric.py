@@ -25,6 +25,9 @@ gains are exactly Lee's. The scaling is a scalar, so the gains stay scalar as in
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
 from baselines.base import Controller, split_obs
@@ -43,6 +46,7 @@ class GeometricLee(Controller):
 
     ``k_R`` and ``k_Omega`` are Lee's ``kR`` and ``kW``, for the inertia :data:`LEE_INERTIA`; with
     ``scale_with_inertia`` they are multiplied by ``trace(self.J) / trace(LEE_INERTIA)`` (module docstring).
+    ``attitude_filter`` (default None, off): the base class's complementary filter (:mod:`baselines.filters`).
     """
 
     def __init__(
@@ -53,8 +57,9 @@ class GeometricLee(Controller):
         k_R: float = LEE_K_R,
         k_Omega: float = LEE_K_OMEGA,
         scale_with_inertia: bool = True,
+        attitude_filter: Mapping[str, Any] | None = None,
     ):
-        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt)
+        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
         for name, value in (("k_R", k_R), ("k_Omega", k_Omega)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")

@@ -51,6 +51,7 @@ knowledge buys this control law. It ignores ``dJ/dt`` (the law has no such term)
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -121,7 +122,8 @@ class PDCompensator(Controller):
     ``eta`` (rad/s) and ``xi`` are the natural frequency and damping of the designed error dynamics (eq 53; the
     paper's Sec. V: 8 rad/s and 1). ``use_true_inertia`` reads the plant's ``J`` from the privileged observation
     instead of the nominal ``self.J`` (requires ``privileged=True`` observations; raises ``ValueError`` otherwise).
-    See the module docstring for the readings of the printed equations.
+    See the module docstring for the readings of the printed equations. ``attitude_filter`` (default None, off):
+    the base class's complementary filter (:mod:`baselines.filters`).
     """
 
     def __init__(
@@ -132,8 +134,9 @@ class PDCompensator(Controller):
         eta: float = 8.0,
         xi: float = 1.0,
         use_true_inertia: bool = False,
+        attitude_filter: Mapping[str, Any] | None = None,
     ):
-        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt)
+        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
         if not (np.isfinite(eta) and eta > 0):
             raise ValueError(f"eta must be finite and > 0 rad/s, got {eta}")
         if not (np.isfinite(xi) and xi > 0):
