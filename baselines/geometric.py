@@ -21,6 +21,11 @@ rad/s and a damping ratio ``kW / (2 sqrt(kR J_ii))`` of 1.16-1.47. With ``scale_
 both gains are multiplied by ``trace(J) / trace(J_L)``, so a controller told a different inertia (for example
 ``0.8 J0`` under the paper's modelling error, eq 71) keeps those frequencies and damping ratios; for ``J = J_L`` the
 gains are exactly Lee's. The scaling is a scalar, so the gains stay scalar as in the stability proof.
+
+Options, all off by default: ``ki`` (1/s) integral action and ``observer_bandwidth`` (rad/s) disturbance observer
+(:mod:`baselines.integral`: with the exact model the law gives ``J de_W/dt = -k_R e_R - k_Omega e_W + d`` globally,
+and the integral action integrates that equation's residual, a Lee-style integral of ``e_W + c e_R`` with
+``c = k_R / k_Omega``), and the base class's ``attitude_filter`` (:mod:`baselines.filters`).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Controller, split_obs
+from baselines.integral import DisturbanceObserver, IntegralAction
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["GeometricLee", "LEE_INERTIA", "LEE_K_R", "LEE_K_OMEGA"]
@@ -42,11 +48,15 @@ LEE_K_OMEGA = 2.54  # N m per rad/s of e_W
 
 
 class GeometricLee(Controller):
-    """Lee, Leok & McClamroch (2010) geometric attitude tracking controller. Stateless.
+    """Lee, Leok & McClamroch (2010) geometric attitude tracking controller. Stateless unless an option keeps state.
 
     ``k_R`` and ``k_Omega`` are Lee's ``kR`` and ``kW``, for the inertia :data:`LEE_INERTIA`; with
     ``scale_with_inertia`` they are multiplied by ``trace(self.J) / trace(LEE_INERTIA)`` (module docstring).
-    ``attitude_filter`` (default None, off): the base class's complementary filter (:mod:`baselines.filters`).
+
+    Options, all off by default (:mod:`baselines.integral`, :mod:`baselines.filters`): ``ki`` (1/s, in
+    [0, 1 / dt], default 0) the integral action's bandwidth (a closed-loop pole at ``-ki``; not scaled with the
+    inertia), ``integral_bound`` (N m per axis, default ``max_torque / 20``); ``observer_bandwidth`` (rad/s, in
+    [0, 1000], default 0), ``observer_bound`` (N m per axis, default ``max_torque / 20``); ``attitude_filter``.
     """
 
     def __init__(
@@ -57,6 +67,10 @@ class GeometricLee(Controller):
         k_R: float = LEE_K_R,
         k_Omega: float = LEE_K_OMEGA,
         scale_with_inertia: bool = True,
+        ki: float = 0.0,
+        integral_bound: float | np.ndarray | None = None,
+        observer_bandwidth: float = 0.0,
+        observer_bound: float | np.ndarray | None = None,
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
@@ -65,8 +79,16 @@ class GeometricLee(Controller):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
         scale = float(np.trace(self.J) / np.trace(LEE_INERTIA)) if scale_with_inertia else 1.0
         self.k_R, self.k_Omega = float(k_R) * scale, float(k_Omega) * scale
+        self.integral = IntegralAction.from_options(ki, integral_bound, self.max_torque, self.dt)
+        self.observer = DisturbanceObserver.from_options(observer_bandwidth, observer_bound, self.max_torque, self.dt)
+        self.ki = 0.0 if self.integral is None else self.integral.ki
+        self.observer_bandwidth = 0.0 if self.observer is None else self.observer.bandwidth
+        self._add_state(self.integral)
+        self._add_state(self.observer)
 
     def torque(self, obs: np.ndarray) -> np.ndarray:
+        """Body torque ``(N, 3)`` N m; with ``ki`` or ``observer_bandwidth`` it advances their state by one control
+        step (call once per step)."""
         o = split_obs(obs)
         R, R_d = exp(o["zeta"]), exp(o["zeta_d"])
         Omega, J = o["Omega"], self.J
@@ -77,4 +99,16 @@ class GeometricLee(Controller):
         e_W = Omega - Omega_d_body
         J_Omega = np.einsum("ij,nj->ni", J, Omega)
         ff = np.einsum("nij,nj->ni", hat(Omega), Omega_d_body) - Omega_d_dot_body
-        return -self.k_R * e_R - self.k_Omega * e_W + np.cross(Omega, J_Omega) - np.einsum("ij,nj->ni", J, ff)
+        tau = -self.k_R * e_R - self.k_Omega * e_W + np.cross(Omega, J_Omega) - np.einsum("ij,nj->ni", J, ff)
+        if self.integral is None and self.observer is None:
+            return tau
+        if tau.shape[0] != self.num_envs:
+            self.reset(tau.shape[0])
+        if self.integral is not None:
+            tau = tau - self.integral.update(J, e_W, self.k_R * e_R + self.k_Omega * e_W)
+        if self.observer is not None:
+            tau = tau - self.observer.update(J, Omega)
+            self.observer.record(self.applied(tau))
+        if self.integral is not None:
+            self.integral.saturated(np.any(np.abs(tau) > self.max_torque, axis=1))
+        return tau

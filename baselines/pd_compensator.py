@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Controller, split_obs
+from baselines.integral import DisturbanceObserver, IntegralAction
 from quad_env.core import PRIVILEGED_LAYOUT
 from quad_env.so3 import hat, right_jacobian, right_jacobian_inv
 
@@ -117,13 +118,23 @@ def linearized_closed_loop(
 
 
 class PDCompensator(Controller):
-    """The paper's controller (Sec. IV, eq 56): gain-scheduled PD plus dynamics compensator. Stateless.
+    """The paper's controller (Sec. IV, eq 56): gain-scheduled PD plus dynamics compensator. Stateless unless an
+    option below keeps state.
 
     ``eta`` (rad/s) and ``xi`` are the natural frequency and damping of the designed error dynamics (eq 53; the
     paper's Sec. V: 8 rad/s and 1). ``use_true_inertia`` reads the plant's ``J`` from the privileged observation
     instead of the nominal ``self.J`` (requires ``privileged=True`` observations; raises ``ValueError`` otherwise).
-    See the module docstring for the readings of the printed equations. ``attitude_filter`` (default None, off):
-    the base class's complementary filter (:mod:`baselines.filters`).
+    See the module docstring for the readings of the printed equations.
+
+    Options, all off by default (:mod:`baselines.integral`, :mod:`baselines.filters`):
+
+    * ``ki`` (1/s, in [0, 1 / dt], default 0): integral action on eq 58, ``tau -= s`` with
+      ``s ~ ki J0 Omega_e + ki integral(Kp zeta_e + Kd Omega_e) dt`` (bumpless start), which adds a closed-loop
+      pole at ``-ki`` to the two of eq 53; ``integral_bound`` (N m per axis, default ``max_torque / 20``) clamps it,
+      and it is frozen on steps whose command saturated;
+    * ``observer_bandwidth`` (rad/s, in [0, 1000], default 0): disturbance observer, ``tau -= d_hat``;
+      ``observer_bound`` (N m per axis, default ``max_torque / 20``) bounds the estimate;
+    * ``attitude_filter`` (None or a mapping): the base class's complementary filter.
     """
 
     def __init__(
@@ -134,6 +145,10 @@ class PDCompensator(Controller):
         eta: float = 8.0,
         xi: float = 1.0,
         use_true_inertia: bool = False,
+        ki: float = 0.0,
+        integral_bound: float | np.ndarray | None = None,
+        observer_bandwidth: float = 0.0,
+        observer_bound: float | np.ndarray | None = None,
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
@@ -143,6 +158,12 @@ class PDCompensator(Controller):
             raise ValueError(f"xi must be finite and > 0, got {xi}")
         self.eta, self.xi = float(eta), float(xi)
         self.use_true_inertia = bool(use_true_inertia)
+        self.integral = IntegralAction.from_options(ki, integral_bound, self.max_torque, self.dt)
+        self.observer = DisturbanceObserver.from_options(observer_bandwidth, observer_bound, self.max_torque, self.dt)
+        self.ki = 0.0 if self.integral is None else self.integral.ki
+        self.observer_bandwidth = 0.0 if self.observer is None else self.observer.bandwidth
+        self._add_state(self.integral)
+        self._add_state(self.observer)
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> PDCompensator:
@@ -153,7 +174,12 @@ class PDCompensator(Controller):
         return super().from_env(env, **kwargs)  # type: ignore[return-value]
 
     def torque(self, obs: np.ndarray) -> np.ndarray:
-        obs = np.asarray(obs, dtype=np.float64)
+        """Body torque ``(N, 3)`` N m; with ``ki`` or ``observer_bandwidth`` it advances their state by one control
+        step (call once per step)."""
+        return self._control(np.asarray(obs, dtype=np.float64), self.eta)
+
+    def _control(self, obs: np.ndarray, eta: float | np.ndarray) -> np.ndarray:
+        """The control law at natural frequency ``eta`` (rad/s; a scalar or ``(N, 1, 1)``, one per env)."""
         if self.use_true_inertia:
             if obs.shape[1] < PRIVILEGED_LAYOUT["J"].stop:
                 raise ValueError(
@@ -166,11 +192,24 @@ class PDCompensator(Controller):
         zeta_e = o["zeta"] - o["zeta_d"]  # obs zeta is the branch nearest zeta_d
         Omega = o["Omega"]
         Omega_e = Omega - o["Omega_d"]
-        Kp, Kd = gains(o["zeta_d"], o["Omega_d"], J0, self.eta, self.xi)
+        Kp, Kd = gains(o["zeta_d"], o["Omega_d"], J0, eta, self.xi)
         J0_Omega = np.einsum("nij,nj->ni", J0, Omega)
-        return (
+        tau = (
             np.einsum("nij,nj->ni", J0, o["Omega_d_dot"])  # feedforward J0 dOmega_d/dt (eq 57)
             + np.cross(Omega, J0_Omega)  # hat(Omega) J0 Omega (eq 42)
             - np.einsum("nij,nj->ni", Kp, zeta_e)
             - np.einsum("nij,nj->ni", Kd, Omega_e)
         )
+        if self.integral is None and self.observer is None:
+            return tau
+        if obs.shape[0] != self.num_envs:
+            self.reset(obs.shape[0])
+        if self.integral is not None:
+            feedback = np.einsum("nij,nj->ni", Kp, zeta_e) + np.einsum("nij,nj->ni", Kd, Omega_e)
+            tau = tau - self.integral.update(J0, Omega_e, feedback)
+        if self.observer is not None:
+            tau = tau - self.observer.update(J0, Omega)
+            self.observer.record(self.applied(tau))
+        if self.integral is not None:
+            self.integral.saturated(np.any(np.abs(tau) > self.max_torque, axis=1))
+        return tau

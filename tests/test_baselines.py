@@ -264,3 +264,36 @@ def test_constructor_validation():
     assert (lee.k_R, lee.k_Omega) == (8.81, 2.54)  # J0 is Lee's inertia: their gains exactly
     lee = GeometricLee(0.8 * inertia.J0)
     np.testing.assert_allclose((lee.k_R, lee.k_Omega), (0.8 * 8.81, 0.8 * 2.54))
+
+
+# -- the options (attitude filter, integral action, disturbance observer) ----------------------------------------
+
+
+def test_options_are_off_by_default_and_the_controllers_stateless():
+    from baselines import AdaptiveGeometric
+
+    for cls in CONTROLLERS:
+        ctrl = cls(inertia.J0)
+        assert ctrl.attitude_filter is None and not ctrl.stateful
+    assert AdaptiveGeometric(inertia.J0).stateful  # its own reset_envs
+    assert AdaptiveGeometric(inertia.J0, attitude_filter={}).attitude_filter is not None
+
+
+@pytest.mark.parametrize(
+    ("cls", "kwargs"),
+    [
+        (PDCompensator, {"ki": 4.0, "observer_bandwidth": 4.0, "attitude_filter": {}}),
+        (GeometricLee, {"ki": 4.0, "observer_bandwidth": 4.0, "attitude_filter": {"rate_filter": "model"}}),
+        (EulerPD, {"attitude_filter": {"rate_filter": "lowpass"}}),
+    ],
+)
+def test_stateful_options_batched_equals_per_env(cls, kwargs):
+    env = QuadSO3TrackVectorEnv(num_envs=4, task="realistic")
+    obs, _ = env.reset(seed=90_000)
+    batch = cls.from_env(env, **kwargs)
+    rows = [cls.from_env(env, **kwargs) for _ in range(4)]
+    for _ in range(60):
+        action = batch(obs)
+        for i, r in enumerate(rows):
+            np.testing.assert_allclose(r(obs[i : i + 1])[0], action[i], rtol=0, atol=1e-6)
+        obs, *_ = env.step(action)
