@@ -923,3 +923,17 @@ def test_critic_warmup_freezes_the_actor(runs):
         same = torch.equal(p, trained.state_dict()[name])
         assert same == name.startswith(actor), name
     assert torch.all(trained.action_net.weight == 0)
+
+
+def test_a_base_with_a_stateful_option_is_reset_per_episode():
+    """A classical base keeps state with integral action or the attitude filter, though its class has no
+    reset_envs of its own: the residual wrapper must reset it at episode starts."""
+    from baselines.adaptive import AdaptiveGeometric
+    from baselines.pd_compensator import PDCompensator
+    from quad_env.inertia import J0
+    from train.common import _is_stateful
+
+    assert not _is_stateful(PDCompensator(J0))
+    assert _is_stateful(PDCompensator(J0, ki=4.0))
+    assert _is_stateful(PDCompensator(J0, attitude_filter={"kind": "complementary"}))
+    assert _is_stateful(AdaptiveGeometric(J0))

@@ -164,14 +164,12 @@ def _residual_args(config: Config, env: Any) -> dict[str, Any]:
 
 
 def _is_stateful(base: Any) -> bool:
-    """A base with its own ``reset_envs`` (the no-op of ``baselines.base.Controller`` does not count)."""
+    """A base that keeps per-env state: a ``baselines`` controller says so (``Controller.stateful``: its own
+    ``reset_envs``, or an option with state such as the attitude filter or integral action); any other base with a
+    ``reset_envs`` counts as stateful."""
     if not callable(getattr(base, "reset_envs", None)):
         return False
-    try:
-        from baselines.base import Controller
-    except ImportError:
-        return True
-    return not (isinstance(base, Controller) and type(base).reset_envs is Controller.reset_envs)
+    return bool(getattr(base, "stateful", True))
 
 
 def make_residual_transform(config: Config, env: Any) -> Any:
