@@ -2,13 +2,14 @@
 
 Usage::
 
-    python -m baselines.tune                                  # all three controllers, default settings
+    python -m baselines.tune                                  # every controller of the suite, default settings
     python -m baselines.tune --controller geometric --budget 30
     python -m baselines.tune --tasks nominal liquid --episodes 4 --steps 200 --budget 10 --out /tmp/tuned
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`quad_env.benchmark.DEFAULT_SUITE`), ``--controller
-NAME ...`` (``pd_compensator``, ``geometric``, ``adaptive``; default all three, tuned one after the other in one
-process), ``--tasks NAME ...`` (default every task of the suite), ``--episodes N`` (default 8), ``--steps N``
+NAME ...`` (a key of :data:`CONTROLLERS`: ``pd_compensator``, ``geometric``, ``adaptive``, and for suite v2
+``pd_integral``, ``pd_observer``, ``geometric_integral``, ``geometric_observer``, ``pd_scheduled``; default every one
+whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME ...`` (default every task of the suite), ``--episodes N`` (default 8), ``--steps N``
 (default 500), ``--budget EVALS`` (default 60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default
 ``results/tuned`` of the working directory: tuning never writes into the package).
 
@@ -68,6 +69,19 @@ controller (file name)    gain                   published   bounds         mean
 ``adaptive``              ``c`` (1/s)            8 (default) [1, 40]        sliding variable s = e_W + c e_R
                           ``k_s`` (1/s)          8 (default) [1, 40]        feedback -k_s J s
                           ``gamma`` (kg m^2 s^2) 1 (default) [0.05, 20]     tracking adaptation gain, Gamma = gamma M
+``pd_integral``           ``eta``, ``xi``        8, 1        as above       as ``pd_compensator``
+                          ``ki`` (1/s)           4           [0.5, 40]      integral action's pole (baselines.integral)
+``pd_observer``           ``eta``, ``xi``        8, 1        as above       as ``pd_compensator``
+                          ``observer_bandwidth`` 4           [0.5, 50]      disturbance observer (rad/s)
+``geometric_integral``    ``k_R``, ``k_Omega``   8.81, 2.54  as above       as ``geometric``
+                          ``ki`` (1/s)           4           [0.5, 40]      integral action's pole
+``geometric_observer``    ``k_R``, ``k_Omega``   8.81, 2.54  as above       as ``geometric``
+                          ``observer_bandwidth`` 4           [0.5, 50]      disturbance observer (rad/s)
+``pd_scheduled``          ``eta_high`` (rad/s)   24          [8, 60]        gain at no measured noise
+                          ``eta_low`` (rad/s)    6           [2, 16]        gain at high noise
+                          ``xi``                 1           [0.3, 3]       damping ratio
+                          ``attitude_noise_ref`` 1e-3        [1e-4, 1e-2]   rad, noise level of the switch-over
+                          ``rate_noise_ref``     4e-3        [4e-4, 4e-2]   rad/s, likewise
 ========================  =====================  ==========  =============  =====================================
 
 Other constructor arguments keep the untuned entrant's ``kwargs`` (``scale_with_inertia: true`` for the geometric
@@ -224,6 +238,49 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         "adaptive",
         "adaptive_tuned",
         (Gain("c", 1.0, 40.0, "1/s"), Gain("k_s", 1.0, 40.0, "1/s"), Gain("gamma", 0.05, 20.0, "kg m^2 s^2")),
+    ),
+    # The variants that reject constant disturbances (baselines.integral), and the noise-scheduled PD: entrants of
+    # suite v2 (their integral and observer bounds, low about yaw, are the published entrants' and stay fixed).
+    "pd_integral": ControllerSpec(
+        "pd_integral",
+        "baselines.pd_compensator:PDCompensator",
+        "pd_integral",
+        "pd_integral_tuned",
+        (Gain("eta", 2.0, 40.0, "rad/s"), Gain("xi", 0.3, 3.0), Gain("ki", 0.5, 40.0, "1/s")),
+    ),
+    "pd_observer": ControllerSpec(
+        "pd_observer",
+        "baselines.pd_compensator:PDCompensator",
+        "pd_observer",
+        "pd_observer_tuned",
+        (Gain("eta", 2.0, 40.0, "rad/s"), Gain("xi", 0.3, 3.0), Gain("observer_bandwidth", 0.5, 50.0, "rad/s")),
+    ),
+    "geometric_integral": ControllerSpec(
+        "geometric_integral",
+        "baselines.geometric:GeometricLee",
+        "geometric_integral",
+        "geometric_integral_tuned",
+        (Gain("k_R", 1.0, 100.0, "N m"), Gain("k_Omega", 0.3, 30.0, "N m s"), Gain("ki", 0.5, 40.0, "1/s")),
+    ),
+    "geometric_observer": ControllerSpec(
+        "geometric_observer",
+        "baselines.geometric:GeometricLee",
+        "geometric_observer",
+        "geometric_observer_tuned",
+        (
+            Gain("k_R", 1.0, 100.0, "N m"), Gain("k_Omega", 0.3, 30.0, "N m s"),
+            Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
+        ),  # fmt: skip
+    ),
+    "pd_scheduled": ControllerSpec(
+        "pd_scheduled",
+        "baselines.scheduled:ScheduledPD",
+        "pd_scheduled",
+        "pd_scheduled_tuned",
+        (
+            Gain("eta_high", 8.0, 60.0, "rad/s"), Gain("eta_low", 2.0, 16.0, "rad/s"), Gain("xi", 0.3, 3.0),
+            Gain("attitude_noise_ref", 1e-4, 1e-2, "rad"), Gain("rate_noise_ref", 4e-4, 4e-2, "rad/s"),
+        ),  # fmt: skip
     ),
 }
 
@@ -692,7 +749,7 @@ def _parser() -> argparse.ArgumentParser:
         default=[],
         choices=list(CONTROLLERS),
         metavar="NAME",
-        help=f"controllers to tune, one after the other: {', '.join(CONTROLLERS)} (default: all)",
+        help=f"controllers to tune, one after the other: {', '.join(CONTROLLERS)} (default: every one the suite has entrants for)",
     )
     p.add_argument("--tasks", nargs="+", action="extend", default=[], metavar="NAME", help="default: every task")
     p.add_argument(
@@ -742,13 +799,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     command = shlex.join(["python", "-m", "baselines.tune", *argv])
-    controllers = list(dict.fromkeys(args.controller)) or list(CONTROLLERS)
     try:
         check_writable_dir(args.out)
     except OSError as err:
         parser.exit(2, f"{parser.prog}: error: --out {err}\n")
     try:
         suite = load_suite(args.suite)
+        entrants = {e.name for e in suite.entrants}
+        controllers = list(dict.fromkeys(args.controller)) or [
+            name for name, spec in CONTROLLERS.items() if spec.published_entrant in entrants
+        ]  # (by default, those the suite has entrants for)
         unknown = unknown_names("task", args.tasks, [t.name for t in suite.tasks], "the suite's tasks")
         if unknown:
             raise TuneError(unknown)

@@ -129,6 +129,49 @@ entrants:
     kwargs: {}
     kwargs_file: tuned_v2/adaptive.yaml
 
+  # Integral action and a disturbance observer (baselines.integral), which remove a constant torque bias (an
+  # off-centre payload, a weak rotor, a gust) that leaves the controllers above with a steady error. Their bounds
+  # are low about yaw, where the rotors' authority is only about 0.034 N m.
+  - name: pd_integral
+    policy: baselines.pd_compensator:PDCompensator
+    kwargs: {eta: 8.0, xi: 1.0, ki: 4.0, integral_bound: [0.1, 0.1, 0.01]}  # rad/s, -, 1/s, N m per axis
+  - name: pd_integral_tuned
+    policy: baselines.pd_compensator:PDCompensator
+    kwargs: {integral_bound: [0.1, 0.1, 0.01]}
+    kwargs_file: tuned_v2/pd_integral.yaml
+  - name: pd_observer
+    policy: baselines.pd_compensator:PDCompensator
+    kwargs: {eta: 8.0, xi: 1.0, observer_bandwidth: 4.0, observer_bound: [0.1, 0.1, 0.01]}  # rad/s, N m per axis
+  - name: pd_observer_tuned
+    policy: baselines.pd_compensator:PDCompensator
+    kwargs: {observer_bound: [0.1, 0.1, 0.01]}
+    kwargs_file: tuned_v2/pd_observer.yaml
+  - name: geometric_integral
+    policy: baselines.geometric:GeometricLee
+    kwargs: {k_R: 8.81, k_Omega: 2.54, scale_with_inertia: true, ki: 4.0, integral_bound: [0.1, 0.1, 0.01]}
+  - name: geometric_integral_tuned
+    policy: baselines.geometric:GeometricLee
+    kwargs: {scale_with_inertia: true, integral_bound: [0.1, 0.1, 0.01]}
+    kwargs_file: tuned_v2/geometric_integral.yaml
+  - name: geometric_observer
+    policy: baselines.geometric:GeometricLee
+    kwargs: {k_R: 8.81, k_Omega: 2.54, scale_with_inertia: true, observer_bandwidth: 4.0,
+             observer_bound: [0.1, 0.1, 0.01]}
+  - name: geometric_observer_tuned
+    policy: baselines.geometric:GeometricLee
+    kwargs: {scale_with_inertia: true, observer_bound: [0.1, 0.1, 0.01]}
+    kwargs_file: tuned_v2/geometric_observer.yaml
+
+  # The noise-scheduled PD (baselines.scheduled): the paper's law with its gain moved between eta_high and eta_low
+  # on the sensor noise it measures, episode by episode: the hand-written rule a learned controller must beat.
+  - name: pd_scheduled
+    policy: baselines.scheduled:ScheduledPD
+    kwargs: {}
+  - name: pd_scheduled_tuned
+    policy: baselines.scheduled:ScheduledPD
+    kwargs: {}
+    kwargs_file: tuned_v2/pd_scheduled.yaml
+
   # No torque at all: the lower bound. Every controller must beat it everywhere.
   - name: zero_torque
     policy: baselines.trivial:ZeroTorque
