@@ -53,3 +53,15 @@ def test_event_tasks_have_their_event_in_every_episode(name):
     others = [k for k in ("payload_time", "slosh_time", "rotor_fault_time", "gust_time") if k != key]
     for other in others:
         assert np.all(np.isinf(info[other])), other
+
+
+def test_every_entrant_of_v2_is_shipped():
+    """Every entrant's policy imports and every kwargs_file is package data (tuned_v2/ beside the suite), so the
+    default leaderboard runs every entrant of the suite."""
+    tuned = benchmark.SUITES / "tuned_v2"
+    files = {e.kwargs_file for e in V2.entrants if e.kwargs_file}
+    assert files == {f"tuned_v2/{p.name}" for p in tuned.glob("*.yaml")} and len(files) == 8
+    for e in V2.entrants:
+        assert callable(benchmark.resolve(e.policy, e.name))
+        assert benchmark.effective_kwargs(e, V2.directory) is not None
+    assert {e.name for e in V2.entrants if e.privileged} == {"pd_true_inertia"} and V2.reference == "pd_paper"
