@@ -295,36 +295,40 @@ class TrackingCore:
         if idx.size == 0:
             return
         episodes = self.task.sample_many([self.rngs[i] for i in idx])
+        # a run of envs (one env, or all) as a slice: assigning to a slice costs a fraction of an index array
+        first, last = int(idx[0]), int(idx[-1])
+        run = last - first + 1 == idx.size and (idx.size == 1 or bool(np.all(idx[1:] > idx[:-1])))
+        sel = slice(first, last + 1) if run else idx
         ref = episodes.reference
         k = ref.amplitude.shape[-1]  # sine terms: a property of the task
-        self.J_static[idx] = episodes.J_static
-        self.liquid[idx] = episodes.liquid
-        start = self.liquid[idx, layout.LIQUID.start]  # a slosh starts on a control step's start (see PayloadDist)
-        self.liquid[idx, layout.LIQUID.start] = np.ceil(start / self.control_dt - 1e-9) * self.control_dt + 0.0
-        self.payload_centre[idx] = episodes.payload_centre
-        self.ref_offset[idx] = ref.offset
+        self.J_static[sel] = episodes.J_static
+        self.liquid[sel] = episodes.liquid
+        start = self.liquid[sel, layout.LIQUID.start]  # a slosh starts on a control step's start (see PayloadDist)
+        self.liquid[sel, layout.LIQUID.start] = np.ceil(start / self.control_dt - 1e-9) * self.control_dt + 0.0
+        self.payload_centre[sel] = episodes.payload_centre
+        self.ref_offset[sel] = ref.offset
         for arr, name in ((self.ref_amplitude, "amplitude"), (self.ref_omega, "omega"), (self.ref_phase, "phase")):
             padded = np.zeros((idx.size, 3, MAX_TERMS))
             padded[:, :, :k] = getattr(ref, name)
-            arr[idx] = padded
-        self.R[idx] = episodes.R0
-        self.Omega[idx] = episodes.Omega0
-        self.time[idx] = 0.0
-        self.steps[idx] = 0
-        self.disturbance[idx] = episodes.disturbance
-        self.sensor_bias[idx] = episodes.sensor_bias
-        self.noise_std[idx] = episodes.noise_std
-        self.latency[idx] = episodes.latency
-        self.lag_decay[idx] = np.exp(-self.physics_dt / episodes.lag)
+            arr[sel] = padded
+        self.R[sel] = episodes.R0
+        self.Omega[sel] = episodes.Omega0
+        self.time[sel] = 0.0
+        self.steps[sel] = 0
+        self.disturbance[sel] = episodes.disturbance
+        self.sensor_bias[sel] = episodes.sensor_bias
+        self.noise_std[sel] = episodes.noise_std
+        self.latency[sel] = episodes.latency
+        self.lag_decay[sel] = np.exp(-self.physics_dt / episodes.lag)
         for i, seed in zip(idx, episodes.noise_seed, strict=True):
             self.noise_rngs[i] = None if seed is None else np.random.default_rng(seed)
-        self.noise_pos[idx] = NOISE_CHUNK  # the chunk is drawn on first use
-        self.rotor_speed[idx] = self.task.actuator.hover_speed
-        self.fault_time[idx], self.rotor_efficiency[idx] = episodes.fault_time, episodes.rotor_efficiency
-        self.payload_time[idx], self.J_after[idx] = episodes.payload_time, episodes.J_after
-        self.command_queue[:, idx] = 0.0
-        self.ref_terms[idx] = k
-        self.has_liquid[idx] = self.liquid[idx, layout.LIQUID.mass] > 0
+        self.noise_pos[sel] = NOISE_CHUNK  # the chunk is drawn on first use
+        self.rotor_speed[sel] = self.task.actuator.hover_speed
+        self.fault_time[sel], self.rotor_efficiency[sel] = episodes.fault_time, episodes.rotor_efficiency
+        self.payload_time[sel], self.J_after[sel] = episodes.payload_time, episodes.J_after
+        self.command_queue[:, sel] = 0.0
+        self.ref_terms[sel] = k
+        self.has_liquid[sel] = self.liquid[sel, layout.LIQUID.mass] > 0
         self._draw_noise(idx)
         self._take_noise(idx)
         self._obs = self._obs.copy()  # never change an observation array already handed out

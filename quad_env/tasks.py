@@ -82,16 +82,16 @@ def _level(name: str, value: Any, low: float, high: float, unit: str = "") -> fl
 
 def _bounds(level: float | tuple[float, float]) -> tuple[float, float]:
     """``(low, high)`` of a :func:`_level` (a single value is ``(value, value)``)."""
-    return (level, level) if np.ndim(level) == 0 else (level[0], level[1])
+    return level if isinstance(level, tuple) else (level, level)
 
 
-def _draw_level(level: float | tuple[float, float], rngs: Sequence[np.random.Generator]) -> np.ndarray:
-    """One value of ``level`` per generator: a uniform draw from each if it is a range of positive width, else the
-    value (no draw)."""
-    lo, hi = _bounds(level)
+def _draw_level(bounds: tuple[float, float], rngs: Sequence[np.random.Generator]) -> float | np.ndarray:
+    """One value of a level with these bounds per generator: a uniform draw from each if the range has a positive
+    width, else the value itself (no draw; it broadcasts where it is stored)."""
+    lo, hi = bounds
     if hi == lo:
-        return np.full(len(rngs), float(lo))
-    return _within((lo, hi), np.array([rng.random() for rng in rngs]))
+        return lo
+    return _within(bounds, np.array([rng.random() for rng in rngs]))
 
 
 def _within(pair: tuple[float, float], u: float | np.ndarray) -> float | np.ndarray:
@@ -490,11 +490,14 @@ class SensorNoise:
             ("rate_bias", 5.0, "rad/s"),
         ):  # fmt: skip
             object.__setattr__(self, name, _level(f"noise.{name}", getattr(self, name), 0.0, hi, unit))
+        levels = tuple(_bounds(getattr(self, name)) for name in ("attitude_std", "rate_std", "attitude_bias",
+                                                                  "rate_bias"))  # fmt: skip
+        object.__setattr__(self, "_levels", levels)
+        object.__setattr__(self, "_on", any(high > 0 for _, high in levels))
 
     @property
     def enabled(self) -> bool:
-        return any(_bounds(getattr(self, name))[1] > 0 for name in ("attitude_std", "rate_std", "attitude_bias",
-                                                                       "rate_bias"))  # fmt: skip
+        return self._on  # type: ignore[attr-defined]  (set in __post_init__: episodes are sampled at every reset)
 
 
 @dataclass(frozen=True)
@@ -743,14 +746,16 @@ class Task:
         fault_time, efficiency = self.actuator.sample_faults(rngs)
         change_time = self.payload.sample_change(rngs)
         liquid[:, layout.LIQUID.start] = self.payload.sample_slosh(rngs)
-        noise = self.noise
-        noise_std = np.stack([_draw_level(noise.attitude_std, rngs), _draw_level(noise.rate_std, rngs)], axis=1)
-        bias_magnitude = [_draw_level(noise.attitude_bias, rngs)[:, None], _draw_level(noise.rate_bias, rngs)[:, None]]
+        attitude_std, rate_std, attitude_bias, rate_bias = (_draw_level(b, rngs) for b in self.noise._levels)
+        noise_std = np.empty((n, 2))
+        noise_std[:, 0], noise_std[:, 1] = attitude_std, rate_std
         if self.noise.enabled:
-            bias = np.hstack((bias_magnitude[0] * _units(normals[:, :3]), bias_magnitude[1] * _units(normals[:, 3:])))
+            attitude_bias, rate_bias = np.reshape(attitude_bias, (-1, 1)), np.reshape(rate_bias, (-1, 1))
+            bias = np.hstack((attitude_bias * _units(normals[:, :3]), rate_bias * _units(normals[:, 3:])))
         low, high = _bounds(self.latency)
         latency = np.array([rng.integers(low, high + 1) for rng in rngs]) if high > low else np.full(n, low)
-        lag = _draw_level(self.actuator.time_constant, rngs)
+        lag = _draw_level(_bounds(self.actuator.time_constant), rngs)
+        lag = np.full(n, lag) if np.isscalar(lag) else lag
         bare = scale[:, None, None] * inertia.J0
         J_static, J_after = bare + dJ, bare + dJ
         if self.payload.change == "pickup":
