@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from baselines import integral
 from baselines.base import Controller, split_obs
-from baselines.integral import DisturbanceObserver, IntegralAction
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["GeometricLee", "LEE_INERTIA", "LEE_K_R", "LEE_K_OMEGA"]
@@ -79,12 +79,7 @@ class GeometricLee(Controller):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
         scale = float(np.trace(self.J) / np.trace(LEE_INERTIA)) if scale_with_inertia else 1.0
         self.k_R, self.k_Omega = float(k_R) * scale, float(k_Omega) * scale
-        self.integral = IntegralAction.from_options(ki, integral_bound, self.max_torque, self.dt)
-        self.observer = DisturbanceObserver.from_options(observer_bandwidth, observer_bound, self.max_torque, self.dt)
-        self.ki = 0.0 if self.integral is None else self.integral.ki
-        self.observer_bandwidth = 0.0 if self.observer is None else self.observer.bandwidth
-        self._add_state(self.integral)
-        self._add_state(self.observer)
+        integral.attach(self, ki, integral_bound, observer_bandwidth, observer_bound)
 
     def torque(self, obs: np.ndarray) -> np.ndarray:
         """Body torque ``(N, 3)`` N m; with ``ki`` or ``observer_bandwidth`` it advances their state by one control
@@ -100,15 +95,4 @@ class GeometricLee(Controller):
         J_Omega = np.einsum("ij,nj->ni", J, Omega)
         ff = np.einsum("nij,nj->ni", hat(Omega), Omega_d_body) - Omega_d_dot_body
         tau = -self.k_R * e_R - self.k_Omega * e_W + np.cross(Omega, J_Omega) - np.einsum("ij,nj->ni", J, ff)
-        if self.integral is None and self.observer is None:
-            return tau
-        if tau.shape[0] != self.num_envs:
-            self.reset(tau.shape[0])
-        if self.integral is not None:
-            tau = tau - self.integral.update(J, e_W, self.k_R * e_R + self.k_Omega * e_W)
-        if self.observer is not None:
-            tau = tau - self.observer.update(J, Omega)
-            self.observer.record(self.applied(tau))
-        if self.integral is not None:
-            self.integral.saturated(np.any(np.abs(tau) > self.max_torque, axis=1))
-        return tau
+        return integral.apply(self, tau, J, e_W, lambda: self.k_R * e_R + self.k_Omega * e_W, Omega)

@@ -103,6 +103,7 @@ disturbance is cancelled to below 1e-8 rad within 5 s (``tests/test_integral.py`
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -245,3 +246,45 @@ class DisturbanceObserver:
     def record(self, torque: np.ndarray) -> None:
         """The torque ``(N, 3)`` N m applied over this step (the controller's command, clipped)."""
         self._prev_torque = np.asarray(torque, dtype=np.float64).copy()
+
+
+def attach(controller: Any, ki: Any, integral_bound: Any, observer_bandwidth: Any, observer_bound: Any) -> None:
+    """Give ``controller`` (a :class:`baselines.base.Controller`) the options of this module: ``controller.integral``
+    (:class:`IntegralAction`) and ``controller.observer`` (:class:`DisturbanceObserver`), None where off, with
+    ``controller.ki`` (1/s) and ``controller.observer_bandwidth`` (rad/s) as used; their state is reset with the
+    controller's."""
+    controller.integral = IntegralAction.from_options(ki, integral_bound, controller.max_torque, controller.dt)
+    controller.observer = DisturbanceObserver.from_options(
+        observer_bandwidth, observer_bound, controller.max_torque, controller.dt
+    )
+    controller.ki = 0.0 if controller.integral is None else controller.integral.ki
+    controller.observer_bandwidth = 0.0 if controller.observer is None else controller.observer.bandwidth
+    controller._add_state(controller.integral)
+    controller._add_state(controller.observer)
+
+
+def apply(
+    controller: Any,
+    tau: np.ndarray,
+    J0: np.ndarray,
+    rate_error: np.ndarray,
+    feedback: Callable[[], np.ndarray],
+    Omega: np.ndarray,
+) -> np.ndarray:
+    """The law's torque ``tau`` ``(N, 3)`` (N m) less the integral's and the observer's, advancing their state by one
+    control step (nothing without them). ``rate_error``: the law's ``e_W``; ``feedback()``: its feedback torque
+    ``f`` (evaluated only with integral action); ``Omega``: the measured rates (rad/s). Then records what the
+    observer needs of the command and whether it saturated (the integral freezes after a saturated step)."""
+    integral, observer = controller.integral, controller.observer
+    if integral is None and observer is None:
+        return tau
+    if tau.shape[0] != controller.num_envs:
+        controller.reset(tau.shape[0])
+    if integral is not None:
+        tau = tau - integral.update(J0, rate_error, feedback())
+    if observer is not None:
+        tau = tau - observer.update(J0, Omega)
+        observer.record(controller.applied(tau))
+    if integral is not None:
+        integral.saturated(np.any(np.abs(tau) > controller.max_torque, axis=1))
+    return tau

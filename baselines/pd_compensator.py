@@ -56,8 +56,8 @@ from typing import Any
 
 import numpy as np
 
+from baselines import integral
 from baselines.base import Controller, split_obs
-from baselines.integral import DisturbanceObserver, IntegralAction
 from quad_env.core import PRIVILEGED_LAYOUT
 from quad_env.so3 import hat, right_jacobian, right_jacobian_inv
 
@@ -158,12 +158,7 @@ class PDCompensator(Controller):
             raise ValueError(f"xi must be finite and > 0, got {xi}")
         self.eta, self.xi = float(eta), float(xi)
         self.use_true_inertia = bool(use_true_inertia)
-        self.integral = IntegralAction.from_options(ki, integral_bound, self.max_torque, self.dt)
-        self.observer = DisturbanceObserver.from_options(observer_bandwidth, observer_bound, self.max_torque, self.dt)
-        self.ki = 0.0 if self.integral is None else self.integral.ki
-        self.observer_bandwidth = 0.0 if self.observer is None else self.observer.bandwidth
-        self._add_state(self.integral)
-        self._add_state(self.observer)
+        integral.attach(self, ki, integral_bound, observer_bandwidth, observer_bound)
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> PDCompensator:
@@ -200,16 +195,8 @@ class PDCompensator(Controller):
             - np.einsum("nij,nj->ni", Kp, zeta_e)
             - np.einsum("nij,nj->ni", Kd, Omega_e)
         )
-        if self.integral is None and self.observer is None:
-            return tau
-        if obs.shape[0] != self.num_envs:
-            self.reset(obs.shape[0])
-        if self.integral is not None:
-            feedback = np.einsum("nij,nj->ni", Kp, zeta_e) + np.einsum("nij,nj->ni", Kd, Omega_e)
-            tau = tau - self.integral.update(J0, Omega_e, feedback)
-        if self.observer is not None:
-            tau = tau - self.observer.update(J0, Omega)
-            self.observer.record(self.applied(tau))
-        if self.integral is not None:
-            self.integral.saturated(np.any(np.abs(tau) > self.max_torque, axis=1))
-        return tau
+
+        def feedback() -> np.ndarray:  # Kp zeta_e + Kd Omega_e (eq 58)
+            return np.einsum("nij,nj->ni", Kp, zeta_e) + np.einsum("nij,nj->ni", Kd, Omega_e)
+
+        return integral.apply(self, tau, J0, Omega_e, feedback, Omega)

@@ -9,9 +9,10 @@ Usage::
 Options: ``--suite FILE`` (default: the packaged suite, :data:`quad_env.benchmark.DEFAULT_SUITE`), ``--controller
 NAME ...`` (a key of :data:`CONTROLLERS`: ``pd_compensator``, ``geometric``, ``adaptive``, and for suite v2
 ``pd_integral``, ``pd_observer``, ``geometric_integral``, ``geometric_observer``, ``pd_scheduled``; default every one
-whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME ...`` (default every task of the suite), ``--episodes N`` (default 8), ``--steps N``
-(default 500), ``--budget EVALS`` (default 60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default
-``results/tuned`` of the working directory: tuning never writes into the package).
+whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME ...`` (default
+every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget EVALS`` (default
+60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default ``results/tuned`` of the working directory: tuning
+never writes into the package).
 
 Objective
 ---------
@@ -268,7 +269,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         "geometric_observer",
         "geometric_observer_tuned",
         (
-            Gain("k_R", 1.0, 100.0, "N m"), Gain("k_Omega", 0.3, 30.0, "N m s"),
+            Gain("k_R", 1.0, 100.0, "N m"),
+            Gain("k_Omega", 0.3, 30.0, "N m s"),
             Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
         ),  # fmt: skip
     ),
@@ -278,8 +280,11 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         "pd_scheduled",
         "pd_scheduled_tuned",
         (
-            Gain("eta_high", 8.0, 60.0, "rad/s"), Gain("eta_low", 2.0, 16.0, "rad/s"), Gain("xi", 0.3, 3.0),
-            Gain("attitude_noise_ref", 1e-4, 1e-2, "rad"), Gain("rate_noise_ref", 4e-4, 4e-2, "rad/s"),
+            Gain("eta_high", 8.0, 60.0, "rad/s"),
+            Gain("eta_low", 2.0, 16.0, "rad/s"),
+            Gain("xi", 0.3, 3.0),
+            Gain("attitude_noise_ref", 1e-4, 1e-2, "rad"),
+            Gain("rate_noise_ref", 4e-4, 4e-2, "rad/s"),
         ),  # fmt: skip
     ),
 }
@@ -381,7 +386,7 @@ class TuningObjective:
         }
         s = compute_scores(doc, intervals=False)["scores"][name]
         if s["overall"] is None:
-            raise TuneError(f"the scores against the reference {ref!r} are undefined on some task (a missing episode IAE)")
+            raise TuneError(f"the scores against the reference {ref!r} are undefined on some task (an IAE is missing)")
         return float(s["overall"]), {t: float(v) for t, v in s["tasks"].items()}
 
     def __call__(self, policy: str, kwargs: Mapping[str, Any]) -> tuple[float, dict[str, float]]:
@@ -749,7 +754,7 @@ def _parser() -> argparse.ArgumentParser:
         default=[],
         choices=list(CONTROLLERS),
         metavar="NAME",
-        help=f"controllers to tune, one after the other: {', '.join(CONTROLLERS)} (default: every one the suite has entrants for)",
+        help=f"controllers to tune, one after the other: {', '.join(CONTROLLERS)} (default: those the suite has)",
     )
     p.add_argument("--tasks", nargs="+", action="extend", default=[], metavar="NAME", help="default: every task")
     p.add_argument(

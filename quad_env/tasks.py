@@ -833,7 +833,10 @@ PRESETS: dict[str, Task] = {
             attitude_std=(0.0005, 0.01), rate_std=(0.002, 0.04), attitude_bias=(0.0, 0.01), rate_bias=(0.0, 0.02)
         ),
         disturbance=Disturbance(
-            constant=(0.0, 0.02), sine_amplitude=(0.0, 0.01), impulse_rate=0.2, impulse_magnitude=(0.0, 0.2),
+            constant=(0.0, 0.02),
+            sine_amplitude=(0.0, 0.01),
+            impulse_rate=0.2,
+            impulse_magnitude=(0.0, 0.2),
             axis_scale=(1.0, 1.0, 0.1),
         ),  # fmt: skip
         latency=(0, 8),

@@ -129,9 +129,9 @@ def tables(doc: Mapping[str, Any]) -> list[tuple[str, str, list[str], list[list[
     out = [
         (
             "Ranking" if ranked else "Scores (unranked track)",
-            f"{unranked_note}{paired} Transient: the same overall score of the IAE over the transient windows (the first "
-            f"{transient} s, and {transient} s after each in-episode event: gust, rotor fault, payload pick-up or "
-            f"drop, start of sloshing); tracking: of the IAE over the rest of the episode. {bootstrap} Failure "
+            f"{unranked_note}{paired} Transient: the same overall score of the IAE over the transient windows (the "
+            f"first {transient} s, and {transient} s after each in-episode event: gust, rotor fault, payload pick-up "
+            f"or drop, start of sloshing); tracking: of the IAE over the rest of the episode. {bootstrap} Failure "
             "rate: share of all episodes that failed (terminated), counted with e = 2 after the failure.",
             ["rank", "entrant", f"overall{ci_head}", f"transient{ci_head}", f"tracking{ci_head}", "failure rate"],
             [

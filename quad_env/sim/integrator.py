@@ -418,8 +418,21 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
     :func:`advance_exact` (``_redo = _rkmk4_redo``), which redoes such steps with the closed forms. The closed
     forms are compiled only when first needed: they were a sixth of a cold start."""
     n, slots_in_queue = has_liquid.shape[0], queue.shape[0]
-    (R, W, time, J_static, liquid, disturbance, rotor_speed, lag_decay, fault_time, efficiency, payload_time, J_after,
-     latency) = plant
+    (
+        R,
+        W,
+        time,
+        J_static,
+        liquid,
+        disturbance,
+        rotor_speed,
+        lag_decay,
+        fault_time,
+        efficiency,
+        payload_time,
+        J_after,
+        latency,
+    ) = plant
     actuator = params[PARAMS.actuator.start : PARAMS.actuator.stop]
     command, applied = torques[TORQUES.torque_command], torques[TORQUES.torque]
     disturbance_mean, saturated = torques[TORQUES.disturbance_torque], flags[FLAGS.actuator_saturated]
