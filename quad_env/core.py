@@ -12,6 +12,7 @@ is what makes a vector env equal to N single envs seeded ``seed, seed + 1, ...``
 from __future__ import annotations
 
 import dataclasses
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -92,7 +93,7 @@ def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``action`` as the C-contiguous float64 array of ``shape`` that the control step takes; a ValueError for
     another shape or a complex action (its imaginary part would be dropped). Non-finite entries are the control
     step's to refuse."""
-    if np.iscomplexobj(action):
+    if action.dtype.kind == "c" if isinstance(action, np.ndarray) else np.iscomplexobj(action):  # (an array: cheap)
         raise ValueError(f"action must be real, got complex values {np.asarray(action).ravel()[:3]}")
     action = np.ascontiguousarray(action, dtype=np.float64)
     if action.shape != shape:
@@ -103,21 +104,24 @@ def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
 def step_info(out, torques, flags) -> dict:
     """The info of a step, named as the rows of its results (``STEP_OUT`` but the total reward, ``TORQUES``, and
     ``FLAGS.actuator_saturated``): arrays over the batch, or one env's values."""
-    info = {name: out[row] for name, row in _INFO_OUT}
-    for name, row in _INFO_TORQUES:
-        info[name] = torques[row]
+    info = dict(zip(_INFO_OUT_NAMES, _INFO_OUT_ROWS(out), strict=True))
+    info.update(zip(TORQUES._fields, torques, strict=True))
     info["actuator_saturated"] = flags[FLAGS.actuator_saturated]
     return info
 
 
-_INFO_OUT = tuple((name, row) for name, row in STEP_OUT._asdict().items() if name != "reward")
-_INFO_TORQUES = tuple(TORQUES._asdict().items())
+_INFO_OUT_NAMES = tuple(name for name in STEP_OUT._fields if name != "reward")
+_INFO_OUT_ROWS = operator.itemgetter(*(getattr(STEP_OUT, name) for name in _INFO_OUT_NAMES))
+"""The info's rows of ``STEP_OUT``, named once at import (the single env builds an info on every step)."""
 
 
 def _queue_slots(task: Task) -> int:
     """Slots of the latency queue for ``task``: one more than its largest latency (each physics step writes its
     command in before it takes out the one of ``latency`` steps before), none without latency."""
     return task.max_latency + 1 if task.max_latency > 0 else 0
+
+
+_OUT_ROWS, _TORQUE_ROWS, _FLAG_ROWS = len(STEP_OUT), len(TORQUES), len(FLAGS)
 
 
 class TrackingCore:
@@ -200,7 +204,7 @@ class TrackingCore:
     def _results(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """New arrays for a step's results: ``out`` (STEP_OUT rows), ``torques`` (TORQUES), ``flags`` (FLAGS)."""
         n = self.num_envs
-        return np.empty((len(STEP_OUT), n)), np.empty((len(TORQUES), n, 3)), np.empty((len(FLAGS), n), dtype=np.bool_)
+        return np.empty((_OUT_ROWS, n)), np.empty((_TORQUE_ROWS, n, 3)), np.empty((_FLAG_ROWS, n), dtype=np.bool_)
 
     def _make_views(self) -> None:
         """The attributes ``R``, ``Omega``, ... (the fields of ``STATE``) and ``steps``, ``env_index``,

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from quad_env import so3
 from quad_env.core import RewardWeights, TrackingCore, as_action, step_info
-from quad_env.sim.layout import FLAGS, STEP_OUT
+from quad_env.sim.layout import FLAGS, STEP_OUT, TORQUES
 from quad_env.tasks import Task, get_task
 
 __all__ = ["QuadSO3TrackEnv", "CoreShell", "make_core", "apply_reset_options"]
@@ -158,8 +158,10 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
     def step(self, action: np.ndarray):
         action = as_action(action, (3,))  # (the core checks finiteness)
         out, torques, flags = self.core.step_results(action[None])
-        values, switches = out[:, 0].tolist(), flags[:, 0].tolist()  # (one env's: scalars, and (3,) torques)
-        info = step_info(values, torques[:, 0], switches)
+        values, switches = out.ravel().tolist(), flags.ravel().tolist()  # (one env's: scalars, and (3,) torques)
+        T = TORQUES  # (the rows in their order; three indexings cost less than iterating torques[:, 0])
+        info = step_info(values, (torques[T.torque_command, 0], torques[T.torque, 0], torques[T.disturbance_torque, 0]),
+                         switches)  # fmt: skip
         self._last_error = info["error_function"]
         return self.core.last_observation[0], values[STEP_OUT.reward], switches[FLAGS.terminated], False, info
 
