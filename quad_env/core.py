@@ -12,7 +12,6 @@ is what makes a vector env equal to N single envs seeded ``seed, seed + 1, ...``
 from __future__ import annotations
 
 import dataclasses
-import operator
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -101,18 +100,21 @@ def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     return action
 
 
-def step_info(out, torques, flags) -> dict:
-    """The info of a step, named as the rows of its results (``STEP_OUT`` but the total reward, ``TORQUES``, and
-    ``FLAGS.actuator_saturated``): arrays over the batch, or one env's values."""
-    info = dict(zip(_INFO_OUT_NAMES, _INFO_OUT_ROWS(out), strict=True))
-    info.update(zip(TORQUES._fields, torques, strict=True))
-    info["actuator_saturated"] = flags[FLAGS.actuator_saturated]
-    return info
+def _make_step_info():
+    """``step_info``, written from the layouts as one dict display (``{"reward_tracking": out[0], ...}``): the single
+    env builds an info on every step, and a display costs a fraction of a loop over the names."""
+    entries = [f"{name!r}: out[{row}]" for name, row in STEP_OUT._asdict().items() if name != "reward"]
+    entries += [f"{name!r}: torques[{row}]" for name, row in TORQUES._asdict().items()]
+    entries.append(f"'actuator_saturated': flags[{FLAGS.actuator_saturated}]")
+    namespace: dict[str, Any] = {}
+    exec(f"def step_info(out, torques, flags):\n    return {{{', '.join(entries)}}}\n", namespace)  # noqa: S102
+    return namespace["step_info"]
 
 
-_INFO_OUT_NAMES = tuple(name for name in STEP_OUT._fields if name != "reward")
-_INFO_OUT_ROWS = operator.itemgetter(*(getattr(STEP_OUT, name) for name in _INFO_OUT_NAMES))
-"""The info's rows of ``STEP_OUT``, named once at import (the single env builds an info on every step)."""
+step_info = _make_step_info()
+step_info.__doc__ = """step_info(out, torques, flags) -> dict: the info of a step, named as the rows of its results
+(``STEP_OUT`` but the total reward, ``TORQUES``, and ``FLAGS.actuator_saturated``): arrays over the batch, or one
+env's values."""
 
 
 def _queue_slots(task: Task) -> int:
