@@ -21,7 +21,9 @@ Exactly the leaderboard's overall score: the geometric mean over the suite's tas
 suite's ``reference`` entrant (``pd_paper``, the published gains).
 Every (controller, task) pair is run by :func:`quad_env.benchmark.evaluate_pair` (the leaderboard's env, rollout,
 ``episode_metrics`` with the suite's transient and ``aggregate``) and scored by
-:func:`quad_env.benchmark.compute_scores`; nothing of the scoring is re-implemented here. Lower is better; the
+:func:`quad_env.benchmark.compute_scores`, through :class:`quad_env.benchmark.SuiteObjective` (the leaderboard's
+score on other seeds; :class:`TuningObjective` adds the tuning-seed check); nothing of the scoring is
+re-implemented here. Lower is better; the
 reference scores 1. The reference is evaluated once per process (and shared by all controllers) on the same seeds,
 episodes and steps as the candidates. Three things differ from the leaderboard run, for speed and to keep the
 held-out seeds untouched:
@@ -138,16 +140,15 @@ from scipy.optimize import minimize
 from quad_env.benchmark import (
     DEFAULT_SUITE,
     SEED_STRIDE,
-    Entrant,
     LeaderboardError,
+    Prepared,
     Suite,
+    SuiteObjective,
     TaskSpec,
     cold_cache_note,
-    compute_scores,
     effective_kwargs,
     evaluate_pair,
     load_suite,
-    prepare,
     resolve,
     unknown_names,
 )
@@ -318,12 +319,16 @@ def tuning_seeds(tasks: Sequence[TaskSpec], episodes: int, seed_offset: int = 0)
     return seeds
 
 
-class TuningObjective:
-    """The leaderboard's overall score on the tuning seeds, for any ``(policy, kwargs)``.
+class TuningObjective(SuiteObjective):
+    """The leaderboard's overall score on the tuning seeds, for any ``(policy, kwargs)``: a
+    :class:`quad_env.benchmark.SuiteObjective` whose seeds must lie in :data:`TUNING_SEEDS` (:func:`tuning_seeds`)
+    and whose errors are :class:`TuneError`.
 
     ``suite`` is the loaded suite; ``tasks`` a subset of its tasks (default all), ``episodes`` per task, ``steps``
     per episode. The reference entrant is evaluated on the first call and kept. Calling returns
     ``(overall, {task: score})``."""
+
+    Error = TuneError
 
     def __init__(
         self,
@@ -333,64 +338,15 @@ class TuningObjective:
         steps: int = DEFAULT_STEPS,
         seed_offset: int = 0,
     ):
-        tasks = list(suite.tasks if tasks is None else tasks)
-        self.seeds = tuning_seeds(tasks, episodes, seed_offset)
-        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-            raise TuneError(f"steps must be a positive integer, got {steps!r}")
-        for t in tasks:
-            dt = t.control_dt
-            if not steps * dt > suite.transient:
-                raise TuneError(
-                    f"steps must give episodes longer than the suite's transient ({suite.transient:g} s): task "
-                    f"{t.name!r} has control_dt {dt:g} s, so steps > {math.floor(suite.transient / dt)}"
-                )
-        self.suite, self.tasks, self.episodes, self.steps, self.seed_offset = suite, tasks, episodes, steps, seed_offset
-        # The leaderboard's evaluate_pair resets task k with suite.task_seed(task) = heldout_seed + 1000 k and runs
-        # suite.episode_steps steps: a copy of the suite with the tuning offset in that field gives the tuning seeds.
-        self._run_suite = suite.model_copy(update={"heldout_seed": seed_offset, "episode_steps": steps})
-        self._reference: dict[str, Any] | None = None
-        self.evaluations = 0  # task batches run (reference included)
+        super().__init__(suite, tasks, episodes=episodes, steps=steps, seed_offset=seed_offset)
 
-    @property
-    def reference(self) -> Entrant:
-        return next(e for e in self.suite.entrants if e.name == self.suite.reference)
+    def _seeds(
+        self, tasks: Sequence[TaskSpec], episodes: Any, seed_offset: Any, allowed: range | None
+    ) -> dict[str, list[int]]:
+        return tuning_seeds(tasks, episodes, seed_offset)
 
-    def run(self, policy: str, kwargs: Mapping[str, Any], name: str = "candidate") -> dict[str, Any]:
-        """``{task: evaluate_pair result}`` of a policy with these kwargs on every task."""
-        prepared = prepare(Entrant(name=name, policy=policy, kwargs=dict(kwargs)), dict(kwargs))
-        out = {}
-        for t in self.tasks:
-            result = evaluate_pair(self._run_suite, t, prepared, self.episodes)
-            first, last = self.seeds[t.name]
-            assert result["seed"] == first and last < TUNING_SEEDS.stop, (t.name, result["seed"])
-            out[t.name] = result
-            self.evaluations += 1
-        return out
-
-    def reference_results(self) -> dict[str, Any]:
-        if self._reference is None:
-            ref = self.reference
-            kwargs = effective_kwargs(ref, self.suite.directory)
-            assert kwargs is not None  # the suite's reference has no kwargs_file (Suite validates it)
-            self._reference = self.run(ref.policy, kwargs, ref.name)
-        return self._reference
-
-    def score(self, results: Mapping[str, Any]) -> tuple[float, dict[str, float]]:
-        """Overall and per-task scores of task results, by the leaderboard's :func:`compute_scores`."""
-        ref = self.suite.reference
-        name = "candidate" if ref != "candidate" else "candidate_"
-        doc = {
-            "tasks": [{"name": t.name} for t in self.tasks],
-            "reference": ref,
-            "entrants": {ref: {"tasks": self.reference_results()}, name: {"tasks": dict(results)}},
-        }
-        s = compute_scores(doc, intervals=False)["scores"][name]
-        if s["overall"] is None:
-            raise TuneError(f"the scores against the reference {ref!r} are undefined on some task (an IAE is missing)")
-        return float(s["overall"]), {t: float(v) for t, v in s["tasks"].items()}
-
-    def __call__(self, policy: str, kwargs: Mapping[str, Any]) -> tuple[float, dict[str, float]]:
-        return self.score(self.run(policy, kwargs))
+    def _evaluate(self, task: TaskSpec, prepared: Prepared) -> dict[str, Any]:
+        return evaluate_pair(self._run_suite, task, prepared, self.episodes)  # (this module's name: tests spy on it)
 
 
 # -- search ----------------------------------------------------------------------------------------------------------

@@ -11,19 +11,23 @@
   :func:`evaluate`), results.json (:func:`read_results`, :func:`check_mergeable`, :func:`write_outputs`);
 - :mod:`~quad_env.benchmark.scores`: scores relative to the reference entrant and the ranking
   (:func:`compute_scores`);
+- :mod:`~quad_env.benchmark.objective`: the same scores on other seeds below the held-out range, for tuning and
+  validation (:class:`SuiteObjective`);
 - :mod:`~quad_env.benchmark.tables`, :mod:`~quad_env.benchmark.markdown`, :mod:`~quad_env.benchmark.html`: the
   report (tables, leaderboard.md, leaderboard.html with plots, the ranking in short for the terminal:
   :func:`terminal_ranking`);
 - :mod:`~quad_env.benchmark.cli`: argparse and :func:`main`.
 
 Entrants are named by strings and imported only when the CLI runs, so ``quad_env`` never imports ``baselines``
-or ``train``; ``baselines.tune`` uses this public API to score gains exactly as the leaderboard does.
+or ``train``; ``baselines.tune`` and the trainer's validation use :class:`SuiteObjective` to score gains and agents
+exactly as the leaderboard does.
 """
 
 from quad_env.benchmark.cli import DEFAULT_OUT, main
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, model_entrant, prepare, resolve
 from quad_env.benchmark.html import render_html
 from quad_env.benchmark.markdown import render_markdown
+from quad_env.benchmark.objective import SuiteObjective
 from quad_env.benchmark.runner import (
     COLD_CACHE_NOTE,
     RESULTS_FILE,
@@ -75,6 +79,7 @@ __all__ = [
     "PolicyEntrant",
     "Prepared",
     "Suite",
+    "SuiteObjective",
     "TaskSpec",
     "check_mergeable",
     "check_seeds",
