@@ -21,6 +21,15 @@ Per-env state. Options that keep state (the filter; the integral action and dist
 :attr:`Controller.stateful` tells a caller (a residual wrapper, for one) that the controller must be called exactly
 once per step and told of new episodes. Subclasses that override :meth:`Controller.reset_envs` call
 ``super().reset_envs(mask)``.
+
+Structured control steps. A controller with :attr:`Controller.supports_structured` (the PD compensator, the
+geometric controller) also runs a step with per-env, per-axis multipliers on its gains and its inertia model,
+:meth:`Controller.structured` (``obs (N, d)``, ``gain_scale (N, 6)``, ``inertia_scale (N, 3)`` -> normalized action
+``(N, 3)``; :meth:`Controller.structured_torque` returns the torque, bypassing the filter as :meth:`torque` does):
+``gain_scale[:, :3]`` multiplies the rows of the attitude gain, ``gain_scale[:, 3:]`` those of the rate gain, and the
+law's inertia ``J0`` becomes ``S J0 S`` with ``S = diag(sqrt(inertia_scale))`` (symmetric positive definite again)
+wherever the law uses it. It is one control step like ``__call__`` (same filter, same state, call once per step);
+with every multiplier 1 its action equals ``__call__``'s bit for bit. :func:`scaled_inertia` is that ``S J0 S``.
 """
 
 from __future__ import annotations
@@ -33,13 +42,33 @@ import numpy as np
 from baselines.filters import AttitudeFilter
 from quad_env.core import OBS_LAYOUT
 
-__all__ = ["Controller", "split_obs"]
+__all__ = ["Controller", "split_obs", "scaled_inertia", "check_multipliers"]
 
 
 def split_obs(obs: np.ndarray) -> dict[str, np.ndarray]:
     """The named parts of a batch of observations, as float64 arrays ``(N, 3)``."""
     obs = np.asarray(obs, dtype=np.float64)
     return {name: obs[:, sl] for name, sl in OBS_LAYOUT.items()}
+
+
+def scaled_inertia(J0: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
+    """``S J0 S`` with ``S = diag(sqrt(inertia_scale))``, ``(N, 3, 3)``: ``J0`` (3, 3) or (N, 3, 3) kg m^2,
+    ``inertia_scale`` (N, 3) > 0. Entry ``(i, j)`` is ``sqrt(s_i) J0_ij sqrt(s_j)``: the diagonal is multiplied by
+    ``s_i``, symmetry and positive definiteness are kept, and ``s = 1`` gives ``J0`` exactly."""
+    root = np.sqrt(np.asarray(inertia_scale, dtype=np.float64))
+    return root[:, :, None] * np.asarray(J0, dtype=np.float64) * root[:, None, :]
+
+
+def check_multipliers(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
+    """``value`` as a float64 array of ``shape`` (broadcast from e.g. ``(shape[1],)``), finite and > 0; else a
+    ValueError naming ``name``."""
+    try:
+        out = np.broadcast_to(np.asarray(value, dtype=np.float64), shape)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of shape {shape} (or broadcastable to it), got {value!r}") from None
+    if not np.all(np.isfinite(out) & (out > 0)):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return out
 
 
 class Controller:
@@ -75,6 +104,7 @@ class Controller:
         self.attitude_filter = AttitudeFilter.from_options(attitude_filter, self.J, self.dt)
         self._add_state(self.attitude_filter)
         self.measured_obs: np.ndarray | None = None  # with a filter: the raw observation of the current step
+        self._multipliers: tuple[np.ndarray, np.ndarray] | None = None  # (gain_scale, inertia_scale) in structured
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> Controller:
@@ -134,6 +164,41 @@ class Controller:
         self.attitude_filter.record(action.astype(np.float64) * self.max_torque)
         return action
 
+    # -- structured steps ----------------------------------------------------------------------------------------
+
+    supports_structured: bool = False
+    """Whether the law reads the multipliers of :meth:`structured` (the module docstring); False here."""
+
+    def structured(self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
+        """Normalized action ``(N, 3)``: one control step of :meth:`__call__` (filter and state included) with the law's
+        gains and inertia multiplied per env and axis, ``gain_scale`` ``(N, 6)`` (attitude gain rows, then rate gain
+        rows) and ``inertia_scale`` ``(N, 3)`` (``J0 -> S J0 S``, ``S = diag(sqrt(inertia_scale))``), both finite
+        and > 0. TypeError for a controller without :attr:`supports_structured`."""
+        obs = np.asarray(obs)
+        with self._scaled(obs, gain_scale, inertia_scale):
+            return self(obs)
+
+    def structured_torque(self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
+        """Body torque ``(N, 3)`` N m of :meth:`structured`'s law; like :meth:`torque` it bypasses the filter and
+        advances the law's own state (call once per step)."""
+        obs = np.asarray(obs)
+        if obs.ndim == 2 and obs.shape[0] != self.num_envs:
+            self.reset(obs.shape[0])
+        with self._scaled(obs, gain_scale, inertia_scale):
+            return self.torque(obs)
+
+    def _scaled(self, obs: np.ndarray, gain_scale: Any, inertia_scale: Any) -> _Multipliers:
+        if not self.supports_structured:
+            raise TypeError(f"{type(self).__name__} does not support structured steps (supports_structured is False)")
+        if obs.ndim != 2:
+            raise ValueError(f"obs must have shape (N, obs_dim), got {obs.shape}")
+        n = obs.shape[0]
+        return _Multipliers(
+            self,
+            check_multipliers("gain_scale", gain_scale, (n, 6)),
+            check_multipliers("inertia_scale", inertia_scale, (n, 3)),
+        )
+
     def applied(self, tau: np.ndarray) -> np.ndarray:
         """The torque ``(N, 3)`` N m the env applies for the command ``tau``: ``clip(tau / max_torque, -1, 1)``
         rounded to float32 (the action), times ``max_torque``; for controllers that remember their output."""
@@ -162,3 +227,16 @@ class Controller:
                 self.reset_envs(mask)
         action = self(obs)
         return (action[0] if single else action), state
+
+
+class _Multipliers:
+    """Context in which ``controller._multipliers`` holds ``(gain_scale, inertia_scale)`` (None again on exit)."""
+
+    def __init__(self, controller: Controller, gain_scale: np.ndarray, inertia_scale: np.ndarray):
+        self.controller, self.value = controller, (gain_scale, inertia_scale)
+
+    def __enter__(self) -> None:
+        self.controller._multipliers = self.value
+
+    def __exit__(self, *exc: Any) -> None:
+        self.controller._multipliers = None

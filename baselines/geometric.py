@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from baselines import integral
-from baselines.base import Controller, split_obs
+from baselines.base import Controller, scaled_inertia, split_obs
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["GeometricLee", "LEE_INERTIA", "LEE_K_R", "LEE_K_OMEGA"]
@@ -57,7 +57,15 @@ class GeometricLee(Controller):
     [0, 1 / dt], default 0) the integral action's bandwidth (a closed-loop pole at ``-ki``; not scaled with the
     inertia), ``integral_bound`` (N m per axis, default ``max_torque / 20``); ``observer_bandwidth`` (rad/s, in
     [0, 1000], default 0), ``observer_bound`` (N m per axis, default ``max_torque / 20``); ``attitude_filter``.
+
+    Structured steps (:meth:`baselines.base.Controller.structured`, ``supports_structured = True``): per env and
+    axis ``k_R e_R -> diag(gain_scale[:, :3]) k_R e_R`` and ``k_Omega e_W -> diag(gain_scale[:, 3:]) k_Omega e_W``
+    (the gains become diagonal matrices), and ``J -> S J S``, ``S = diag(sqrt(inertia_scale))``, in the gyroscopic
+    and feedforward terms and the options' models (not in the gains, which are fixed numbers here, nor in the
+    attitude filter). The gain multipliers act on the feedback only: at zero tracking error they change nothing.
     """
+
+    supports_structured = True
 
     def __init__(
         self,
@@ -87,12 +95,17 @@ class GeometricLee(Controller):
         o = split_obs(obs)
         R, R_d = exp(o["zeta"]), exp(o["zeta_d"])
         Omega, J = o["Omega"], self.J
+        k_R, k_Omega, mv = self.k_R, self.k_Omega, "ij,nj->ni"
+        if self._multipliers is not None:  # structured step: per-axis gains, J -> S J S (class docstring)
+            gain_scale, inertia_scale = self._multipliers
+            k_R, k_Omega = k_R * gain_scale[:, :3], k_Omega * gain_scale[:, 3:]
+            J, mv = scaled_inertia(J, inertia_scale), "nij,nj->ni"
         R_e = np.swapaxes(R, -1, -2) @ R_d  # R^T R_d
         e_R = 0.5 * vee(np.swapaxes(R_e, -1, -2) - R_e)  # 1/2 vee(R_d^T R - R^T R_d)
         Omega_d_body = np.einsum("nij,nj->ni", R_e, o["Omega_d"])  # R^T R_d Omega_d
         Omega_d_dot_body = np.einsum("nij,nj->ni", R_e, o["Omega_d_dot"])
         e_W = Omega - Omega_d_body
-        J_Omega = np.einsum("ij,nj->ni", J, Omega)
+        J_Omega = np.einsum(mv, J, Omega)
         ff = np.einsum("nij,nj->ni", hat(Omega), Omega_d_body) - Omega_d_dot_body
-        tau = -self.k_R * e_R - self.k_Omega * e_W + np.cross(Omega, J_Omega) - np.einsum("ij,nj->ni", J, ff)
-        return integral.apply(self, tau, J, e_W, lambda: self.k_R * e_R + self.k_Omega * e_W, Omega)
+        tau = -k_R * e_R - k_Omega * e_W + np.cross(Omega, J_Omega) - np.einsum(mv, J, ff)
+        return integral.apply(self, tau, J, e_W, lambda: k_R * e_R + k_Omega * e_W, Omega)

@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from baselines import integral
-from baselines.base import Controller, split_obs
+from baselines.base import Controller, scaled_inertia, split_obs
 from quad_env.core import PRIVILEGED_LAYOUT
 from quad_env.so3 import hat, right_jacobian, right_jacobian_inv
 
@@ -135,7 +135,18 @@ class PDCompensator(Controller):
     * ``observer_bandwidth`` (rad/s, in [0, 1000], default 0): disturbance observer, ``tau -= d_hat``;
       ``observer_bound`` (N m per axis, default ``max_torque / 20``) bounds the estimate;
     * ``attitude_filter`` (None or a mapping): the base class's complementary filter.
+
+    Structured steps (:meth:`baselines.base.Controller.structured`, ``supports_structured = True``): per env and
+    axis, ``Kp -> diag(gain_scale[:, :3]) Kp``, ``Kd -> diag(gain_scale[:, 3:]) Kd`` (after the scheduling of
+    eqs 54-55, which is evaluated with the scaled inertia), and ``J0 -> S J0 S``, ``S = diag(sqrt(inertia_scale))``,
+    in every term of the law: the gains, the feedforward ``J0 dOmega_d/dt``, the gyroscopic ``Omega x J0 Omega``,
+    and the options' models (the integral action's ``ki J0 Omega_e`` and the observer's momentum balance), so a
+    scaled ``J0`` is a different design model throughout. With ``use_true_inertia`` it scales the privileged ``J``.
+    The attitude filter keeps the nominal ``self.J`` (it runs before the law, on the sensors). The gain multipliers
+    act on the feedback ``Kp zeta_e + Kd Omega_e`` only: at zero tracking error they change nothing.
     """
+
+    supports_structured = True
 
     def __init__(
         self,
@@ -183,11 +194,17 @@ class PDCompensator(Controller):
             J0 = inertia_from_obs(obs)  # (N, 3, 3)
         else:
             J0 = np.broadcast_to(self.J, (obs.shape[0], 3, 3))
+        multipliers = self._multipliers  # structured step: (gain_scale (N, 6), inertia_scale (N, 3))
+        if multipliers is not None:
+            J0 = scaled_inertia(J0, multipliers[1])  # S J0 S, everywhere below (gains, model terms, options)
         o = split_obs(obs)
         zeta_e = o["zeta"] - o["zeta_d"]  # obs zeta is the branch nearest zeta_d
         Omega = o["Omega"]
         Omega_e = Omega - o["Omega_d"]
         Kp, Kd = gains(o["zeta_d"], o["Omega_d"], J0, eta, self.xi)
+        if multipliers is not None:  # diag(g_p) Kp, diag(g_d) Kd: row i scales axis i's feedback torque
+            Kp = multipliers[0][:, :3, None] * Kp
+            Kd = multipliers[0][:, 3:, None] * Kd
         J0_Omega = np.einsum("nij,nj->ni", J0, Omega)
         tau = (
             np.einsum("nij,nj->ni", J0, o["Omega_d_dot"])  # feedforward J0 dOmega_d/dt (eq 57)
