@@ -54,9 +54,10 @@ def split_obs(obs: np.ndarray) -> dict[str, np.ndarray]:
 def scaled_inertia(J0: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
     """``S J0 S`` with ``S = diag(sqrt(inertia_scale))``, ``(N, 3, 3)``: ``J0`` (3, 3) or (N, 3, 3) kg m^2,
     ``inertia_scale`` (N, 3) > 0. Entry ``(i, j)`` is ``sqrt(s_i) J0_ij sqrt(s_j)``: the diagonal is multiplied by
-    ``s_i``, symmetry and positive definiteness are kept, and ``s = 1`` gives ``J0`` exactly."""
+    ``s_i``, symmetry (exactly, in floating point: ``(sqrt(s_i) sqrt(s_j)) J0_ij``) and positive definiteness are
+    kept, and ``s = 1`` gives ``J0`` exactly."""
     root = np.sqrt(np.asarray(inertia_scale, dtype=np.float64))
-    return root[:, :, None] * np.asarray(J0, dtype=np.float64) * root[:, None, :]
+    return (root[:, :, None] * root[:, None, :]) * np.asarray(J0, dtype=np.float64)
 
 
 def check_multipliers(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
