@@ -2,22 +2,41 @@
 
 :class:`ResidualActionWrapper` turns a :class:`quad_env.vector_env.QuadSO3TrackVectorEnv` into the env a residual
 RL agent sees, and :class:`ResidualWrapper` does the same for a single env (``gymnasium.make(id)``, e.g. as
-rl-zoo3's ``env_wrapper``); both run one :class:`ResidualTransform`. The agent outputs a *residual* ``r`` in
-``[-1, 1]^3`` and the env applies
+rl-zoo3's ``env_wrapper``); both run one :class:`ResidualTransform`. The base is any callable
+``base(obs (N, d)) -> normalized action (N, 3)`` on the raw observation (for example a ``baselines`` controller;
+this module imports neither ``baselines`` nor ``train``: the base is passed in, or named by a ``"module:attr"``
+string that :func:`make_base` imports when the wrapper is built). A stateful base may come with a
+``reset_envs(mask (N,) bool)`` hook, called with the envs whose episode starts. Two kinds of residual (``mode``):
 
-    ``action = clip(base(obs) + scale * clip(r, -1, 1), -1, 1)``
+=================  ==============  =====================================================================
+``mode``           action space    env action for the policy's output ``r``
+=================  ==============  =====================================================================
+``"torque"``       ``[-1, 1]^3``   ``clip(base(obs) + scale * clip(r, -1, 1), -1, 1)`` (the default)
+``"structured"``   ``[-1, 1]^9``   ``base.structured(obs, gain_scale, inertia_scale)``, with ``r = clip(r, -1, 1)``,
+                                   ``gain_scale = exp(ln(gain_range) r[:, :6])``,
+                                   ``inertia_scale = exp(ln(inertia_range) r[:, 6:9])``
+=================  ==============  =====================================================================
 
-where ``base`` is any callable ``base(obs (N, d)) -> normalized action (N, 3)`` on the raw observation (for example
-a ``baselines`` controller; this module imports neither ``baselines`` nor ``train``: the base is passed in, or
-named by a ``"module:attr"`` string that :func:`make_base` imports when the wrapper is built). A stateful base may
-come with a ``reset_envs(mask (N,) bool)`` hook, called with the envs whose episode starts.
+Structured mode: the policy tunes the base's law instead of adding torque. ``gain_scale`` (in ``[1 / gain_range,
+gain_range]``, default ``gain_range = 2``) multiplies per axis the rows of the base's attitude gain (entries 0-2)
+and rate gain (3-5), so it acts on the error feedback only and changes nothing at zero tracking error;
+``inertia_scale`` (in ``[1 / inertia_range, inertia_range]``, default 1.5) changes the base's inertia model
+``J0 -> S J0 S``, ``S = diag(sqrt(inertia_scale))``, in its model terms (feedforward, gyroscopic) and gains
+(``baselines.base.Controller.structured``). ``r = 0`` gives the base's own action bit for bit. The base must say it
+supports this (``supports_structured = True``, a ``structured(obs, gain_scale, inertia_scale)`` method: the PD
+compensator and the geometric controller of ``baselines``), else TypeError; ``scale`` is unused. The base is
+called in :meth:`ResidualTransform.combine` (once per step, with the multipliers), not on observing, so
+``include_base_action`` (the base's action for the observation at unit multipliers) needs a stateless base, which
+may be called twice on a step: with a stateful one (say with integral action) it is refused with a ValueError, as
+the extra call would advance its state.
 
 Observation of the wrapped env (float32), the raw observation followed by the optional extensions:
 
 | entries      | what                                                                   | bounds                |
 |--------------|------------------------------------------------------------------------|-----------------------|
 | ``0 .. d-1`` | the raw observation (``quad_env.core.OBS_LAYOUT``)                     | the env's             |
-| next 3       | ``include_base_action``: the base action for this observation         | [-1, 1]               |
+| next 3       | ``include_base_action``: the base action for this observation (unit    | [-1, 1]               |
+|              | multipliers in structured mode)                                        |                       |
 | next ``6 H`` | ``history = H``: ``zeta - zeta_d`` (3, rad), ``Omega - Omega_d`` (3,   | differences of the    |
 |              | rad/s) of the observations 1, 2, ..., H steps ago; zero before the     | env's bounds          |
 |              | episode's start                                                        |                       |
@@ -33,7 +52,8 @@ always come from the observation the step returns:
 * ``SAME_STEP``: the returned observation of a finished env is already the next episode's, so its state starts
   afresh in the same step; ``info["final_obs"]`` is extended too (its history is the finished episode's; its base
   action is ``base(final_obs)`` for a stateless base, and for a stateful one, which must not be called twice on a
-  step, the base action applied on the episode's last step).
+  step, the base action applied on the episode's last step). In structured mode the base is not called on final
+  observations unless ``include_base_action`` asks for their (stateless) base action.
 
 ``reset(options={"reset_mask": mask})`` starts episodes in the masked envs only (history cleared, base hook
 called for them); the base action of every env is recomputed from its current observation.
@@ -45,6 +65,7 @@ can run on the unwrapped env (e.g. in :func:`quad_env.evaluation.rollout`) with 
 from __future__ import annotations
 
 import importlib
+import numbers
 import re
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -59,6 +80,7 @@ from quad_env.core import OBS_LAYOUT
 
 __all__ = [
     "BasePolicy",
+    "MODES",
     "ResidualActionWrapper",
     "ResidualTransform",
     "ResidualWrapper",
@@ -71,6 +93,9 @@ BasePolicy = Callable[[np.ndarray], np.ndarray]
 """``base(obs (N, d)) -> normalized action (N, 3)`` in [-1, 1]."""
 
 _ERR = 6  # entries per history step: zeta - zeta_d (3), Omega - Omega_d (3)
+MODES = ("torque", "structured")
+"""The residual modes (module docstring)."""
+STRUCTURED_DIM = 9  # gain multipliers (6: attitude gain rows, rate gain rows), inertia multipliers (3)
 
 
 def resolve_name(spec: str) -> Any:
@@ -130,12 +155,25 @@ class ResidualTransform:
     """Per-env state of a residual policy on raw observations: base actions, history, action combination.
 
     :param base: ``base(obs (N, d)) -> (N, 3)`` normalized actions; ``None`` means a zero base action.
-    :param scale: residual scale (> 0): ``action = clip(base + scale * clip(residual, -1, 1), -1, 1)``.
+    :param scale: residual scale (> 0): ``action = clip(base + scale * clip(residual, -1, 1), -1, 1)`` (torque
+        mode; unused in structured mode).
     :param include_base_action: append the base action to the observation.
     :param history: number of past error vectors appended (0: none; see the module docstring).
     :param reset_envs: hook ``reset_envs(mask (N,) bool)`` called when episodes start (stateful bases).
-    :param stateful: whether ``base`` keeps state (default: a ``reset_envs`` hook was given). A stateful base is
-        called exactly once per step; a stateless one is also called on the final observations (SAME_STEP).
+    :param stateful: whether ``base`` keeps state (default: in structured mode the base's own ``stateful``
+        attribute if it has one, e.g. ``baselines.base.Controller.stateful``; else whether a ``reset_envs`` hook was
+        given). A stateful base is called exactly once per step; a stateless one is
+        also called on the final observations (SAME_STEP).
+    :param mode: ``"torque"`` (default) or ``"structured"`` (module docstring; the residual has :attr:`action_dim`
+        entries).
+    :param gain_range: structured mode: the gain multipliers lie in ``[1 / gain_range, gain_range]`` (> 1).
+    :param inertia_range: structured mode: the inertia multipliers lie in ``[1 / inertia_range, inertia_range]``
+        (> 1).
+
+    In torque mode :attr:`base_action` is the base action for the current observation. In structured mode it is
+    that action at unit multipliers when ``include_base_action`` is set, else NaN (not computed: the base runs in
+    :meth:`combine`), and :attr:`gain_scale`, :attr:`inertia_scale` hold the multipliers of the last
+    :meth:`combine`.
     """
 
     def __init__(
@@ -146,22 +184,58 @@ class ResidualTransform:
         history: int = 0,
         reset_envs: Callable[[np.ndarray], None] | None = None,
         stateful: bool | None = None,
+        *,
+        mode: str = "torque",
+        gain_range: float = 2.0,
+        inertia_range: float = 1.5,
     ):
         scale = float(scale)
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"scale must be finite and > 0, got {scale}")
         if isinstance(history, bool) or not isinstance(history, int | np.integer) or history < 0:
             raise ValueError(f"history must be an int >= 0, got {history!r}")
+        if not isinstance(mode, str) or mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.gain_range = _range("gain_range", gain_range)
+        self.inertia_range = _range("inertia_range", inertia_range)
+        self.mode = mode
         self.base = base
         self.scale = scale
         self.include_base_action = bool(include_base_action)
         self.history = int(history)
         self.reset_hook = reset_envs
         self.stateful = reset_envs is not None if stateful is None else bool(stateful)
+        if mode == "structured":
+            if (
+                base is None
+                or not getattr(base, "supports_structured", False)
+                or not callable(getattr(base, "structured", None))
+            ):
+                raise TypeError(
+                    "mode='structured' needs a base with supports_structured = True and a method structured(obs, "
+                    f"gain_scale, inertia_scale) (baselines' PDCompensator, ScheduledPD, GeometricLee), got {base!r}"
+                )
+            if stateful is None:
+                self.stateful = bool(getattr(base, "stateful", self.stateful))  # a controller knows
+            if self.include_base_action and self.stateful:
+                raise ValueError(
+                    "include_base_action=True with mode='structured' needs a stateless base: the base runs in "
+                    "combine() with the multipliers, and the base action at unit multipliers would be a second call "
+                    "on the same step, advancing the state of a stateful base (integral action, observer, filter)"
+                )
+        self._log_gain, self._log_inertia = np.log(self.gain_range), np.log(self.inertia_range)
         self.num_envs = 0
         self.base_action = np.zeros((0, 3))  # (N, 3) base action for the current observation
+        self.gain_scale = np.ones((0, 6))  # structured mode: the multipliers of the last combine()
+        self.inertia_scale = np.ones((0, 3))
+        self._obs: np.ndarray | None = None  # structured mode: the current raw observation
         self._hist = np.zeros((0, self.history, _ERR), dtype=np.float32)  # (N, H, 6), most recent first
         self._err = np.zeros((0, _ERR), dtype=np.float32)  # (N, 6), error of the current observation
+
+    @property
+    def action_dim(self) -> int:
+        """Entries of the policy's output (the residual): 3 in torque mode, 9 in structured mode."""
+        return STRUCTURED_DIM if self.mode == "structured" else 3
 
     @property
     def extra_dim(self) -> int:
@@ -194,6 +268,7 @@ class ResidualTransform:
             self._hist = np.zeros((n, self.history, _ERR), dtype=np.float32)
             self._err = np.zeros((n, _ERR), dtype=np.float32)
             self.base_action = np.zeros((n, 3))
+            self.gain_scale, self.inertia_scale = np.ones((n, 6)), np.ones((n, 3))
             mask = None
         mask = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(n)
         self._new_episodes(mask)
@@ -215,7 +290,7 @@ class ResidualTransform:
         final_ext = None
         if final_obs is not None and new.any():
             final_obs = _batch(final_obs)
-            if self.stateful:
+            if self.stateful or not self._observes_base:
                 base_final = self.base_action  # the action applied on the last step (see the module docstring)
             else:
                 rows = obs.copy()
@@ -226,9 +301,25 @@ class ResidualTransform:
         return self._observe(obs), final_ext
 
     def combine(self, residual: np.ndarray) -> np.ndarray:
-        """The env action ``clip(base + scale * clip(residual, -1, 1), -1, 1)`` (float64, ``(N, 3)``)."""
-        residual = np.asarray(residual, dtype=np.float64).reshape(self.base_action.shape)
-        return np.clip(self.base_action + self.scale * np.clip(residual, -1.0, 1.0), -1.0, 1.0)
+        """The env action (float64, ``(N, 3)``) for the policy's output ``residual`` ``(N, action_dim)``: torque mode
+        ``clip(base + scale * clip(residual, -1, 1), -1, 1)``; structured mode the base's structured action for the
+        current observation with the multipliers of ``residual`` (module docstring), one base step."""
+        if self.mode == "torque":
+            residual = np.asarray(residual, dtype=np.float64).reshape(self.base_action.shape)
+            return np.clip(self.base_action + self.scale * np.clip(residual, -1.0, 1.0), -1.0, 1.0)
+        if self._obs is None or self._obs.shape[0] != self.num_envs:
+            raise RuntimeError("ResidualTransform: call start() before combine()")
+        self.gain_scale, self.inertia_scale = self.multipliers(residual)
+        action = np.asarray(self.base.structured(self._obs, self.gain_scale, self.inertia_scale), dtype=np.float64)
+        if action.shape != (self.num_envs, 3):
+            raise ValueError(f"base.structured must return shape ({self.num_envs}, 3), got {action.shape}")
+        return np.clip(action, -1.0, 1.0)
+
+    def multipliers(self, residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Structured mode: ``(gain_scale (N, 6), inertia_scale (N, 3))`` for ``residual`` ``(N, 9)``,
+        ``exp(ln(gain_range) r[:, :6])`` and ``exp(ln(inertia_range) r[:, 6:])`` with ``r = clip(residual, -1, 1)``."""
+        r = np.clip(np.asarray(residual, dtype=np.float64).reshape(self.num_envs, STRUCTURED_DIM), -1.0, 1.0)
+        return np.exp(self._log_gain * r[:, :6]), np.exp(self._log_inertia * r[:, 6:])
 
     # -- internals -----------------------------------------------------------------------------------------------
 
@@ -247,8 +338,18 @@ class ResidualTransform:
             raise ValueError(f"base policy must return shape ({obs.shape[0]}, 3), got {action.shape}")
         return action
 
+    @property
+    def _observes_base(self) -> bool:
+        """Whether the base is called on observing (torque mode; structured mode with ``include_base_action``)."""
+        return self.mode == "torque" or self.include_base_action
+
     def _observe(self, obs: np.ndarray) -> np.ndarray:
-        self.base_action = self._base(obs)
+        if self._observes_base:
+            self.base_action = self._base(obs)
+        else:
+            self.base_action = np.full((obs.shape[0], 3), np.nan)
+        if self.mode == "structured":
+            self._obs = np.array(obs)  # the base runs on it in combine()
         if self.history:
             self._err = _errors(obs)
         return self._extend(obs, self.base_action, self._hist)
@@ -260,6 +361,16 @@ class ResidualTransform:
         if self.history:
             parts.append(hist.reshape(hist.shape[0], -1))
         return np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0].copy()
+
+
+def _range(name: str, value: Any) -> float:
+    """A multiplier range: a finite number > 1; else a ValueError naming ``name``."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a finite number > 1, got {value!r} ({type(value).__name__})")
+    value = float(value)
+    if not (np.isfinite(value) and value > 1.0):
+        raise ValueError(f"{name} must be a finite number > 1, got {value!r}")
+    return value
 
 
 def _batch(obs: np.ndarray) -> np.ndarray:
@@ -291,9 +402,12 @@ class ResidualActionWrapper(VectorWrapper):
     :param history: number of past ``(zeta - zeta_d, Omega - Omega_d)`` vectors appended (0: none).
     :param reset_envs: optional hook ``reset_envs(mask)`` of a stateful base, called on episode starts.
     :param stateful: see :class:`ResidualTransform`.
+    :param mode: ``"torque"`` (default) or ``"structured"``; ``gain_range``, ``inertia_range``: structured mode's
+        multiplier ranges (> 1); see :class:`ResidualTransform` and the module docstring.
 
-    The action space is ``Box(-1, 1, (3,))`` (the residual). ``last_action`` holds the env action applied on the
-    last step and ``transform.base_action`` the base action for the current observation.
+    The action space is ``Box(-1, 1, (3,))`` (the residual; ``(9,)`` in structured mode). ``last_action`` holds the
+    env action applied on the last step and ``transform.base_action`` the base action for the current observation
+    (torque mode).
     """
 
     def __init__(
@@ -305,18 +419,32 @@ class ResidualActionWrapper(VectorWrapper):
         history: int = 0,
         reset_envs: Callable[[np.ndarray], None] | None = None,
         stateful: bool | None = None,
+        *,
+        mode: str = "torque",
+        gain_range: float = 2.0,
+        inertia_range: float = 1.5,
     ):
         super().__init__(env)
-        mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
-        self._mode = AutoresetMode(mode) if isinstance(mode, str) else mode
+        autoreset = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        self._mode = AutoresetMode(autoreset) if isinstance(autoreset, str) else autoreset
         if self._mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"ResidualActionWrapper supports NEXT_STEP and SAME_STEP autoreset, got {mode!r}")
+            raise ValueError(f"ResidualActionWrapper supports NEXT_STEP and SAME_STEP autoreset, got {autoreset!r}")
         if not isinstance(env.single_observation_space, spaces.Box):
             raise TypeError("ResidualActionWrapper needs a Box observation space")
-        self.transform = ResidualTransform(base, scale, include_base_action, history, reset_envs, stateful)
+        self.transform = ResidualTransform(
+            base,
+            scale,
+            include_base_action,
+            history,
+            reset_envs,
+            stateful,
+            mode=mode,
+            gain_range=gain_range,
+            inertia_range=inertia_range,
+        )
         self.single_observation_space = self.transform.observation_space(env.single_observation_space)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.transform.action_dim,), np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self.last_action: np.ndarray | None = None
@@ -369,10 +497,13 @@ class ResidualWrapper(gym.Wrapper):
     :param scale: residual scale (> 0).
     :param include_base_action: append the base action to the observation.
     :param history: number of past ``(zeta - zeta_d, Omega - Omega_d)`` vectors appended (0: none).
+    :param mode: ``"torque"`` (default) or ``"structured"``; ``gain_range``, ``inertia_range``: structured mode's
+        multiplier ranges (> 1); see :class:`ResidualTransform` and the module docstring.
 
     Episodes start at :meth:`reset` (the history is cleared and a stateful base re-initialized). The action space
-    is ``Box(-1, 1, (3,))`` (the residual); ``last_action`` holds the env action applied on the last step and
-    ``transform.base_action[0]`` the base action for the current observation.
+    is ``Box(-1, 1, (3,))`` (the residual; ``(9,)`` in structured mode); ``last_action`` holds the env action
+    applied on the last step and ``transform.base_action[0]`` the base action for the current observation (torque
+    mode).
     """
 
     def __init__(
@@ -383,15 +514,28 @@ class ResidualWrapper(gym.Wrapper):
         scale: float = 0.2,
         include_base_action: bool = False,
         history: int = 0,
+        *,
+        mode: str = "torque",
+        gain_range: float = 2.0,
+        inertia_range: float = 1.5,
     ):
         super().__init__(env)
         if not isinstance(env.observation_space, spaces.Box) or len(env.observation_space.shape) != 1:
             raise TypeError(f"ResidualWrapper needs a 1-d Box observation space, got {env.observation_space}")
         policy = make_base(base, env, base_kwargs)
         self.base = policy
-        self.transform = ResidualTransform(policy, scale, include_base_action, history, base_reset_hook(policy))
+        self.transform = ResidualTransform(
+            policy,
+            scale,
+            include_base_action,
+            history,
+            base_reset_hook(policy),
+            mode=mode,
+            gain_range=gain_range,
+            inertia_range=inertia_range,
+        )
         self.observation_space = self.transform.observation_space(env.observation_space)
-        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.transform.action_dim,), np.float32)
         self.last_action: np.ndarray | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -401,7 +545,7 @@ class ResidualWrapper(gym.Wrapper):
     def step(self, action: np.ndarray):
         if self.transform.num_envs != 1:
             raise RuntimeError("ResidualWrapper: call reset() before step()")
-        self.last_action = self.transform.combine(np.asarray(action).reshape(1, 3))[0]
+        self.last_action = self.transform.combine(np.asarray(action).reshape(1, self.transform.action_dim))[0]
         obs, reward, terminated, truncated, info = self.env.step(self.last_action)
         ext, _ = self.transform.advance(np.asarray(obs)[None])
         return ext[0], reward, terminated, truncated, info
