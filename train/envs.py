@@ -542,6 +542,16 @@ def _real(name: str, value: Any, low: float, high: float, low_open: bool = False
     return x
 
 
+def _residual_scale(env: Any) -> float:
+    """The ``scale`` of the first residual transform in the wrapper chain of ``env`` (1.0 if there is none)."""
+    while env is not None:
+        scale = getattr(getattr(env, "transform", None), "scale", None)
+        if scale is not None:
+            return float(scale)
+        env = getattr(env, "env", None)
+    return 1.0
+
+
 class TrainingReward(VectorWrapper):
     """The env's reward replaced by ``tracking + rate + effort + termination``, from the step's info and action.
 
@@ -559,7 +569,8 @@ class TrainingReward(VectorWrapper):
         otherwise (the same weight per torque axis) -- a penalty on the residual's share only; ``"none"``: 0.
     :param effort_weight: ``w_effort`` (default ``weights.effort``); with ``"action"`` the env's term is rescaled
         by ``effort_weight / w_env`` (``w_env``: the env core's effort weight, which must be > 0 then).
-    :param scale: the residual scale (> 0) of ``"residual"`` (the residual wrapper's ``scale``).
+    :param scale: the residual scale (> 0) of ``"residual"``; default: the ``scale`` of the residual wrapper found
+        in ``env`` (``ResidualActionWrapper.transform.scale``), 1.0 without one (the action is then the residual).
     :param weights: :class:`quad_env.core.RewardWeights` (or a mapping) for ``w_tracking`` and ``w_effort``
         (default: the env core's ``reward_weights``). The rate and termination terms are the env's
         (``reward_rate``, ``reward_termination``), with the env's weights.
@@ -577,7 +588,7 @@ class TrainingReward(VectorWrapper):
         e0: float = 1e-3,
         effort: str = "action",
         effort_weight: float | None = None,
-        scale: float = 1.0,
+        scale: float | None = None,
         weights: RewardWeights | Mapping[str, float] | None = None,
         dt: float | None = None,
     ):
@@ -602,7 +613,7 @@ class TrainingReward(VectorWrapper):
         self.tracking = tracking
         self.e0 = _real("e0", e0, 0.0, 2.0, low_open=True)
         self.effort = effort
-        self.scale = _real("scale", scale, 0.0, 1e3, low_open=True)
+        self.scale = _residual_scale(env) if scale is None else _real("scale", scale, 0.0, 1e3, low_open=True)
         self.dt = _real("dt", dt, 0.0, 1e3, low_open=True)
         self.weights = weights
         self.effort_weight = (
