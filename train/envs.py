@@ -34,6 +34,8 @@ __all__ = [
     "CRITIC_DIM",
     "CRITIC_FEATURES",
     "CRITIC_LAYOUT",
+    "DISTURBANCE_BOUND",
+    "EVENT_HORIZON",
     "CriticFeatures",
     "StaggeredStarts",
     "TaskMixVectorEnv",
