@@ -1,15 +1,17 @@
-# PPO residual on the paper's PD + dynamics-compensator controller, on the realistic task (randomized box or
-# sloshing-liquid payload, 1-1.25 x inertia modelling error, rotor model with saturation and 20 ms lag, sensor
-# noise and bias, 5 ms latency, disturbance torques).
+# PPO structured residual on suite v2's best classical entrant (pd_observer_tuned: the PD compensator with a
+# disturbance observer, tuned gains), trained on v2's task mix with training seeds and selected on validation seeds
+# by the leaderboard's own score.
 #   python -m train.ppo configs/residual.yaml            # -> runs/residual-ppo-seed100000-<timestamp>/
-# Episodes: 1000 steps of 10 ms. Seeds: training 100000 + i (env i), validation 900000 + i.
+# The policy outputs per-axis multipliers of the base's Kp, Kd (in [1/2, 2]) and of its inertia estimate (in
+# [1/1.5, 1.5]): zero output is the base, and the gain part acts on the tracking error only. The critic also sees
+# privileged entries (true J and dJ/dt, rotor state, events, elapsed time); the actor, which ships, does not.
 algo:
   name: ppo
   learning_rate: 3.0e-4
-  n_steps: 256              # 2.56 s of each of the 64 episodes per rollout (16384 transitions)
-  batch_size: 4096          # 4 minibatches per epoch
-  n_epochs: 5
-  gamma: 0.985              # horizon ~ 1 / (1 - gamma) = 67 steps = 0.67 s, several closed-loop time constants
+  n_steps: 64               # 0.64 s of each of the 288 envs per rollout (18432 transitions)
+  batch_size: 6144          # 3 minibatches per epoch
+  n_epochs: 3
+  gamma: 0.985              # horizon ~ 1 / (1 - gamma) = 67 steps = 0.67 s
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
@@ -17,26 +19,29 @@ algo:
   max_grad_norm: 0.5
   target_kl: 0.03
 env:
-  id: QuadSO3Track-Realistic-v0
-  n_envs: 64
+  id: QuadSO3Track-v0
+  n_envs: 288               # 32 per task of suite v2
+  suite: v2
+  stagger: true             # the envs' episodes desynchronized: every rollout sees transients and events
 residual:
-  base: baselines.pd_compensator:PDCompensator
-  base_kwargs: {eta: 8.0, xi: 1.0}
-  scale: 0.25                 # the residual moves each torque axis by at most 0.5 N m (max_torque 2 N m)
-  include_base_action: true
-  history: 0
+  entrant: pd_observer_tuned
+  mode: structured
+  gain_range: 2.0
+  inertia_range: 1.5
+  history: 2
 policy_kwargs:
-  net_arch: {pi: [128, 128], vf: [256, 256]}
+  net_arch: {pi: [64, 64], vf: [128, 128]}
   activation_fn: tanh
-log_std_init: -2.0            # exploration std 0.135 (x scale: 0.034 of max torque)
-zero_init_residual: true      # at step 0 the policy is exactly the PD compensator
-critic_warmup_steps: 163840   # 10 rollouts: fit the value function before the actor moves
+log_std_init: -2.0
+zero_init_residual: true      # at step 0 the policy is exactly the base
+critic_warmup_steps: 368640   # 20 rollouts: fit the value function before the actor moves
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-# Budget: 400 rollouts of 16384 env steps (6.55 M), an evaluation every 10 rollouts.
-n_timesteps: 6553600
+reward: {tracking: log, e0: 1.0e-4, effort: residual}
+privileged_critic: true
+n_timesteps: 36864000         # 2000 rollouts
 seed: 100000
 torch_threads: 1
-numba_threads: 1              # env kernels single-threaded: parallel kernels stall when other work shares the cores
-eval: {freq: 163840, episodes: 32, seed: 900000}
-checkpoint_freq: 655360
+numba_threads: 1
+eval: {freq: 1843200, episodes: 16, seed: 900000}   # every 100 rollouts, 16 episodes per task
+checkpoint_freq: 3686400
 output: runs

@@ -39,7 +39,13 @@ from train.sb3_vec import SB3VecEnv  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = sorted((REPO / "configs").glob("*.yaml"))
-TRAIN_CONFIGS = {"residual": "ppo", "residual_recurrent": "recurrent_ppo", "direct": "ppo", "sac_residual": "sac"}
+TRAIN_CONFIGS = {
+    "residual": "ppo",
+    "residual_v1": "ppo",
+    "residual_recurrent": "recurrent_ppo",
+    "direct": "ppo",
+    "sac_residual": "sac",
+}
 REALISTIC = "QuadSO3Track-Realistic-v0"
 
 # Shrinks any shipped config to a smoke run: 4 envs, 50-step episodes, evaluations on 4 episodes.
@@ -141,7 +147,7 @@ def runs(tmp_path_factory):
 def ppo_run(runs):
     """A PPO residual smoke run through the CLI (history and base action in the observation)."""
     out = runs / "ppo"
-    argv = [str(REPO / "configs/residual.yaml"), "--out", str(out), "--no-progress-bar", "--seed", "100000"]
+    argv = [str(REPO / "configs/residual_v1.yaml"), "--out", str(out), "--no-progress-bar", "--seed", "100000"]
     for item in PPO_TINY:
         argv += ["--set", item]
     assert common.main("ppo", argv) == 0
@@ -400,7 +406,7 @@ def test_every_training_config_is_tested():
     ],
 )
 def test_config_errors_name_the_key(override, message):
-    path = REPO / "configs/residual.yaml"
+    path = REPO / "configs/residual_v1.yaml"
     with pytest.raises(ConfigError) as err:
         load_config(path, algo="ppo", overrides=[override])
     head = f"config {path}: "
@@ -410,20 +416,22 @@ def test_config_errors_name_the_key(override, message):
 
 def test_config_errors_are_all_reported():
     with pytest.raises(ConfigError) as err:
-        load_config(REPO / "configs/residual.yaml", overrides=["residual.scale=2", "eval.episode=3", "algo.gamma='x'"])
+        load_config(
+            REPO / "configs/residual_v1.yaml", overrides=["residual.scale=2", "eval.episode=3", "algo.gamma='x'"]
+        )
     lines = str(err.value).splitlines()[1:]
     assert [line.split(":")[0].strip() for line in lines] == ["algo.gamma", "residual.scale", "eval.episode"]
 
 
 def test_config_set_overrides_and_yaml_floats():
     cfg = load_config(
-        REPO / "configs/residual.yaml",
+        REPO / "configs/residual_v1.yaml",
         algo="ppo",
         overrides=["algo.learning_rate=1e-4", "env.kwargs.max_episode_steps=200", "residual.scale=0.1"],
     )
     assert cfg.algo.kwargs["learning_rate"] == 1e-4 and isinstance(cfg.algo.kwargs["learning_rate"], float)
     assert cfg.env.kwargs["max_episode_steps"] == 200 and cfg.residual.scale == 0.1
-    plain = load_config(REPO / "configs/residual.yaml", overrides=["residual=null", "policy_kwargs.net_arch=[8]"])
+    plain = load_config(REPO / "configs/residual_v1.yaml", overrides=["residual=null", "policy_kwargs.net_arch=[8]"])
     assert plain.residual is None and list(plain.policy_kwargs["net_arch"]) == [8]
     with pytest.raises(ConfigError, match=r"expected section\.key=value"):
         apply_overrides({}, ["no_equals_sign"])
@@ -492,13 +500,13 @@ def test_parsing_builds_no_env_and_no_model(monkeypatch):
         cfg = load_config(REPO / "configs" / f"{name}.yaml", algo=algo, overrides=["env.kwargs={task: payload}"])
         assert cfg.env.kwargs == {"task": "payload"}
     with pytest.raises(ConfigError, match=r"env\.kwargs\.max_rate: Input should be a valid number"):
-        load_config(REPO / "configs/residual.yaml", overrides=["env.kwargs.max_rate=fast"])
+        load_config(REPO / "configs/residual_v1.yaml", overrides=["env.kwargs.max_rate=fast"])
     with pytest.raises(AssertionError, match="parsing a config called"):
         gym.make_vec(REALISTIC, num_envs=1, vectorization_mode="vector_entry_point")
 
 
 def test_cli_reports_config_errors(capsys, tmp_path):
-    argv = [str(REPO / "configs/residual.yaml"), "--out", str(tmp_path / "x"), "--set", "algo.n_step=3"]
+    argv = [str(REPO / "configs/residual_v1.yaml"), "--out", str(tmp_path / "x"), "--set", "algo.n_step=3"]
     assert common.main("ppo", argv) == 2
     assert "algo.n_step: unknown key; valid keys: policy, learning_rate, n_steps" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
@@ -522,7 +530,7 @@ def test_dumped_config_reads_back_equal(tmp_path):
 
 
 def tiny_argv(out: Path, *overrides: str) -> list[str]:
-    argv = [str(REPO / "configs/residual.yaml"), "--out", str(out), "--no-progress-bar"]
+    argv = [str(REPO / "configs/residual_v1.yaml"), "--out", str(out), "--no-progress-bar"]
     for item in [*PPO_TINY, *overrides]:
         argv += ["--set", item]
     return argv
@@ -530,7 +538,7 @@ def tiny_argv(out: Path, *overrides: str) -> list[str]:
 
 def test_cli_refuses_foreign_env_ids_and_bad_devices_before_writing(ppo_run, tmp_path, capsys):
     foreign = tmp_path / "foreign.yaml"
-    text = (REPO / "configs/residual.yaml").read_text()
+    text = (REPO / "configs/residual_v1.yaml").read_text()
     foreign.write_text(text.replace("id: QuadSO3Track-Realistic-v0", "id: Pendulum-v1"))
     runs_dir, out = tmp_path / "runs", tmp_path / "out"
     cases = [
@@ -551,7 +559,7 @@ def test_cli_refuses_foreign_env_ids_and_bad_devices_before_writing(ppo_run, tmp
     assert "--device 'bogus': not a torch device" in capsys.readouterr().err
     assert {p: p.read_bytes() for p in ppo_run.rglob("*") if p.is_file()} == files  # the run untouched
     with pytest.raises(ValueError, match="not a torch device"):
-        common.train(tiny_config("residual", PPO_TINY, runs_dir), out, device="bogus")
+        common.train(tiny_config("residual_v1", PPO_TINY, runs_dir), out, device="bogus")
     assert not out.exists()
 
 
@@ -561,7 +569,7 @@ def test_a_new_run_directory_appears_complete_or_not_at_all(tmp_path, monkeypatc
 
     monkeypatch.setattr(common, "_policy_json", broken)
     with pytest.raises(OSError, match="disk full"):
-        common.train(tiny_config("residual", PPO_TINY, tmp_path), tmp_path / "run", progress_bar=False)
+        common.train(tiny_config("residual_v1", PPO_TINY, tmp_path), tmp_path / "run", progress_bar=False)
     assert list(tmp_path.iterdir()) == []  # neither the run directory nor its temporary twin
 
 
@@ -571,7 +579,7 @@ def test_a_run_stopped_before_its_first_checkpoint_blocks_nothing(runs, capsys):
     --resume both train it afresh in place. A run with a checkpoint is never trained over."""
     for how in ("rerun", "resume"):
         run_dir = runs / f"stopped-{how}"
-        cfg = tiny_config("residual", [*PPO_TINY, "n_timesteps=512"], runs)
+        cfg = tiny_config("residual_v1", [*PPO_TINY, "n_timesteps=512"], runs)
         with pytest.raises(Crash):
             common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(300)])  # checkpoint_freq 512
         assert (run_dir / "config.yaml").is_file() and (run_dir / "best_model.zip").is_file()
@@ -598,7 +606,7 @@ def test_a_run_stopped_before_its_first_checkpoint_blocks_nothing(runs, capsys):
 
 
 def test_whole_rollouts_round_up_to_what_sb3_runs(tmp_path):
-    ppo = tiny_config("residual", [*PPO_TINY, "n_timesteps=300"], tmp_path)
+    ppo = tiny_config("residual_v1", [*PPO_TINY, "n_timesteps=300"], tmp_path)
     assert common.rollout_size(ppo) == 64 * 4
     rounded, note = common.whole_rollouts(ppo)
     assert rounded.n_timesteps == 512 and rounded.replace(n_timesteps=300) == ppo and "300 rounded up to 512" in note
@@ -630,7 +638,7 @@ def test_config_records_the_steps_that_ran_when_they_cannot_be_known_ahead(runs)
 
 
 @pytest.mark.parametrize(
-    ("name", "tiny"), [("residual", PPO_TINY), ("sac_residual", SAC_TINY), ("residual_recurrent", RECURRENT_TINY)]
+    ("name", "tiny"), [("residual_v1", PPO_TINY), ("sac_residual", SAC_TINY), ("residual_recurrent", RECURRENT_TINY)]
 )
 def test_zero_init_residual_reproduces_the_base_controller(name, tiny, runs):
     cfg = tiny_config(name, [*tiny, "n_timesteps=0", "env.kwargs.max_episode_steps=100"], runs)
@@ -696,7 +704,7 @@ def test_ppo_smoke_run(ppo_run):
     assert PPO.load(ppo_run / "model.zip").num_timesteps == 1536
     cfg = load_config(ppo_run / "config.yaml")
     assert cfg.residual.history == 2 and cfg.env.n_envs == 4  # the resolved config holds the overrides
-    given = load_config(REPO / "configs/residual.yaml", algo="ppo", overrides=[*PPO_TINY, "seed=100000"])
+    given = load_config(REPO / "configs/residual_v1.yaml", algo="ppo", overrides=[*PPO_TINY, "seed=100000"])
     assert cfg == given and (ppo_run / "config.yaml").read_text() == dump_config(given)  # it round-trips
     skipped = _evaluate_run(ppo_run)
     if skipped:
@@ -831,7 +839,7 @@ def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):
 
 def test_same_seed_same_training(ppo_run, runs):
     again = runs / "ppo-again"
-    argv = [str(REPO / "configs/residual.yaml"), "--out", str(again), "--no-progress-bar"]
+    argv = [str(REPO / "configs/residual_v1.yaml"), "--out", str(again), "--no-progress-bar"]
     for item in PPO_TINY:
         argv += ["--set", item]
     assert common.main("ppo", argv) == 0
@@ -851,7 +859,7 @@ def test_resume_continues_from_the_checkpoint_but_not_bit_for_bit(ppo_run, runs,
     """What the README claims: a resumed run starts from the checkpoint's weights, optimizer state and
     normalization statistics, reaches the uninterrupted run's step count and evaluation steps, and -- on fresh
     episodes -- ends with other weights than the uninterrupted run."""
-    cfg = tiny_config("residual", PPO_TINY, runs)
+    cfg = tiny_config("residual_v1", PPO_TINY, runs)
     run_dir = runs / "ppo-resumed"
     with pytest.raises(Crash):
         common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(1100)])  # after the 1024 checkpoint
@@ -914,7 +922,7 @@ def test_resume_sac_restores_the_replay_buffer(runs):
 
 
 def test_critic_warmup_freezes_the_actor(runs):
-    cfg = tiny_config("residual", [*PPO_TINY, "critic_warmup_steps=100000", "n_timesteps=512"], runs)
+    cfg = tiny_config("residual_v1", [*PPO_TINY, "critic_warmup_steps=100000", "n_timesteps=512"], runs)
     run_dir = common.train(cfg, runs / "warmup", progress_bar=False)
     trained = PPO.load(run_dir / "model.zip").policy
     fresh = common.build_model(cfg, common.make_training_env(cfg)).policy

@@ -57,7 +57,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +70,7 @@ from quad_env.files import write_atomic, write_atomic_many
 from quad_env.sim.jit import set_num_threads
 from train.config import (
     ALGORITHMS,
+    SEED_RANGES,
     Config,
     algorithm_class,
     dump_config,
@@ -130,19 +131,30 @@ def _load_vecnormalize(path: Path) -> Any:
 # -- envs -------------------------------------------------------------------------------------------------------
 
 
-def make_native_env(config: Config, num_envs: int, autoreset_mode: Any = None) -> Any:
-    """The native vector env ``gymnasium.make_vec(env.id, num_envs, vector_entry_point, **env.kwargs)``."""
+def make_native_env(
+    config: Config, num_envs: int, autoreset_mode: Any = None, task: Any = None, privileged: bool = False
+) -> Any:
+    """The native vector env ``gymnasium.make_vec(env.id, num_envs, vector_entry_point, **env.kwargs)``; with a
+    suite task (:class:`quad_env.benchmark.TaskSpec`), that task and its env arguments on top of ``env.kwargs``;
+    ``privileged``: with the true inertia in the observation (the asymmetric critic's training env)."""
     import gymnasium as gym
     from gymnasium.vector import AutoresetMode
 
     import quad_env  # noqa: F401
 
+    kwargs = dict(config.env.kwargs)
+    if task is not None:
+        kwargs.update(task=task.task, **task.env)
+        suite = config.env.loaded_suite()
+        kwargs.setdefault("max_episode_steps", suite.episode_steps)
+    if privileged:
+        kwargs["privileged"] = True
     return gym.make_vec(
         config.env.id,
         num_envs=num_envs,
         vectorization_mode="vector_entry_point",
         autoreset_mode=autoreset_mode or AutoresetMode.NEXT_STEP,
-        **config.env.kwargs,
+        **kwargs,
     )
 
 
@@ -160,6 +172,9 @@ def _residual_args(config: Config, env: Any) -> dict[str, Any]:
         "include_base_action": res.include_base_action,
         "history": res.history,
         "reset_envs": base_reset_hook(base) if _is_stateful(base) else None,
+        "mode": res.mode,
+        "gain_range": res.gain_range,
+        "inertia_range": res.inertia_range,
     }
 
 
@@ -179,17 +194,54 @@ def make_residual_transform(config: Config, env: Any) -> Any:
     return ResidualTransform(**_residual_args(config, env))
 
 
-def make_training_env(config: Config, num_envs: int | None = None) -> Any:
-    """``VecNormalize(VecMonitor(SB3VecEnv([ResidualActionWrapper](native SAME_STEP env))))`` (not yet seeded)."""
+def critic_dim(config: Config) -> int:
+    """Critic-only entries at the end of the training observation (0 without ``privileged_critic``)."""
+    if not config.privileged_critic:
+        return 0
+    from quad_env.core import PRIVILEGED_LAYOUT
+    from train.envs import CRITIC_DIM
+
+    return sum(s.stop - s.start for s in PRIVILEGED_LAYOUT.values()) + CRITIC_DIM  # (moved, then the features)
+
+
+def _training_part(config: Config, num_envs: int, task: Any) -> Any:
+    """One task's part of the training env: native (SAME_STEP) -> staggered starts -> residual -> critic's
+    entries -> training reward, as the config asks."""
     from gymnasium.vector import AutoresetMode
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from quad_env.wrappers import ResidualActionWrapper
-    from train.sb3_vec import SB3VecEnv
+    from train.envs import CriticFeatures, StaggeredStarts, TrainingReward
 
-    venv = make_native_env(config, num_envs or config.env.n_envs, AutoresetMode.SAME_STEP)
+    venv = make_native_env(config, num_envs, AutoresetMode.SAME_STEP, task, privileged=config.privileged_critic)
+    core = venv.unwrapped.core
+    if config.env.stagger:
+        venv = StaggeredStarts(venv, max_steps=core.max_episode_steps, seed=config.seed)
     if config.residual is not None:
         venv = ResidualActionWrapper(venv, **_residual_args(config, venv))
+    if config.privileged_critic:
+        venv = CriticFeatures(venv, core, move_privileged=True)
+    if config.reward is not None:
+        rw = config.reward  # (the residual penalty's scale is the residual wrapper's)
+        venv = TrainingReward(venv, tracking=rw.tracking, e0=rw.e0, effort=rw.effort, effort_weight=rw.effort_weight,
+                              weights=core.reward_weights, dt=core.control_dt)  # fmt: skip
+    return venv
+
+
+def make_training_env(config: Config, num_envs: int | None = None) -> Any:
+    """``VecNormalize(VecMonitor(SB3VecEnv(env)))`` (not yet seeded), ``env`` one :func:`_training_part` or, with
+    a suite, a :class:`train.envs.TaskMixVectorEnv` of one part per task (the envs split evenly)."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from train.envs import TaskMixVectorEnv, split_envs
+    from train.sb3_vec import SB3VecEnv
+
+    n = num_envs or config.env.n_envs
+    tasks = config.env.suite_tasks()
+    if tasks:
+        parts = [_training_part(config, k, t) for t, k in zip(tasks, split_envs(n, len(tasks)), strict=True)]
+        venv = TaskMixVectorEnv(parts)
+    else:
+        venv = _training_part(config, n, None)
     norm = config.normalize
     return VecNormalize(
         VecMonitor(SB3VecEnv(venv)),
@@ -207,13 +259,20 @@ def make_training_env(config: Config, num_envs: int | None = None) -> Any:
 def build_model(config: Config, env: Any, tensorboard_log: str | None = None, device: str = "cpu") -> Any:
     """The SB3 model of ``config`` on ``env``, with the initialization options applied."""
     kwargs = sb3_algo_kwargs(config)
+    policy: Any = config.algo.policy
+    policy_kwargs = sb3_policy_kwargs(config)
+    if config.privileged_critic:
+        from train.policies import AsymmetricActorCriticPolicy
+
+        policy = AsymmetricActorCriticPolicy
+        policy_kwargs["actor_dim"] = env.observation_space.shape[0] - critic_dim(config)
     model = algorithm_class(config.algo.name)(
-        config.algo.policy,
+        policy,
         env,
         seed=config.seed,
         device=device,
         tensorboard_log=tensorboard_log,
-        policy_kwargs=sb3_policy_kwargs(config),
+        policy_kwargs=policy_kwargs,
         **kwargs,
     )
     _initialize(model, config)
@@ -265,15 +324,18 @@ class ResidualPolicy:
     ``predict(obs, state, episode_start, deterministic)`` -> ``(action, state)``, for a batch ``(N, d)`` of raw
     observations (actions ``(N, 3)``) or a single one ``(d,)`` (action ``(3,)``; ``episode_start`` a bool): the
     residual transform (base action, observation extension) -> obs normalization (frozen VecNormalize statistics)
-    -> ``model.predict`` -> ``clip(base + scale * residual, -1, 1)``. Episode starts reset the history, the
+    -> ``model.predict`` -> the env action (:meth:`quad_env.wrappers.ResidualTransform.combine`); an asymmetric
+    critic's inputs (``critic_dim`` entries after the actor's) are zeros, which the actor never reads. Episode
+    starts reset the history, the
     recurrent state and any base state; the first call and a new batch size start every env afresh.
     ``episode_start`` None means no env starts a new episode.
     """
 
-    def __init__(self, model: Any, normalizer: Any, transform: Any):
+    def __init__(self, model: Any, normalizer: Any, transform: Any, critic_dim: int = 0):
         self.model = model
         self.normalizer = normalizer
         self.transform = transform
+        self.critic_dim = int(critic_dim)  # critic-only entries the model takes after the actor's (zeros here)
 
     def predict(
         self,
@@ -293,6 +355,8 @@ class ResidualPolicy:
         else:
             starts = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
             ext, _ = self.transform.advance(obs, starts)
+        if self.critic_dim:  # (the actor masks them out: any value gives the same action)
+            ext = np.concatenate([ext, np.zeros((n, self.critic_dim), ext.dtype)], axis=1)
         if self.normalizer is not None:
             ext = self.normalizer.normalize_obs(ext)
         residual, state = self.model.predict(ext, state=state, episode_start=starts, deterministic=deterministic)
@@ -305,7 +369,8 @@ def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
     leaderboard's loader, named in policy.json).
 
     ``path`` is a run directory, which loads ``best_model.zip`` with ``best_vecnormalize.pkl`` if present, else
-    ``model.zip`` with ``vecnormalize.pkl``; or one of the run's models, with its statistics: ``model.zip``,
+    ``model.zip`` with ``vecnormalize.pkl`` -- or the base controller itself if the run's model selection kept it
+    (:func:`selected`); or one of the run's models, with its statistics: ``model.zip``,
     ``best_model.zip`` or ``checkpoints/model_<steps>.zip`` (``vecnormalize_<steps>.pkl``). The statistics are
     for observation normalization only, never updated. ``env`` is a single env (``gymnasium.make(id)``, possibly
     wrapped: ``predict`` takes one observation ``(d,)``) or a vector env (``gymnasium.make_vec(id, num_envs=N)``,
@@ -321,6 +386,10 @@ def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
     config = load_config(run_dir / "config.yaml")
     if torch.get_num_threads() > config.torch_threads:
         torch.set_num_threads(config.torch_threads)
+    if Path(path).suffix != ".zip" and selected(run_dir) == "base":
+        from quad_env.wrappers import make_base
+
+        return make_base(config.residual.base, env, config.residual.base_kwargs)
     if not model_path.exists():
         raise FileNotFoundError(f"{model_path}: no such model (training not finished?)")
     model = algorithm_class(config.algo.name).load(model_path, device="cpu")
@@ -329,14 +398,24 @@ def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
         raise FileNotFoundError(f"{run_dir}: {stats_path.name} is missing")
     transform = make_residual_transform(config, env)
     space = getattr(env, "single_observation_space", None) or env.observation_space  # vector env or single env
-    raw_dim = space.shape[0]
-    if raw_dim + transform.extra_dim != model.observation_space.shape[0]:
+    raw_dim, extra = space.shape[0], critic_dim(config)
+    if raw_dim + transform.extra_dim + extra != model.observation_space.shape[0]:
         raise ValueError(
             f"{run_dir}: the model takes {model.observation_space.shape[0]} inputs, the env gives {raw_dim} "
-            f"(+ {transform.extra_dim} from the residual options); was it trained with other env options "
-            "(privileged), or is the env already wrapped in a residual wrapper?"
+            f"(+ {transform.extra_dim} from the residual options, + {extra} critic-only); was it trained with other "
+            "env options (privileged), or is the env already wrapped in a residual wrapper?"
         )
-    return ResidualPolicy(model, normalizer, transform)
+    return ResidualPolicy(model, normalizer, transform, extra)
+
+
+def selected(run_dir: str | Path) -> str:
+    """What a run ships: ``"model"`` (its best model) or ``"base"`` (no evaluation of a residual run beat its base
+    controller on the validation seeds, so the run's policy is the base itself); from evaluations.json."""
+    try:
+        evaluations = json.loads((Path(run_dir) / "evaluations.json").read_text())
+    except FileNotFoundError:
+        return "model"
+    return str(evaluations.get("selected", "model"))
 
 
 def _model_files(path: str | Path) -> tuple[Path, Path, Path]:
@@ -370,7 +449,10 @@ class TrainingMonitor(BaseCallback):
         self.last_eval = int(state.get("last_eval", -1))
         self.last_checkpoint = int(state.get("last_checkpoint", 0))
         self.frozen = False
-        self.eval_env = make_native_env(config, config.eval.episodes)
+        self.base_score: dict[str, Any] | None = state.get("base")
+        self._base_results: dict[str, Any] | None = None  # the base's validation results (evaluated once)
+        self.objective = validation_objective(config)
+        self.eval_env = None if self.objective is not None else make_native_env(config, config.eval.episodes)
         self.wall_start = time.time() - float(state.get("wall_time", 0.0))
 
     # callbacks
@@ -405,31 +487,64 @@ class TrainingMonitor(BaseCallback):
     # evaluation
 
     def evaluate(self) -> dict[str, Any]:
-        """Evaluate the current policy on the validation episodes; record, log, save the best model."""
+        """Evaluate the current policy on the validation episodes; record, log, save the best model.
+
+        With a suite (``env.suite``), the policy runs on every training task with validation seeds and is scored by
+        the leaderboard's score (:class:`quad_env.benchmark.SuiteObjective`), and so is the residual's base once;
+        the best model is the lowest score. Without one, the lowest IQM of the IAE on the training task."""
+        record = self._evaluate_suite() if self.objective is not None else self._evaluate_task()
+        record["wall_time"] = time.time() - self.wall_start
+        self.records.append(record)
+        self.last_eval = record["steps"]
+        key = _selection_key(record)
+        for name, value in record.items():
+            if isinstance(value, float):
+                self.logger.record(f"eval/{name}", value)
+        if self.best is None or record[key] < self.best[key]:
+            self.best = {"steps": record["steps"], key: record[key]}
+            _save_model(self.model, self.run_dir / "best_model.zip")
+            _save_pickle(self.model.get_vec_normalize_env(), self.run_dir / "best_vecnormalize.pkl")
+        self.write_curve()
+        return record
+
+    def _policy_for(self, env: Any) -> ResidualPolicy:
+        transform = make_residual_transform(self.config, env)
+        return ResidualPolicy(self.model, self.model.get_vec_normalize_env(), transform, critic_dim(self.config))
+
+    def _evaluate_task(self) -> dict[str, Any]:
         from quad_env.evaluation import aggregate, episode_metrics, rollout
 
-        policy = ResidualPolicy(
-            self.model, self.model.get_vec_normalize_env(), make_residual_transform(self.config, self.eval_env)
-        )
-        r = rollout(self.eval_env, policy, seed=self.config.eval.seed)
+        r = rollout(self.eval_env, self._policy_for(self.eval_env), seed=self.config.eval.seed)
         summary = aggregate(episode_metrics(r, transient=min(1.0, 0.5 * float(r.time[-1]))))
-        record = {
+        return {
             "steps": int(self.num_timesteps),
             "iae_iqm": summary["iae_iqm"],
             "iae_mean": summary["iae_mean"],
             "mean_reward": float(np.mean(np.sum(np.where(r.alive, r.reward, 0.0), axis=0))),
             "failure_rate": summary["failure_rate"],
-            "wall_time": time.time() - self.wall_start,
         }
-        self.records.append(record)
-        self.last_eval = record["steps"]
-        for key in ("iae_iqm", "iae_mean", "mean_reward", "failure_rate"):
-            self.logger.record(f"eval/{key}", record[key])
-        if self.best is None or record["iae_iqm"] < self.best["iae_iqm"]:
-            self.best = {"steps": record["steps"], "iae_iqm": record["iae_iqm"]}
-            _save_model(self.model, self.run_dir / "best_model.zip")
-            _save_pickle(self.model.get_vec_normalize_env(), self.run_dir / "best_vecnormalize.pkl")
-        self.write_curve()
+
+    def _evaluate_suite(self) -> dict[str, Any]:
+        from quad_env.benchmark import Entrant, Prepared
+
+        objective = self.objective
+        agent = Prepared(Entrant(name="agent", policy=POLICY_LOADER), {}, self._policy_for)
+        results = {"agent": objective.run_prepared(agent)}
+        res = self.config.residual
+        if res is not None:
+            if self._base_results is None:
+                self._base_results = objective.run(res.base, res.base_kwargs, "base")
+            results["base"] = self._base_results
+        scores = objective.scores(results, intervals=False)["scores"]
+        record = {
+            "steps": int(self.num_timesteps),
+            "score": float(scores["agent"]["overall"]),
+            "tasks": {t: float(v) for t, v in scores["agent"]["tasks"].items()},
+            "failure_rate": float(np.mean([r["aggregate"]["failure_rate"] for r in results["agent"].values()])),
+        }
+        if res is not None:
+            record["base_score"] = float(scores["base"]["overall"])
+            self.base_score = {"score": record["base_score"], "tasks": scores["base"]["tasks"]}
         return record
 
     def write_curve(self) -> None:
@@ -438,7 +553,20 @@ class TrainingMonitor(BaseCallback):
 
     def evaluations(self) -> dict[str, Any]:
         ev = self.config.eval
-        return {"seed": ev.seed, "episodes": ev.episodes, "best": self.best, "evaluations": self.records}
+        out = {"seed": ev.seed, "episodes": ev.episodes, "best": self.best, "evaluations": self.records}
+        if self.objective is not None:
+            out["suite"] = self.objective.suite.suite
+            out["reference"] = self.objective.suite.reference
+            out["base"] = self.base_score
+            out["selected"] = self.selection()
+        return out
+
+    def selection(self) -> str:
+        """``"base"`` when a residual run's best evaluation does not beat its base's score (then the run's
+        policy is the base controller: :func:`load_policy`), else ``"model"``."""
+        if self.best is None or self.base_score is None or "score" not in self.best:
+            return "model"
+        return "model" if self.best["score"] < self.base_score["score"] else "base"
 
     # checkpoints
 
@@ -455,6 +583,7 @@ class TrainingMonitor(BaseCallback):
             "replay_buffer": None,
             "records": self.records,
             "best": self.best,
+            "base": self.base_score,
             "last_eval": self.last_eval,
             "wall_time": time.time() - self.wall_start,
         }
@@ -470,6 +599,25 @@ class TrainingMonitor(BaseCallback):
         _write_json(ckpt / "latest.json", latest)
 
 
+def _selection_key(record: Mapping[str, Any]) -> str:
+    """What model selection minimizes: the suite score if the evaluation has one, else the IQM of the IAE."""
+    return "score" if "score" in record else "iae_iqm"
+
+
+def validation_objective(config: Config) -> Any:
+    """The leaderboard's score on the training suite's tasks with the validation seeds (None without a suite):
+    :class:`quad_env.benchmark.SuiteObjective` with ``eval.episodes`` per task, task ``k`` seeded
+    ``eval.seed + SEED_STRIDE k + i``."""
+    suite = config.env.loaded_suite()
+    if suite is None:
+        return None
+    from quad_env.benchmark import SuiteObjective
+
+    lo, hi = SEED_RANGES["validation"]
+    return SuiteObjective(suite, config.env.suite_tasks(), episodes=config.eval.episodes, seed_offset=config.eval.seed,
+                          allowed_seeds=range(lo, hi + 1))  # fmt: skip
+
+
 def _plot_curve(records: list[dict[str, Any]], path: Path, config: Config) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -478,14 +626,26 @@ def _plot_curve(records: list[dict[str, Any]], path: Path, config: Config) -> No
     fig = Figure(figsize=(8, 3.2), layout="constrained")
     FigureCanvasAgg(fig)
     ax1, ax2 = fig.subplots(1, 2)
-    ax1.plot(steps, [r["iae_iqm"] for r in records], "o-", label="IQM")
-    ax1.plot(steps, [r["iae_mean"] for r in records], "s--", alpha=0.6, label="mean")
-    if all(r["iae_iqm"] > 0 and r["iae_mean"] > 0 for r in records):
-        ax1.set_yscale("log")
-    ax1.set(xlabel="env steps", ylabel="IAE of e(R_d, R) (s)", title=f"{config.name} ({config.algo.name})")
-    ax1.legend()
-    ax2.plot(steps, [r["mean_reward"] for r in records], "o-")
-    ax2.set(xlabel="env steps", ylabel="mean episode reward", title=f"{config.eval.episodes} validation episodes")
+    if records and "score" in records[0]:
+        ax1.plot(steps, [r["score"] for r in records], "o-", label="agent")
+        if "base_score" in records[-1]:
+            ax1.axhline(records[-1]["base_score"], color="k", ls="--", lw=1, label="base")
+        ax1.set(xlabel="env steps", ylabel="score (reference = 1)", title=f"{config.name}: validation score")
+        ax1.legend()
+        for task in records[0]["tasks"]:
+            ax2.plot(steps, [r["tasks"][task] for r in records], ".-", label=task)
+        ax2.set(xlabel="env steps", ylabel="task score", title=f"{config.eval.episodes} episodes per task")
+        ax2.set_yscale("log")
+        ax2.legend(fontsize=6, ncol=2)
+    else:
+        ax1.plot(steps, [r["iae_iqm"] for r in records], "o-", label="IQM")
+        ax1.plot(steps, [r["iae_mean"] for r in records], "s--", alpha=0.6, label="mean")
+        if all(r["iae_iqm"] > 0 and r["iae_mean"] > 0 for r in records):
+            ax1.set_yscale("log")
+        ax1.set(xlabel="env steps", ylabel="IAE of e(R_d, R) (s)", title=f"{config.name} ({config.algo.name})")
+        ax1.legend()
+        ax2.plot(steps, [r["mean_reward"] for r in records], "o-")
+        ax2.set(xlabel="env steps", ylabel="mean episode reward", title=f"{config.eval.episodes} validation episodes")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     atomic_write(path, buf.getvalue())
@@ -672,7 +832,7 @@ def train(
     callbacks; ``note``: receives the one-line notes (rounding, a reused directory; default: stderr)."""
     check_device(device)
     config, rounded = whole_rollouts(config)
-    _set_threads(config)
+    set_threads(config)
     run_dir = Path(run_dir) if run_dir is not None else _run_dir(config)
     reused = _claim_run_dir(run_dir, config)
     for message in (rounded, reused):
@@ -694,7 +854,8 @@ def _train_and_close(
         _finish(model, config, run_dir, monitor)
     finally:
         env.close()
-        monitor.eval_env.close()
+        if monitor.eval_env is not None:
+            monitor.eval_env.close()
 
 
 def resume(
@@ -725,7 +886,7 @@ def resume(
     config, rounded = whole_rollouts(config)
     if rounded:
         note(rounded)
-    _set_threads(config)
+    set_threads(config)
     try:
         latest = json.loads((ckpt / "latest.json").read_text())
     except FileNotFoundError:
@@ -756,6 +917,7 @@ def resume(
     state = {
         "records": [r for r in latest["records"] if r["steps"] <= steps],
         "best": latest["best"],
+        "base": latest.get("base"),
         "last_eval": latest["last_eval"],
         "last_checkpoint": steps,
         "wall_time": latest.get("wall_time", 0.0),
@@ -799,7 +961,7 @@ def main(algo: str, argv: Sequence[str] | None = None) -> int:
                 diff = [k for k, v in saved.to_dict().items() if k != "n_timesteps" and given.get(k) != v]
                 if diff:
                     raise ValueError(f"CONFIG differs from the run's config.yaml in: {', '.join(diff)}")
-            _set_threads(saved)
+            set_threads(saved)
             run_dir = resume(
                 args.resume, n_timesteps=args.timesteps, device=args.device, progress_bar=not args.no_progress_bar
             )
@@ -812,18 +974,32 @@ def main(algo: str, argv: Sequence[str] | None = None) -> int:
             if args.timesteps is not None:
                 overrides.append(f"n_timesteps={args.timesteps}")
             config = load_config(args.config, algo=algo, overrides=overrides)
-            _set_threads(config)
+            set_threads(config)
             run_dir = train(config, args.out, device=args.device, progress_bar=not args.no_progress_bar)
     except (ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    evaluations = json.loads((run_dir / "evaluations.json").read_text())
-    best = evaluations.get("best") or {}
-    print(f"run: {run_dir}  best IQM IAE {best.get('iae_iqm', float('nan')):.4f} at {best.get('steps')} steps")
+    print(summary(run_dir))
     return 0
 
 
-def _set_threads(config: Config) -> None:
+def summary(run_dir: Path) -> str:
+    """The run's outcome in one or two lines: its best evaluation, and what model selection ships."""
+    evaluations = json.loads((run_dir / "evaluations.json").read_text())
+    best = evaluations.get("best") or {}
+    if "score" not in best:
+        return f"run: {run_dir}  best IQM IAE {best.get('iae_iqm', float('nan')):.4f} at {best.get('steps')} steps"
+    line = f"run: {run_dir}  best validation score {best['score']:.4f} at {best['steps']} steps"
+    base = evaluations.get("base")
+    if base is None:
+        return line
+    line += f" (base {base['score']:.4f})"
+    if evaluations.get("selected") == "base":
+        line += "\nno evaluation beat the base controller: the run's policy is the base (load_policy returns it)"
+    return line
+
+
+def set_threads(config: Config) -> None:
     """``torch.set_num_threads(torch_threads)`` and the env kernels' threads (``numba_threads``)."""
     torch.set_num_threads(config.torch_threads)
     set_num_threads(config.numba_threads)

@@ -71,6 +71,7 @@ import yaml
 from pydantic_core import PydanticCustomError
 
 import quad_env  # noqa: F401  (registers the env ids)
+from quad_env.benchmark import SEED_STRIDE  # (with a suite, task k is evaluated on seeds eval.seed + SEED_STRIDE k + i)
 from quad_env.schema import ConfigError, StrictModel, load_yaml, parse_yaml, validate
 from quad_env.wrappers import resolve_name  # ("module:attr", shared with the residual wrappers)
 
@@ -83,6 +84,7 @@ __all__ = [
     "EvalConfig",
     "NormalizeConfig",
     "ResidualConfig",
+    "RewardConfig",
     "SEED_RANGES",
     "algorithm_class",
     "apply_overrides",
@@ -209,6 +211,8 @@ def _yaml_type(ann: Any) -> Any:
         return Any  # not annotated or not resolvable: the callee checks it
     if ann in (bool, int, str, type(None)):
         return ann
+    if getattr(ann, "__module__", None) == "numpy" and getattr(ann, "__name__", None) == "ndarray":
+        return list  # an array: a YAML list (of numbers, or of lists)
     if ann is float:
         return pydantic.FiniteFloat
     origin, args = typing.get_origin(ann), typing.get_args(ann)
@@ -469,6 +473,17 @@ def _base_arguments(base: str) -> type[_Arguments]:
 # -- the config -------------------------------------------------------------------------------------------------
 
 
+@functools.cache
+def _suite(name: str) -> Any:
+    """A benchmark suite by packaged name or file path (:func:`quad_env.benchmark.load_suite`), read once."""
+    from quad_env.benchmark import load_suite
+
+    try:
+        return load_suite(name)
+    except (ValueError, OSError) as err:
+        raise _error(f"not a readable suite ({err})") from None
+
+
 class EnvConfig(StrictModel):
     """The training env: ``gymnasium.make_vec(id, num_envs=n_envs, vectorization_mode="vector_entry_point",
     **kwargs)`` (quad_env's native vector env)."""
@@ -477,6 +492,52 @@ class EnvConfig(StrictModel):
     n_envs: Annotated[int, _range(1)] = 64
     # env arguments (task, max_episode_steps, privileged, ...), checked against the env's signature
     kwargs: Annotated[dict[str, Any], _arguments_of("id", _env_arguments)] = {}
+    # train on a benchmark suite's task mix: a packaged suite name (v2) or a suite file. The envs are split evenly
+    # over its tasks (each env gets its task's `task` and `env` arguments on top of `kwargs`), and evaluation scores
+    # the agent on the same tasks with validation seeds, by the leaderboard's score
+    suite: str | None = None
+    tasks: list[str] | None = None  # a subset of the suite's task names (default: all)
+    # desynchronize the envs: each env's first episode is cut after a random number of steps in
+    # [1, max_episode_steps], so that every rollout holds the same mix of transients, events and tracking
+    stagger: bool = False
+
+    @pydantic.field_validator("suite")
+    @classmethod
+    def _a_suite(cls, suite: str | None) -> str | None:
+        if suite is not None:
+            _suite(suite)
+        return suite
+
+    @pydantic.field_validator("tasks")
+    @classmethod
+    def _suite_tasks(cls, tasks: list[str] | None, info: pydantic.ValidationInfo) -> list[str] | None:
+        if tasks is None or "suite" not in info.data:
+            return tasks  # (an invalid suite has its own error)
+        if info.data["suite"] is None:
+            raise _error("needs env.suite (these are names of the suite's tasks)")
+        names = [t.name for t in _suite(info.data["suite"]).tasks]
+        unknown = [t for t in tasks if t not in names]
+        if unknown or not tasks or len(set(tasks)) != len(tasks):
+            what = f"unknown task {unknown[0]!r}" if unknown else "must be a non-empty list of distinct names"
+            raise _error(f"{what}; the suite's tasks: {', '.join(names)}")
+        return tasks
+
+    @pydantic.model_validator(mode="after")
+    def _an_env_per_task(self) -> EnvConfig:
+        count = len(self.suite_tasks())
+        if count > self.n_envs:
+            raise _invalid("env", [(("n_envs",), f"must be >= the number of suite tasks, {count}", self.n_envs)])
+        return self
+
+    def suite_tasks(self) -> list[Any]:
+        """The suite's tasks to train on (:class:`quad_env.benchmark.TaskSpec`; [] without a suite)."""
+        if self.suite is None:
+            return []
+        return [t for t in _suite(self.suite).tasks if self.tasks is None or t.name in self.tasks]
+
+    def loaded_suite(self) -> Any:
+        """The :class:`quad_env.benchmark.Suite` named by ``suite`` (None without one)."""
+        return None if self.suite is None else _suite(self.suite)
 
     @pydantic.field_validator("id")
     @classmethod
@@ -499,6 +560,32 @@ class ResidualConfig(StrictModel):
     scale: UnitFloat = 0.25
     include_base_action: bool = False  # append the base action to the observation
     history: Annotated[int, _range(0, 100)] = 0  # append the last `history` (zeta - zeta_d, Omega - Omega_d) vectors
+    # "torque": the policy adds scale * r (3) to the base's normalized torque; "structured": it outputs 9 numbers,
+    # per-axis multipliers of the base's Kp and Kd (in [1/gain_range, gain_range]) and of its inertia estimate's
+    # axes (in [1/inertia_range, inertia_range]); see quad_env.wrappers (the base must support it)
+    mode: Literal["torque", "structured"] = "torque"
+    gain_range: Annotated[pydantic.FiniteFloat, _range(1, 10, lo_open=True)] = 2.0
+    inertia_range: Annotated[pydantic.FiniteFloat, _range(1, 10, lo_open=True)] = 1.5
+    # the base as a suite entrant: its policy and kwargs (kwargs_file included) fill `base` and `base_kwargs`
+    entrant: str | None = None
+    suite: str = "v2"  # the suite whose entrant `entrant` names
+
+    @pydantic.model_validator(mode="before")
+    @classmethod
+    def _from_entrant(cls, data: Any) -> Any:
+        """``entrant``'s policy and effective kwargs as ``base`` and ``base_kwargs``; given too, they must agree
+        (a resolved config, as config.yaml records it, has all three)."""
+        if not isinstance(data, dict) or data.get("entrant") is None:
+            return data
+        base, kwargs = _entrant_base(data.get("suite", "v2"), data["entrant"])
+        errors = [
+            ((key,), f"differs from entrant {data['entrant']!r}'s ({value!r}); give one of them", data[key])
+            for key, value in (("base", base), ("base_kwargs", kwargs))
+            if key in data and data[key] != value
+        ]
+        if errors:
+            raise _invalid("residual", errors)
+        return {**data, "base": base, "base_kwargs": kwargs}
 
     @pydantic.field_validator("base")
     @classmethod
@@ -510,6 +597,38 @@ class ResidualConfig(StrictModel):
         if not callable(getattr(obj, "from_env", None)):
             raise _error("has no from_env(env, **kwargs) classmethod")
         return base
+
+
+def _entrant_base(suite: Any, name: Any) -> tuple[str, dict[str, Any]]:
+    """``(policy, effective kwargs)`` of the suite's entrant ``name``; a config error naming ``residual.entrant``."""
+    from quad_env.benchmark import effective_kwargs
+
+    if not isinstance(suite, str) or not isinstance(name, str):
+        raise _invalid("residual", [(("entrant",), "entrant and suite must be strings", name)])
+    try:
+        loaded = _suite(suite)
+    except PydanticCustomError as err:
+        raise _invalid("residual", [(("suite",), err.message(), suite)]) from None
+    entrants = {e.name: e for e in loaded.entrants}
+    if name not in entrants:
+        names = ", ".join(e for e in entrants if not entrants[e].privileged)
+        raise _invalid("residual", [(("entrant",), f"not an entrant of suite {suite!r}; its entrants: {names}", name)])
+    kwargs = effective_kwargs(entrants[name], loaded.directory)
+    if kwargs is None:
+        raise _invalid("residual", [(("entrant",), f"its kwargs_file {entrants[name].kwargs_file} is missing", name)])
+    return entrants[name].policy, kwargs
+
+
+class RewardConfig(StrictModel):
+    """The training reward (:class:`train.envs.TrainingReward`; absent: the env's own reward): ``tracking`` +
+    the env's rate term + ``effort`` + the env's termination term."""
+
+    # "error": the env's -w e (e of eq 69, the score's integrand); "log": -w e0 log(1 + e / e0), outlier-robust
+    tracking: Literal["error", "log"] = "error"
+    e0: PositiveFloat = 1.0e-3  # of the "log" form
+    # "action": the env's penalty on the applied action (base + residual); "residual": on the residual only
+    effort: Literal["action", "residual", "none"] = "residual"
+    effort_weight: Annotated[pydantic.FiniteFloat, _range(0)] | None = None  # None: the env's effort weight
 
 
 class AlgoConfig(StrictModel):
@@ -597,6 +716,10 @@ class Config(StrictModel):
     eval: EvalConfig = pydantic.Field(default_factory=EvalConfig)
     checkpoint_freq: Annotated[int, _range(1)] = 100_000  # env steps between checkpoints
     output: str = "runs"  # parent of the run directories
+    reward: RewardConfig | None = None  # None: the env's reward
+    # an asymmetric critic (PPO): the value net also sees privileged entries (true J and dJ/dt, rotor state, event
+    # flags, the episode's elapsed fraction; train.envs.CriticFeatures), the actor does not (train.policies)
+    privileged_critic: bool = False
 
     @pydantic.field_validator("algo")
     @classmethod
@@ -623,6 +746,36 @@ class Config(StrictModel):
     def _training_seeds(cls, seed: int, info: pydantic.ValidationInfo) -> int:
         env = info.data.get("env")
         return _check_seed(seed, "training", env.n_envs if env is not None else 1)
+
+    @pydantic.model_validator(mode="after")
+    def _consistent(self) -> Config:
+        errors = []
+        if self.privileged_critic and (self.algo.name != "ppo" or self.algo.policy != "MlpPolicy"):
+            errors.append((("privileged_critic",), "is for PPO with the MlpPolicy", True))
+        if self.privileged_critic and self.env.kwargs.get("privileged"):
+            errors.append((("env", "kwargs", "privileged"), "the actor must not see the true inertia", True))
+        if self.reward is not None and self.reward.effort == "residual" and self.residual is None:
+            errors.append((("reward", "effort"), "'residual' needs a residual section", "residual"))
+        if self.residual is not None and self.residual.mode == "structured":
+            base = resolve_name(self.residual.base)
+            if not getattr(base, "supports_structured", False):
+                message = f"'structured' needs a base with structured gains; {self.residual.base} has none"
+                errors.append((("residual", "mode"), message, "structured"))
+            if self.residual.include_base_action:
+                message = "the structured residual calls the base once per step, after the policy"
+                errors.append((("residual", "include_base_action"), message, True))
+        tasks = self.env.suite_tasks()
+        if tasks:
+            ev = self.eval
+            count = SEED_STRIDE * (len(tasks) - 1) + ev.episodes
+            try:
+                _check_range(ev.episodes, 1, SEED_STRIDE)
+                _check_seed(ev.seed, "validation", count)
+            except PydanticCustomError as err:
+                errors.append((("eval", "seed"), f"{err.message()} (task k uses seed + {SEED_STRIDE} k + i)", ev.seed))
+        if errors:
+            raise _invalid("config", errors)
+        return self
 
     @property
     def gamma(self) -> float:

@@ -1,0 +1,183 @@
+"""Training on a suite's task mix: the config's suite, residual, reward and critic options, the training env they
+build, model selection by the leaderboard's score on validation seeds, and what a run ships.
+
+Everything runs tiny (2 tasks, a few envs, short episodes); the trainings are smoke runs, not learning runs.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+
+from quad_env.benchmark import SuiteObjective, load_suite  # noqa: E402
+from quad_env.evaluation import rollout  # noqa: E402
+from quad_env.schema import ConfigError  # noqa: E402
+from quad_env.tasks import get_task  # noqa: E402
+from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
+from quad_env.wrappers import make_base  # noqa: E402
+from train import common  # noqa: E402
+from train.config import load_config, parse_config  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+SUITE = load_suite("v2")
+ENTRANT = next(e for e in SUITE.entrants if e.name == "pd_observer_tuned")
+
+# Two tasks of suite v2, 4 envs (2 per task), 40-step episodes, evaluations on 2 episodes per task.
+TINY = [
+    "env.id=QuadSO3Track-v0",
+    "env.suite=v2",
+    "env.tasks=[nominal, gust]",
+    "env.n_envs=4",
+    "env.kwargs={max_episode_steps: 40}",
+    "env.stagger=true",
+    "residual.entrant=pd_observer_tuned",
+    "residual.scale=0.5",
+    "residual.history=0",
+    "residual.include_base_action=false",
+    "algo.n_steps=32",
+    "algo.batch_size=64",
+    "algo.n_epochs=1",
+    "policy_kwargs.net_arch={pi: [16], vf: [16]}",
+    "critic_warmup_steps=0",
+    "eval.episodes=2",
+    "eval.freq=128",
+    "checkpoint_freq=128",
+    "n_timesteps=256",
+    "torch_threads=1",
+]
+
+
+def tiny(tmp: Path, *extra: str):
+    return load_config(REPO / "configs" / "residual.yaml", algo="ppo", overrides=[*TINY, *extra, f"output={tmp}"])
+
+
+# -- config ---------------------------------------------------------------------------------------------------------
+
+
+def test_an_entrant_gives_the_base_and_its_kwargs():
+    cfg = tiny(Path("runs"))
+    assert cfg.residual.base == ENTRANT.policy
+    kwargs = {"eta": 12.22, "xi": 2.317, "observer_bandwidth": 1.413, "observer_bound": [0.1, 0.1, 0.01]}
+    assert cfg.residual.base_kwargs == kwargs  # (the entrant's kwargs_file, suites/tuned_v2/pd_observer.yaml)
+    assert parse_config(cfg.to_dict()) == cfg  # the resolved config (entrant, base and kwargs) reads back equal
+    assert [t.name for t in cfg.env.suite_tasks()] == ["nominal", "gust"]
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("env.tasks=[nominal, nope]", r"^env\.tasks: unknown task 'nope'; the suite's tasks: nominal, payload, "),
+        ("env.suite=nope", r"^env\.suite: not a readable suite"),
+        ("env.n_envs=1", r"^env\.n_envs: must be >= the number of suite tasks, 2"),
+        ("residual.entrant=nope", r"^residual\.entrant: not an entrant of suite 'v2'; its entrants: pd_paper, "),
+        ("residual.base_kwargs={eta: 3.0}", r"^residual\.base_kwargs: differs from entrant 'pd_observer_tuned'"),
+        ("residual.mode=bogus", r"^residual\.mode: Input should be 'torque' or 'structured'"),
+        ("residual.gain_range=1.0", r"^residual\.gain_range: must lie in \(1, 10\]"),
+        ("reward.tracking=iae", r"^reward\.tracking: Input should be 'error' or 'log'"),
+        ("reward.e0=0", r"^reward\.e0: must be > 0"),
+        ("reward.effort_weight=-1", r"^reward\.effort_weight: must be >= 0"),
+        ("env.kwargs.privileged=true", r"^privileged_critic|^env\.kwargs\.privileged: the actor must not see"),
+        ("eval.seed=999000", r"^eval\.seed: must lie in \[900000, 998998\].*task k uses seed \+ 1000 k \+ i"),
+        ("eval.episodes=1001", r"^eval\.seed: must lie in \[1, 1000\]"),
+    ],
+)
+def test_config_errors_name_the_key(override, message):
+    extra = ["privileged_critic=true"] if "privileged" in override else []
+    with pytest.raises(ConfigError) as err:
+        tiny(Path("runs"), *extra, override)
+    text = str(err.value).split(": ", 1)[1].strip()
+    assert any(re.search(message, line.strip()) for line in text.splitlines() or [text]), str(err.value)
+
+
+def test_options_that_need_another_are_refused():
+    with pytest.raises(ConfigError, match=r"reward\.effort: 'residual' needs a residual section"):
+        tiny(Path("runs"), "residual=null", "reward={effort: residual}")
+    with pytest.raises(ConfigError, match=r"residual\.include_base_action: the structured residual calls the base"):
+        tiny(Path("runs"), "residual.mode=structured", "residual.include_base_action=true")
+    with pytest.raises(ConfigError, match=r"env\.tasks: needs env\.suite"):
+        tiny(Path("runs"), "env.suite=null", "env.tasks=[nominal]")
+
+
+# -- the training env -----------------------------------------------------------------------------------------------
+
+
+def test_the_training_env_is_the_task_mix_with_the_critics_entries():
+    cfg = tiny(Path("runs"), "privileged_critic=true", "reward={tracking: log, e0: 0.001}")
+    env = common.make_training_env(cfg)
+    try:
+        mix = env.venv.venv.venv  # VecNormalize(VecMonitor(SB3VecEnv(mix)))
+        assert [part.num_envs for part in mix.envs] == [2, 2]
+        tasks = [part.unwrapped.core.task for part in mix.envs]
+        assert tasks == [get_task(t.task) for t in cfg.env.suite_tasks()]
+        dim = env.observation_space.shape[0]
+        assert dim == 15 + common.critic_dim(cfg)  # the actor's 15 raw entries, then the critic's
+        env.seed(cfg.seed)
+        obs = env.reset()
+        assert obs.shape == (4, dim)
+    finally:
+        env.close()
+
+
+def test_validation_objective_uses_validation_seeds_per_task():
+    cfg = tiny(Path("runs"))
+    objective = common.validation_objective(cfg)
+    assert isinstance(objective, SuiteObjective)
+    k = {t.name: t.index for t in SUITE.tasks}
+    assert objective.seeds == {
+        "nominal": [900_000 + 1000 * k["nominal"], 900_001 + 1000 * k["nominal"]],
+        "gust": [900_000 + 1000 * k["gust"], 900_001 + 1000 * k["gust"]],
+    }
+
+
+# -- runs -----------------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def suite_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("suite-run")
+    cfg = tiny(tmp, "privileged_critic=true", "reward={tracking: log}")
+    return common.train(cfg, tmp / "run", progress_bar=False)
+
+
+def test_a_suite_run_records_scores_and_its_base(suite_run):
+    evals = json.loads((suite_run / "evaluations.json").read_text())
+    assert [e["steps"] for e in evals["evaluations"]] == [0, 128, 256]
+    first = evals["evaluations"][0]
+    assert set(first["tasks"]) == {"nominal", "gust"}
+    # zero-initialized residual at step 0: the base controller, so the same score as the base's own evaluation
+    assert first["score"] == pytest.approx(first["base_score"], rel=1e-12)
+    assert evals["base"]["score"] == first["base_score"]
+    assert evals["selected"] in ("model", "base")
+    best = min(e["score"] for e in evals["evaluations"])
+    assert evals["best"]["score"] == best
+    assert evals["selected"] == ("model" if best < first["base_score"] else "base")
+
+
+def test_a_suite_run_loads_as_the_leaderboard_would(suite_run):
+    env = QuadSO3TrackVectorEnv(3, task="nominal", max_episode_steps=30)
+    policy = common.load_policy(suite_run / "best_model.zip", env)  # the model itself, whatever was selected
+    assert policy.critic_dim == common.critic_dim(load_config(suite_run / "config.yaml"))
+    r = rollout(env, policy, seed=910_000)
+    assert np.isfinite(r.error_function).all()
+
+
+def test_a_run_whose_model_selection_kept_the_base_ships_the_base(suite_run, tmp_path):
+    evals = json.loads((suite_run / "evaluations.json").read_text())
+    (tmp_path / "run").mkdir()
+    for name in ("config.yaml", "best_model.zip", "best_vecnormalize.pkl"):
+        (tmp_path / "run" / name).write_bytes((suite_run / name).read_bytes())
+    (tmp_path / "run" / "evaluations.json").write_text(json.dumps({**evals, "selected": "base"}))
+    gust = next(t for t in SUITE.tasks if t.name == "gust")
+    env = QuadSO3TrackVectorEnv(3, task=gust.task, max_episode_steps=30, **gust.env)
+    shipped = common.load_policy(tmp_path / "run", env)
+    base = make_base(ENTRANT.policy, env, load_config(suite_run / "config.yaml").residual.base_kwargs)
+    a, b = rollout(env, shipped, seed=920_000), rollout(env, base, seed=920_000)
+    np.testing.assert_array_equal(a.action, b.action)
+    assert "the run's policy is the base" in common.summary(tmp_path / "run")

@@ -1,0 +1,102 @@
+"""Training throughput: ``python -m train.bench [CONFIG ...] [--rollouts K] [--set k=v ...]``.
+
+For each config (default: every ``configs/*.yaml`` of the checkout) it builds the training env and the model as
+``python -m train.<algo>`` does (threads included), runs one rollout and its update as a warm-up (numba
+compilation, torch's first calls), then times ``K`` more rollouts with their updates: env steps per second of
+SB3's ``learn`` (collection and gradient steps). It also times one validation evaluation and prints the rate with
+evaluations amortized at the config's ``eval.freq``: what a run of that config gets end to end. Nothing is
+written (no run directory, no TensorBoard logs).
+
+A rollout is ``n_steps * n_envs`` env steps for PPO and RecurrentPPO, ``train_freq * n_envs`` for SAC
+(:func:`train.common.rollout_size`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from train.common import TrainingMonitor, build_model, make_training_env, rollout_size, set_threads
+from train.config import ALGORITHMS, Config, load_config
+
+__all__ = ["Throughput", "main", "measure"]
+
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+
+
+class Throughput(dict):
+    """``{"learn": env steps/s of learn, "eval_s": one evaluation (s), "end_to_end": env steps/s with evaluations
+    every eval.freq steps, "rollout": env steps per rollout}``."""
+
+
+def _algo_of(path: Path) -> str:
+    """The algorithm a config file names (``algo.name``), as its CLI would be chosen."""
+    from quad_env.schema import load_yaml
+
+    raw = load_yaml(path, "config") or {}
+    name = (raw.get("algo") or {}).get("name", "ppo") if isinstance(raw, dict) else "ppo"
+    if name not in ALGORITHMS:
+        raise ValueError(f"{path}: algo.name {name!r} is not one of {', '.join(ALGORITHMS)}")
+    return name
+
+
+def measure(config: Config, rollouts: int = 3) -> Throughput:
+    """Time ``rollouts`` rollouts (after one warm-up rollout) and one evaluation of ``config``."""
+    size = rollout_size(config)
+    if size is None:
+        raise ValueError(f"{config.name}: train_freq in episodes has no fixed rollout size to time")
+    set_threads(config)
+    env = make_training_env(config)
+    env.seed(config.seed)
+    model = build_model(config, env)
+    with tempfile.TemporaryDirectory() as tmp:
+        monitor = TrainingMonitor(config, Path(tmp))
+        try:
+            model.learn(total_timesteps=size, reset_num_timesteps=False)  # warm-up
+            start = time.perf_counter()
+            model.learn(total_timesteps=rollouts * size, reset_num_timesteps=False)
+            learn = time.perf_counter() - start
+            monitor.init_callback(model)
+            start = time.perf_counter()
+            monitor.evaluate()
+            evaluation = time.perf_counter() - start
+        finally:
+            env.close()
+            if monitor.eval_env is not None:
+                monitor.eval_env.close()
+    steps = rollouts * size
+    per_step = learn / steps + evaluation / config.eval.freq
+    return Throughput(learn=steps / learn, eval_s=evaluation, end_to_end=1.0 / per_step, rollout=size)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("configs", nargs="*", help="config files (default: configs/*.yaml)")
+    p.add_argument("--rollouts", type=int, default=3, help="timed rollouts per config (after one warm-up)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every config")
+    args = p.parse_args(argv)
+    if args.rollouts < 1:
+        print("error: --rollouts must be >= 1", file=sys.stderr)
+        return 2
+    paths = [Path(c) for c in args.configs] or sorted(CONFIGS.glob("*.yaml"))
+    try:
+        configs = [load_config(path, algo=_algo_of(path), overrides=args.set) for path in paths]
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{'config':<28} {'algo':<14} {'envs':>5} {'rollout':>8} {'learn steps/s':>14} {'eval s':>7} "
+          f"{'end-to-end steps/s':>19}")  # fmt: skip
+    for path, config in zip(paths, configs, strict=True):
+        t: Any = measure(config, args.rollouts)
+        print(f"{path.stem:<28} {config.algo.name:<14} {config.env.n_envs:>5} {t['rollout']:>8} "
+              f"{t['learn']:>14,.0f} {t['eval_s']:>7.1f} {t['end_to_end']:>19,.0f}", flush=True)  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
