@@ -8,8 +8,8 @@
 algo:
   name: ppo
   learning_rate: 3.0e-4
-  n_steps: 64               # 0.64 s of each of the 288 envs per rollout (18432 transitions)
-  batch_size: 6144          # 3 minibatches per epoch
+  n_steps: 32               # 0.32 s of each of the 1152 envs per rollout (36864 transitions)
+  batch_size: 12288         # 3 minibatches per epoch
   n_epochs: 3
   gamma: 0.985              # horizon ~ 1 / (1 - gamma) = 67 steps = 0.67 s
   gae_lambda: 0.95
@@ -20,7 +20,7 @@ algo:
   target_kl: 0.03
 env:
   id: QuadSO3Track-v0
-  n_envs: 288               # 32 per task of suite v2
+  n_envs: 1152              # 128 per task of suite v2: the per-step Python cost is shared by more envs
   suite: v2
   stagger: true             # the envs' episodes desynchronized: every rollout sees transients and events
 residual:
@@ -34,14 +34,14 @@ policy_kwargs:
   activation_fn: tanh
 log_std_init: -2.0
 zero_init_residual: true      # at step 0 the policy is exactly the base
-critic_warmup_steps: 368640   # 20 rollouts: fit the value function before the actor moves
+critic_warmup_steps: 737280   # 20 rollouts: fit the value function before the actor moves
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
 reward: {tracking: log, e0: 1.0e-4, effort: residual}
 privileged_critic: true
-n_timesteps: 36864000         # 2000 rollouts
+n_timesteps: 36864000         # 1000 rollouts
 seed: 100000
-torch_threads: 1
+torch_threads: 2              # the updates use both cores (the env is idle during them)
 numba_threads: 1
-eval: {freq: 1843200, episodes: 16, seed: 900000}   # every 100 rollouts, 16 episodes per task
+eval: {freq: 3686400, episodes: 8, seed: 900000}   # every 100 rollouts, 8 episodes per task
 checkpoint_freq: 3686400
 output: runs

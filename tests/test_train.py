@@ -343,7 +343,7 @@ def test_every_shipped_config_loads(name):
     lo, hi = SEED_RANGES["training"]
     assert lo <= cfg.seed <= hi - cfg.env.n_envs + 1
     assert SEED_RANGES["validation"][0] <= cfg.eval.seed
-    assert cfg.torch_threads == 1
+    assert cfg.torch_threads <= 2  # (the machine this is made for has 2 cores)
     assert parse_config(parse_yaml(dump_config(cfg))) == cfg  # the resolved config round-trips
 
 

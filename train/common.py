@@ -239,12 +239,12 @@ def make_training_env(config: Config, num_envs: int | None = None) -> Any:
     tasks = config.env.suite_tasks()
     if tasks:
         parts = [_training_part(config, k, t) for t, k in zip(tasks, split_envs(n, len(tasks)), strict=True)]
-        venv = TaskMixVectorEnv(parts)
+        venv = TaskMixVectorEnv(parts, info_keys=())  # (SB3 reads no info of ours: see SB3VecEnv's info_keys)
     else:
         venv = _training_part(config, n, None)
     norm = config.normalize
     return VecNormalize(
-        VecMonitor(SB3VecEnv(venv)),
+        VecMonitor(SB3VecEnv(venv, info_keys=())),  # (SB3 reads no info of ours: no per-env copies)
         norm_obs=norm.obs,
         norm_reward=norm.reward,
         clip_obs=norm.clip_obs,

@@ -138,12 +138,18 @@ def _concat_rows(values: Sequence[Any], sizes: Sequence[int], total: int) -> np.
     return out
 
 
+_FINAL = frozenset({"final_obs", "final_info"})
+
+
 class TaskMixVectorEnv(VectorEnv):
     """Several vector envs (e.g. one per suite task) as one batch: env ``i`` of the mix is row ``i``.
 
     :param envs: vector envs with the same ``single_action_space``, Box observations of one shape and the same
         autoreset mode (``metadata["autoreset_mode"]``); in training, each a task's wrapped SAME_STEP env. The mix
         owns them: :meth:`close` closes them all.
+
+    :param info_keys: the step infos' keys to merge (None: all; the final observations always): merging is a
+        cost on every step, and a trainer that reads none of them passes ``()``.
 
     ``envs`` (the list) and ``slices`` (the rows of each) are attributes. The observation space is the union of
     theirs (elementwise min of the lows, max of the highs). ``step`` splits the actions by rows, steps every
@@ -157,7 +163,7 @@ class TaskMixVectorEnv(VectorEnv):
     the same task).
     """
 
-    def __init__(self, envs: Sequence[VectorEnv]):
+    def __init__(self, envs: Sequence[VectorEnv], info_keys: Sequence[str] | None = None):
         envs = list(envs)
         if not envs:
             raise ValueError("envs must hold at least one vector env, got none")
@@ -189,6 +195,7 @@ class TaskMixVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(act, self.num_envs)
         self._last_obs: list[np.ndarray | None] = [None] * len(envs)
+        self.info_keys = None if info_keys is None else frozenset(info_keys) | _FINAL
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
@@ -223,7 +230,10 @@ class TaskMixVectorEnv(VectorEnv):
         self._last_obs = [np.asarray(r[0]) for r in results]
         obs = np.concatenate(self._last_obs)
         reward, terminated, truncated = (np.concatenate([np.asarray(r[k]) for r in results]) for k in (1, 2, 3))
-        return obs, reward, terminated, truncated, merge_infos([r[4] for r in results], self.sizes)
+        infos = [r[4] for r in results]
+        if self.info_keys is not None:
+            infos = [{k: v for k, v in info.items() if k.lstrip("_") in self.info_keys} for info in infos]
+        return obs, reward, terminated, truncated, merge_infos(infos, self.sizes)
 
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:

@@ -60,9 +60,14 @@ class SB3VecEnv(VecEnv):
         ``autoreset_mode=AutoresetMode.SAME_STEP`` (use :func:`make_sb3_vec_env`). It must report that mode in
         ``venv.metadata["autoreset_mode"]``, have Box spaces, and return ``info`` as a dict of arrays with
         ``_key`` masks. The adapter owns it: :meth:`close` closes it.
+    :param info_keys: the info keys copied into SB3's per-env dicts (None: all). The copy is a Python loop over
+        envs and keys on every step, the largest cost of a step at a few hundred envs; SB3's learners read only
+        ``terminal_observation`` and ``TimeLimit.truncated`` (always there) and the ``episode`` that ``VecMonitor``
+        adds, so a trainer passes ``()``. With a selection, a done env's dict holds its final observation but not
+        its final info.
     """
 
-    def __init__(self, venv: VectorEnv):
+    def __init__(self, venv: VectorEnv, info_keys: Sequence[str] | None = None):
         if not isinstance(venv, VectorEnv):
             raise TypeError(f"SB3VecEnv needs a gymnasium.vector.VectorEnv, got {type(venv).__name__}")
         mode = venv.metadata.get("autoreset_mode")
@@ -75,6 +80,7 @@ class SB3VecEnv(VecEnv):
                 f"gymnasium.make_vec(..., autoreset_mode=AutoresetMode.SAME_STEP) or use make_sb3_vec_env"
             )
         self.venv = venv  # before VecEnv.__init__, which calls get_attr("render_mode")
+        self.info_keys = None if info_keys is None else tuple(info_keys)
         self.spec = getattr(venv, "spec", None)  # VecMonitor reads spec.id for its log header
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
@@ -112,9 +118,16 @@ class SB3VecEnv(VecEnv):
         terminated = np.asarray(terminated, dtype=bool)
         truncated = np.asarray(truncated, dtype=bool)
         dones = terminated | truncated
-        infos = _unbatch_info({k: v for k, v in info.items() if k not in _FINAL_KEYS}, self.num_envs)
+        keep = self.info_keys
+        infos = _unbatch_info(
+            {k: v for k, v in info.items() if k not in _FINAL_KEYS and (keep is None or k.lstrip("_") in keep)},
+            self.num_envs,
+        )
         done_idx = np.flatnonzero(dones)
-        if done_idx.size:
+        if done_idx.size and keep is not None:  # the final observation only (SB3 bootstraps truncations from it)
+            for i in done_idx:
+                infos[i]["terminal_observation"] = np.array(info["final_obs"][i], dtype=np.float32)
+        elif done_idx.size:
             final_mask = np.asarray(info.get("_final_obs", np.zeros(self.num_envs, dtype=bool)), dtype=bool)
             if not final_mask[done_idx].all():
                 raise RuntimeError("the vector env ended an episode without info['final_obs'] (not SAME_STEP?)")
