@@ -7,7 +7,7 @@
 # privileged entries (true J and dJ/dt, rotor state, events, elapsed time); the actor, which ships, does not.
 algo:
   name: ppo
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-4
   n_steps: 32               # 0.32 s of each of the 1152 envs per rollout (36864 transitions)
   batch_size: 12288         # 3 minibatches per epoch
   n_epochs: 3
@@ -32,13 +32,13 @@ residual:
 policy_kwargs:
   net_arch: {pi: [64, 64], vf: [128, 128]}
   activation_fn: tanh
-log_std_init: -2.0
+log_std_init: -2.5             # multipliers' exploration: about +-6% (gain_range 2)
 zero_init_residual: true      # at step 0 the policy is exactly the base
 critic_warmup_steps: 737280   # 20 rollouts: fit the value function before the actor moves
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-reward: {tracking: log, e0: 1.0e-4, effort: residual}
+reward: {tracking: relative, effort: residual}   # -w e / e_bar per task: every task counts alike, as in the score
 privileged_critic: true
-n_timesteps: 36864000         # 1000 rollouts
+n_timesteps: 18432000         # 500 rollouts
 seed: 100000
 torch_threads: 2              # the updates use both cores (the env is idle during them)
 numba_threads: 1

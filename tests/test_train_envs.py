@@ -16,6 +16,7 @@ from train.envs import (
     CRITIC_DIM,
     CRITIC_FEATURES,
     CRITIC_LAYOUT,
+    RELATIVE_DECAY,
     CriticFeatures,
     StaggeredStarts,
     TaskMixVectorEnv,
@@ -447,6 +448,26 @@ def test_reward_log_tracking():
     # near e = 0 the slope is the error's
     small = {"error_function": np.full(3, 1e-7), "reward_rate": np.zeros(3), "reward_termination": np.zeros(3)}
     np.testing.assert_allclose(env.terms(small, np.zeros((3, 3)))["tracking"], -50.0 * 1e-7, rtol=1e-4)
+
+
+def test_reward_relative_tracking():
+    env = TrainingReward(ResidualActionWrapper(native(3)), tracking="relative", effort="none")
+    level = None
+    for _, (_, reward, _, _, info) in _reward_steps(env, 3):
+        e = info["error_function"]
+        level = e.mean() if level is None else (1 - RELATIVE_DECAY) * level + RELATIVE_DECAY * e.mean()
+        np.testing.assert_allclose(info["train_reward_tracking"], -50.0 * e / level, rtol=1e-12)
+        np.testing.assert_allclose(reward, -50.0 * e / level + info["reward_rate"] + info["reward_termination"])
+    assert env.error_level == pytest.approx(level, rel=1e-12)
+    # the first step's mean error is the level: the batch's mean tracking term is then -w
+    fresh = TrainingReward(native(3), tracking="relative")
+    first = {
+        "error_function": np.array([1e-3, 2e-3, 6e-3]),
+        "reward_rate": np.zeros(3),
+        "reward_termination": 0 * np.ones(3),
+    }
+    first["reward_effort"] = np.zeros(3)
+    np.testing.assert_allclose(fresh.terms(first, np.zeros((3, 3)))["tracking"], -50.0 * np.array([1, 2, 6]) / 3)
 
 
 def test_reward_residual_effort():

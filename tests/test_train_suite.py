@@ -80,7 +80,7 @@ def test_an_entrant_gives_the_base_and_its_kwargs():
         ("residual.base_kwargs={eta: 3.0}", r"^residual\.base_kwargs: differs from entrant 'pd_observer_tuned'"),
         ("residual.mode=bogus", r"^residual\.mode: Input should be 'torque' or 'structured'"),
         ("residual.gain_range=1.0", r"^residual\.gain_range: must lie in \(1, 10\]"),
-        ("reward.tracking=iae", r"^reward\.tracking: Input should be 'error' or 'log'"),
+        ("reward.tracking=iae", r"^reward\.tracking: Input should be 'error', 'log' or 'relative'"),
         ("reward.e0=0", r"^reward\.e0: must be > 0"),
         ("reward.effort_weight=-1", r"^reward\.effort_weight: must be >= 0"),
         ("env.kwargs.privileged=true", r"^privileged_critic|^env\.kwargs\.privileged: the actor must not see"),
@@ -181,3 +181,20 @@ def test_a_run_whose_model_selection_kept_the_base_ships_the_base(suite_run, tmp
     a, b = rollout(env, shipped, seed=920_000), rollout(env, base, seed=920_000)
     np.testing.assert_array_equal(a.action, b.action)
     assert "the run's policy is the base" in common.summary(tmp_path / "run")
+
+
+def test_train_bench_times_a_config(capsys):
+    from train import bench
+
+    path = REPO / "configs" / "residual.yaml"
+    argv = [str(path), "--rollouts", "1", *[f"--set={item}" for item in TINY], "--set=eval.freq=1000"]
+    assert bench.main(argv) == 0
+    header, row = capsys.readouterr().out.strip().splitlines()
+    assert header.split()[:3] == ["config", "algo", "envs"]
+    name, algo, envs, rollout, learn, eval_s, end_to_end = row.split()
+    assert (name, algo, envs, rollout) == ("residual", "ppo", "4", "128")
+    learn, eval_s, end_to_end = (float(x.replace(",", "")) for x in (learn, eval_s, end_to_end))
+    assert learn > 0 and eval_s > 0
+    # evaluations every 1000 env steps, amortized: 1 / (1 / learn + eval_s / 1000)
+    assert end_to_end == pytest.approx(1 / (1 / learn + eval_s / 1000), rel=0.05)  # (eval_s printed to 0.1 s)
+    assert bench.main([str(path), "--rollouts", "0"]) == 2

@@ -7,8 +7,8 @@ SB3's ``learn`` (collection and gradient steps). It also times one validation ev
 evaluations amortized at the config's ``eval.freq``: what a run of that config gets end to end. Nothing is
 written (no run directory, no TensorBoard logs).
 
-A rollout is ``n_steps * n_envs`` env steps for PPO and RecurrentPPO, ``train_freq * n_envs`` for SAC
-(:func:`train.common.rollout_size`).
+A rollout is ``n_steps * n_envs`` env steps for PPO and RecurrentPPO (:func:`train.common.rollout_size`); for
+SAC, at least 4096 env steps after ``learning_starts``.
 """
 
 from __future__ import annotations
@@ -46,10 +46,17 @@ def _algo_of(path: Path) -> str:
 
 
 def measure(config: Config, rollouts: int = 3) -> Throughput:
-    """Time ``rollouts`` rollouts (after one warm-up rollout) and one evaluation of ``config``."""
+    """Time ``rollouts`` rollouts (after one warm-up rollout) and one evaluation of ``config``.
+
+    For SAC a "rollout" here is at least 4096 env steps (whole ``train_freq * n_envs`` collections), and the
+    warm-up also covers ``learning_starts``, so that the timed steps include the gradient steps."""
     size = rollout_size(config)
     if size is None:
         raise ValueError(f"{config.name}: train_freq in episodes has no fixed rollout size to time")
+    warmup = size
+    if config.algo.name == "sac":
+        size *= -(-4096 // size)
+        warmup = int(config.algo.get("learning_starts")) + size
     set_threads(config)
     env = make_training_env(config)
     env.seed(config.seed)
@@ -57,7 +64,7 @@ def measure(config: Config, rollouts: int = 3) -> Throughput:
     with tempfile.TemporaryDirectory() as tmp:
         monitor = TrainingMonitor(config, Path(tmp))
         try:
-            model.learn(total_timesteps=size, reset_num_timesteps=False)  # warm-up
+            model.learn(total_timesteps=warmup, reset_num_timesteps=False)  # warm-up
             start = time.perf_counter()
             model.learn(total_timesteps=rollouts * size, reset_num_timesteps=False)
             learn = time.perf_counter() - start

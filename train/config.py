@@ -623,8 +623,9 @@ class RewardConfig(StrictModel):
     """The training reward (:class:`train.envs.TrainingReward`; absent: the env's own reward): ``tracking`` +
     the env's rate term + ``effort`` + the env's termination term."""
 
-    # "error": the env's -w e (e of eq 69, the score's integrand); "log": -w e0 log(1 + e / e0), outlier-robust
-    tracking: Literal["error", "log"] = "error"
+    # "error": the env's -w e (e of eq 69, the score's integrand); "log": -w e0 log(1 + e / e0), outlier-robust;
+    # "relative": -w e / e_bar, e_bar the running mean error of the env's task (every task counts alike)
+    tracking: Literal["error", "log", "relative"] = "error"
     e0: PositiveFloat = 1.0e-3  # of the "log" form
     # "action": the env's penalty on the applied action (base + residual); "residual": on the residual only
     effort: Literal["action", "residual", "none"] = "residual"

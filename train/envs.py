@@ -40,6 +40,7 @@ __all__ = [
     "StaggeredStarts",
     "TaskMixVectorEnv",
     "TrainingReward",
+    "RELATIVE_DECAY",
     "REWARD_TERMS",
     "merge_infos",
     "split_envs",
@@ -541,7 +542,7 @@ class CriticFeatures(VectorWrapper):
 REWARD_TERMS = ("tracking", "rate", "effort", "termination")
 """The terms of :class:`TrainingReward`, each in ``info["train_reward_<term>"]``."""
 
-TRACKING_MODES = ("error", "log")
+TRACKING_MODES = ("error", "log", "relative")
 EFFORT_MODES = ("action", "residual", "none")
 
 
@@ -564,6 +565,10 @@ def _residual_scale(env: Any) -> float:
     return 1.0
 
 
+RELATIVE_DECAY = 1e-3
+"""Weight of a step's mean error in the running level of ``tracking="relative"`` (about 1000 steps' memory)."""
+
+
 class TrainingReward(VectorWrapper):
     """The env's reward replaced by ``tracking + rate + effort + termination``, from the step's info and action.
 
@@ -573,7 +578,13 @@ class TrainingReward(VectorWrapper):
         proportional to ``e * dt``, the step's increment of the IAE that the benchmark's score integrates);
         ``"log"``: ``-w_tracking * e0 * log(1 + e / e0)``, the same slope ``-w_tracking`` at ``e = 0`` and never
         larger in magnitude than ``"error"`` (``log(1 + x) <= x``), growing only logarithmically beyond ``e0``:
-        robust to the large errors of transients and failures, which would otherwise dominate the returns.
+        robust to the large errors of transients and failures, which would otherwise dominate the returns;
+        ``"relative"``: ``-w_tracking * e / e_bar``, with ``e_bar`` a running mean of this env's batch's ``e``
+        (the mean over its envs on each step, averaged with weight :data:`RELATIVE_DECAY` per step; the first
+        step's mean to begin with). The benchmark scores each task by log-ratios of IAEs, and
+        ``d log(IAE) = d IAE / IAE``: dividing by the task's own error level makes a relative improvement count
+        the same on every task of a mix (one such wrapper per task part), where ``"error"`` lets the tasks with
+        large errors outweigh the others.
     :param e0: scale of the log (> 0, at most 2, the largest ``e``); where the log bends.
     :param effort: ``"action"``: the env's ``reward_effort`` (``-w_effort |a|^2`` of the applied action, base plus
         residual); ``"residual"``: ``-w_effort * (3 / m) * sum_k (scale * clip(r_k, -1, 1))^2`` over the ``m``
@@ -632,6 +643,7 @@ class TrainingReward(VectorWrapper):
             weights.effort if effort_weight is None else _real("effort_weight", effort_weight, 0.0, MAX_REWARD_WEIGHT)
         )
         self._effort_factor = 1.0
+        self.error_level: float | None = None  # e_bar of "relative"
         if effort == "action" and effort_weight is not None:
             env_weight = (core.reward_weights if core is not None else weights).effort
             if env_weight <= 0:
@@ -641,12 +653,26 @@ class TrainingReward(VectorWrapper):
                 )
             self._effort_factor = self.effort_weight / env_weight
 
+    def _update_level(self, e: np.ndarray) -> float:
+        """The running mean error ``e_bar`` of ``"relative"``, updated with this step's batch mean."""
+        mean = float(np.mean(e)) if e.size else 0.0
+        if np.isfinite(mean):
+            self.error_level = mean if self.error_level is None else (
+                (1.0 - RELATIVE_DECAY) * self.error_level + RELATIVE_DECAY * mean
+            )  # fmt: skip
+        return max(self.error_level or 0.0, 1e-12)
+
     def terms(self, info: Mapping[str, Any], actions: np.ndarray) -> dict[str, np.ndarray]:
         """The reward terms ``{term: (N,)}`` of a step from its info and the action passed to :meth:`step`."""
         n = self.num_envs
         e = np.asarray(info["error_function"], dtype=np.float64)
         w = self.weights.tracking
-        tracking = -w * e if self.tracking == "error" else -w * self.e0 * np.log1p(e / self.e0)
+        if self.tracking == "error":
+            tracking = -w * e
+        elif self.tracking == "log":
+            tracking = -w * self.e0 * np.log1p(e / self.e0)
+        else:
+            tracking = -w * e / self._update_level(e)
         if self.effort == "action":
             effort = self._effort_factor * np.asarray(info["reward_effort"], dtype=np.float64)
         elif self.effort == "residual":
