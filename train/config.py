@@ -9,10 +9,11 @@ A config file has these sections (each key is a field of the models below, which
       kwargs: {max_episode_steps: 1000}   # env arguments (task, privileged, ...), passed to gymnasium.make_vec
     residual:                      # absent or null: plain RL (the policy's action is the env action)
       base: baselines.pd_compensator:PDCompensator   # "module:attr", built with Base.from_env(venv, **base_kwargs)
-      base_kwargs: {eta: 8.0}
-      scale: 0.25
+      base_kwargs: {eta: 8.0}      # (or entrant: <a suite entrant>; neither base nor entrant: pd_observer_tuned)
+      scale: 0.5
       include_base_action: true
       history: 0
+      mode: torque                 # or structured: multipliers of the base's gains and inertia estimate
     algo:
       name: ppo                    # optional; the CLI (train.ppo, train.sac, train.recurrent_ppo) gives it
       learning_rate: 3.0e-4        # every other key is a keyword argument of the SB3 constructor
@@ -553,11 +554,12 @@ class ResidualConfig(StrictModel):
     """Residual RL on a base controller (:class:`quad_env.wrappers.ResidualActionWrapper`): the env action is
     ``clip(base + scale * residual, -1, 1)``."""
 
-    base: str = "baselines.pd_compensator:PDCompensator"  # "module:attr" of a class with from_env(env, **base_kwargs)
+    # "module:attr" of a class with from_env(env, **base_kwargs); neither base nor entrant given: DEFAULT_ENTRANT's
+    base: str = "baselines.pd_compensator:PDCompensator"
     # the base's constructor arguments but those that from_env takes from the env (nominal inertia, max torque, dt)
     base_kwargs: Annotated[dict[str, Any], _arguments_of("base", _base_arguments)] = {}
     # in (0, 1]: the residual moves each normalized torque by at most `scale`
-    scale: UnitFloat = 0.25
+    scale: UnitFloat = 0.5
     include_base_action: bool = False  # append the base action to the observation
     history: Annotated[int, _range(0, 100)] = 0  # append the last `history` (zeta - zeta_d, Omega - Omega_d) vectors
     # "torque": the policy adds scale * r (3) to the base's normalized torque; "structured": it outputs 9 numbers,
@@ -575,7 +577,11 @@ class ResidualConfig(StrictModel):
     def _from_entrant(cls, data: Any) -> Any:
         """``entrant``'s policy and effective kwargs as ``base`` and ``base_kwargs``; given too, they must agree
         (a resolved config, as config.yaml records it, has all three)."""
-        if not isinstance(data, dict) or data.get("entrant") is None:
+        if not isinstance(data, dict):
+            return data
+        if "base" not in data and data.get("entrant") is None:
+            data = {**data, "entrant": DEFAULT_ENTRANT}  # the best classical entrant of the default suite
+        if data.get("entrant") is None:
             return data
         base, kwargs = _entrant_base(data.get("suite", "v2"), data["entrant"])
         errors = [
@@ -597,6 +603,10 @@ class ResidualConfig(StrictModel):
         if not callable(getattr(obj, "from_env", None)):
             raise _error("has no from_env(env, **kwargs) classmethod")
         return base
+
+
+DEFAULT_ENTRANT = "pd_observer_tuned"
+"""The residual's base when a config names neither ``base`` nor ``entrant``: suite v2's best classical entrant."""
 
 
 def _entrant_base(suite: Any, name: Any) -> tuple[str, dict[str, Any]]:
