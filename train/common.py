@@ -8,11 +8,16 @@ that gives the leaderboard a trained policy.
    anything else (one thread each by default: torch's, numba's and other processes' threads would otherwise
    compete for the same few cores, and the env's parallel kernels stall when they do);
 2. training env: ``gymnasium.make_vec(env.id, num_envs=n_envs, autoreset_mode=SAME_STEP, **env.kwargs)`` (the
-   native vector env), then :class:`quad_env.wrappers.ResidualActionWrapper` with the base built by
-   ``Base.from_env(venv, **base_kwargs)`` (no wrapper without a ``residual`` section), then
+   native vector env), with ``env.stagger`` :class:`train.envs.StaggeredStarts`, then
+   :class:`quad_env.wrappers.ResidualActionWrapper` with the base built by ``Base.from_env(venv, **base_kwargs)``
+   (no wrapper without a ``residual`` section), with ``privileged_critic`` :class:`train.envs.CriticFeatures`,
+   with a ``reward`` section :class:`train.envs.TrainingReward`; with ``env.suite``, one such part per suite task
+   (its task and env arguments), joined by :class:`train.envs.TaskMixVectorEnv`; then
    :class:`train.sb3_vec.SB3VecEnv`, ``VecMonitor`` and ``VecNormalize``;
-3. the model (``policy_kwargs``, ``log_std_init``, ``zero_init_residual``), trained with SB3's progress bar;
-   :class:`TrainingMonitor` evaluates, checkpoints and handles the critic warm-up.
+3. the model (``policy_kwargs``, ``log_std_init``, ``zero_init_residual``; with ``privileged_critic``
+   :class:`train.policies.AsymmetricActorCriticPolicy`), trained with SB3's progress bar; :class:`TrainingMonitor`
+   evaluates (with ``env.suite``: the leaderboard's score on the suite's tasks, validation seeds, and the base's),
+   keeps the best model, checkpoints and handles the critic warm-up.
 
 Evaluation runs :func:`quad_env.evaluation.rollout` on a native env of ``eval.episodes`` envs (validation seeds)
 with :class:`ResidualPolicy` -- base action, observation extension, normalization (frozen statistics), the
@@ -91,9 +96,14 @@ __all__ = [
     "make_training_env",
     "build_model",
     "check_device",
+    "critic_dim",
     "resume",
     "rollout_size",
+    "selected",
+    "set_threads",
+    "summary",
     "train",
+    "validation_objective",
     "whole_rollouts",
 ]
 
