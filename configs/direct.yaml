@@ -1,5 +1,5 @@
 # Plain PPO without a base controller (no `residual` section): the policy's action is the normalized torque.
-# Same task and budget as configs/residual.yaml, for comparison with the residual agent.
+# Same task and budget as configs/residual_v1.yaml, for comparison with the residual agent.
 #   python -m train.ppo configs/direct.yaml
 algo:
   name: ppo
@@ -25,7 +25,7 @@ log_std_init: -1.0            # std 0.37 of max torque: enough to explore from s
 zero_init_residual: false     # SB3's orthogonal init (gain 0.01 on the action layer)
 critic_warmup_steps: 0
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-# Budget: as configs/residual.yaml (400 rollouts of 16384 env steps, an evaluation every 10 rollouts).
+# Budget: as configs/residual_v1.yaml (400 rollouts of 16384 env steps, an evaluation every 10 rollouts).
 n_timesteps: 6553600
 seed: 100000
 torch_threads: 1
