@@ -198,3 +198,25 @@ def test_train_bench_times_a_config(capsys):
     # evaluations every 1000 env steps, amortized: 1 / (1 / learn + eval_s / 1000)
     assert end_to_end == pytest.approx(1 / (1 / learn + eval_s / 1000), rel=0.05)  # (eval_s printed to 0.1 s)
     assert bench.main([str(path), "--rollouts", "0"]) == 2
+
+
+def test_a_suite_run_resumes_with_its_base_score_and_critic(suite_run, tmp_path):
+    """--resume of a suite run with the asymmetric critic: the checkpoint's policy class and the base's score come
+    back, and the run reaches its new step target with every evaluation scored against the same base."""
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    for path in suite_run.rglob("*"):
+        if path.is_file() and "tb" not in path.relative_to(suite_run).parts:
+            target = run_dir / path.relative_to(suite_run)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(path.read_bytes())
+    before = json.loads((run_dir / "evaluations.json").read_text())
+    common.resume(run_dir, n_timesteps=384, progress_bar=False)
+    after = json.loads((run_dir / "evaluations.json").read_text())
+    assert [e["steps"] for e in after["evaluations"]] == [0, 128, 256, 384]
+    assert {e["base_score"] for e in after["evaluations"]} == {before["base"]["score"]}
+    from stable_baselines3 import PPO
+
+    from train.policies import AsymmetricActorCriticPolicy
+
+    assert isinstance(PPO.load(run_dir / "model.zip").policy, AsymmetricActorCriticPolicy)
