@@ -55,13 +55,17 @@ def parts(obs: np.ndarray) -> tuple[np.ndarray, ...]:
     return obs[:, 0:3], obs[:, 3:6], obs[:, 6:9], obs[:, 9:12], obs[:, 12:15]
 
 
+def rows_by_hand(obs, J, inertia_scale):
+    """Per env: its observation's parts and the scaled inertia ``Js = S J S``, ``S = diag(sqrt(inertia_scale))``."""
+    for k in range(obs.shape[0]):
+        S = np.diag(np.sqrt(inertia_scale[k]))
+        yield k, tuple(p[k] for p in parts(obs)), S @ J @ S
+
+
 def pd_by_hand(obs, J, eta, xi, gain_scale, inertia_scale) -> np.ndarray:
     """tau = Js dW_d + W x Js W - diag(g_p) Kp(Js) ze - diag(g_d) Kd(Js) We, Js = S J S, per env with matrices."""
     out = []
-    for k in range(obs.shape[0]):
-        zeta, W, zeta_d, W_d, W_d_dot = (p[k] for p in parts(obs))
-        S = np.diag(np.sqrt(inertia_scale[k]))
-        Js = S @ J @ S
+    for k, (zeta, W, zeta_d, W_d, W_d_dot), Js in rows_by_hand(obs, J, inertia_scale):
         Kp, Kd = gains(zeta_d[None], W_d[None], Js, eta, xi)
         Kp, Kd = np.diag(gain_scale[k, :3]) @ Kp[0], np.diag(gain_scale[k, 3:]) @ Kd[0]
         out.append(Js @ W_d_dot + np.cross(W, Js @ W) - Kp @ (zeta - zeta_d) - Kd @ (W - W_d))
@@ -70,10 +74,7 @@ def pd_by_hand(obs, J, eta, xi, gain_scale, inertia_scale) -> np.ndarray:
 
 def geometric_by_hand(obs, J, k_R, k_W, gain_scale, inertia_scale) -> np.ndarray:
     out = []
-    for k in range(obs.shape[0]):
-        zeta, W, zeta_d, W_d, W_d_dot = (p[k] for p in parts(obs))
-        S = np.diag(np.sqrt(inertia_scale[k]))
-        Js = S @ J @ S
+    for k, (zeta, W, zeta_d, W_d, W_d_dot), Js in rows_by_hand(obs, J, inertia_scale):
         R, R_d = exp(zeta[None])[0], exp(zeta_d[None])[0]
         R_e = R.T @ R_d
         e_R = 0.5 * vee((R_e.T - R_e)[None])[0]
