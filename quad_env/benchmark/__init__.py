@@ -9,6 +9,9 @@
   policies (:func:`prepare`);
 - :mod:`~quad_env.benchmark.runner`: the evaluation of entrant x task pairs (:func:`evaluate_pair`,
   :func:`evaluate`), results.json (:func:`read_results`, :func:`check_mergeable`, :func:`write_outputs`);
+- :mod:`~quad_env.benchmark.backends`: where the pairs run: in this process, in order (:class:`LocalBackend`, the
+  default), or as Ray tasks in parallel (:class:`RayBackend`, the ``scale`` extra); :func:`make_backend`,
+  :func:`evaluate_pairs`;
 - :mod:`~quad_env.benchmark.scores`: scores relative to the reference entrant and the ranking
   (:func:`compute_scores`);
 - :mod:`~quad_env.benchmark.objective`: the same scores on other seeds below the held-out range, for tuning and
@@ -23,6 +26,18 @@ or ``train``; ``baselines.tune`` and the trainer's validation use :class:`SuiteO
 exactly as the leaderboard does.
 """
 
+from quad_env.benchmark.backends import (
+    BACKENDS,
+    RAY_MISSING,
+    Backend,
+    Batch,
+    LocalBackend,
+    Outcome,
+    RayBackend,
+    evaluate_pairs,
+    evaluate_rebuilt,
+    make_backend,
+)
 from quad_env.benchmark.cli import DEFAULT_OUT, main
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, model_entrant, prepare, resolve
 from quad_env.benchmark.html import render_html
@@ -64,20 +79,27 @@ from quad_env.benchmark.scores import compute_scores
 from quad_env.benchmark.tables import terminal_ranking
 
 __all__ = [
+    "BACKENDS",
     "COLD_CACHE_NOTE",
     "DEFAULT_OUT",
     "DEFAULT_SUITE",
     "HELDOUT_MIN",
+    "RAY_MISSING",
     "RESULTS_FILE",
     "RESULTS_FORMAT",
     "SEED_STRIDE",
     "SUITES",
+    "Backend",
+    "Batch",
     "Entrant",
     "EvaluationInterrupted",
     "LeaderboardError",
+    "LocalBackend",
     "ModelEntrant",
+    "Outcome",
     "PolicyEntrant",
     "Prepared",
+    "RayBackend",
     "Suite",
     "SuiteObjective",
     "TaskSpec",
@@ -88,9 +110,12 @@ __all__ = [
     "effective_kwargs",
     "evaluate",
     "evaluate_pair",
+    "evaluate_pairs",
+    "evaluate_rebuilt",
     "load_suite",
     "machine_info",
     "main",
+    "make_backend",
     "model_entrant",
     "parse_suite",
     "prepare",
