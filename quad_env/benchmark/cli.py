@@ -7,12 +7,21 @@ Usage::
     python -m quad_env.leaderboard --model runs/ppo/0                # a trained model (run dir or .zip)
     python -m quad_env.leaderboard --policy mypkg.ctrl:MyController  # any class with from_env, or factory(env)
     python -m quad_env.leaderboard --tasks nominal pitch90 --episodes 8 --out /tmp/lb   # a reduced run
+    python -m quad_env.leaderboard --backend ray                     # the pairs in parallel, a local Ray instance
+    python -m quad_env.leaderboard --backend ray --address auto      # ... on a running Ray cluster
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`~quad_env.benchmark.DEFAULT_SUITE`),
 ``--controller NAME ...``, ``--model PATH ...``, ``--policy module:callable ...``, ``--tasks NAME ...``,
-``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``. Without ``--controller``,
-``--model`` or ``--policy`` every entrant of the suite is evaluated; with any of them, only those (plus the reference
-entrant when ``--out`` has no result for it). An entrant whose ``kwargs_file`` does not exist is skipped with a note.
+``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``, ``--backend {local,ray}`` and
+``--address ADDR``. Without ``--controller``, ``--model`` or ``--policy`` every entrant of the suite is evaluated;
+with any of them, only those (plus the reference entrant when ``--out`` has no result for it). An entrant whose
+``kwargs_file`` does not exist is skipped with a note.
+
+``--backend ray`` runs every (entrant, task) pair as a Ray task of 1 CPU (:mod:`~quad_env.benchmark.backends`) on a
+local Ray instance with this machine's CPUs, or on the cluster at ``--address`` (``auto``, ``host:6379``,
+``ray://host:10001``; only with ``--backend ray``); it needs the ``scale`` extra (``pip install -e ".[scale]" -c
+constraints.txt``). The results are those of the default ``--backend local`` (in this process, one pair after the
+other) apart from timing fields; the workers must import the entrants' modules and see the model files.
 
 Outputs in ``--out``: ``results.json`` (everything, see :func:`~quad_env.benchmark.evaluate`), ``leaderboard.md``
 and a self-contained ``leaderboard.html`` (tables and plots as inline PNGs), all written atomically; the terminal
@@ -39,6 +48,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from quad_env.benchmark.backends import BACKENDS, make_backend
 from quad_env.benchmark.entrants import effective_kwargs, model_entrant
 from quad_env.benchmark.runner import (
     HTML_FILE,
@@ -115,6 +125,20 @@ def _parser() -> argparse.ArgumentParser:
         "--replace",
         action="store_true",
         help="replace a row of --out's results that has an entrant's name but another origin (another model)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="where the (entrant, task) pairs run: in this process, in order, or as Ray tasks in parallel "
+        "(default: %(default)s)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: the cluster (auto, host:6379, ray://host:10001; default: a local Ray instance "
+        "with this machine's CPUs)",
     )
     return p
 
@@ -200,6 +224,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.address is not None and args.backend != "ray":
+        parser.error("--address needs --backend ray")
     command = shlex.join(["python", "-m", "quad_env.leaderboard", *argv])
     try:
         check_writable_dir(args.out)
@@ -229,7 +255,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         note = cold_cache_note()
         if note:
             print(note, file=sys.stderr, flush=True)
-        doc, errors = evaluate(suite, runnable, tasks, episodes, existing, command, note=lambda _: None)
+        backend = make_backend(args.backend, args.address)
+        try:
+            if backend.remote:
+                print(f"backend: {backend}", file=sys.stderr, flush=True)
+            doc, errors = evaluate(
+                suite, runnable, tasks, episodes, existing, command, note=lambda _: None, backend=backend
+            )
+        finally:
+            backend.close()
     except LeaderboardError as err:
         parser.exit(2, f"{parser.prog}: error: {err}\n")
     except EvaluationInterrupted as stop:

@@ -2,9 +2,10 @@
 
 Per entrant and task: one :class:`~quad_env.vector_env.QuadSO3TrackVectorEnv` with ``num_envs = episodes``,
 :func:`~quad_env.evaluation.rollout`, :func:`~quad_env.evaluation.episode_metrics` (with the suite's transient) and
-:func:`~quad_env.evaluation.aggregate` (:func:`evaluate_pair`). An existing ``results.json`` is merged: entrants not
-evaluated now are kept, re-evaluated ones replaced, provided suite name, version, task digest and run settings
-(episodes, steps, transient, seeds, task subset) are the same (:func:`check_mergeable`).
+:func:`~quad_env.evaluation.aggregate` (:func:`evaluate_pair`); the pairs run in this process or as Ray tasks
+(:mod:`~quad_env.benchmark.backends`). An existing ``results.json`` is merged: entrants not evaluated now are kept,
+re-evaluated ones replaced, provided suite name, version, task digest and run settings (episodes, steps, transient,
+seeds, task subset) are the same (:func:`check_mergeable`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from quad_env.benchmark.backends import Backend, LocalBackend, evaluate_pairs
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
 from quad_env.benchmark.html import render_html
 from quad_env.benchmark.markdown import render_markdown
@@ -166,11 +168,13 @@ def run_settings(suite: Suite, tasks: Sequence[TaskSpec], episodes: int) -> dict
     }
 
 
-def _time_left(durations: Sequence[float], pairs_left: int) -> float | None:
-    """Estimated seconds for the pairs left: the (low) median time of the finished pairs after the first, so
-    compiling the kernels (in the first pair, and in the first of a task that needs the other build) does not count;
-    None until two pairs are done."""
-    return statistics.median_low(durations[1:]) * pairs_left if len(durations) >= 2 else None
+def _time_left(durations: Sequence[float], pairs_left: int, workers: int = 1) -> float | None:
+    """Estimated seconds for the pairs left, ``workers`` at a time: the (low) median time of the finished pairs after
+    the first, so compiling the kernels (in the first pair, and in the first of a task that needs the other build)
+    does not count; None until two pairs are done."""
+    if len(durations) < 2:
+        return None
+    return statistics.median_low(durations[1:]) * math.ceil(pairs_left / max(1, workers))
 
 
 def _clock(seconds: float) -> str:
@@ -181,12 +185,14 @@ def _clock(seconds: float) -> str:
 
 class _Progress:
     """tqdm over (entrant, task) pairs when importable, else one printed line per pair. The time left is
-    :func:`_time_left`'s, not tqdm's (whose rate would count the compilation)."""
+    :func:`_time_left`'s, not tqdm's (whose rate would count the compilation). With pairs running in parallel
+    (``workers > 1``, a remote backend) each finished pair says its own ``duration`` and the bar names the last one
+    finished."""
 
     _FORMAT = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]"
 
-    def __init__(self, total: int):
-        self.total, self.done = total, 0
+    def __init__(self, total: int, workers: int = 1):
+        self.total, self.done, self.workers = total, 0, workers
         self.durations: list[float] = []
         self.started = time.perf_counter()
         try:
@@ -204,7 +210,7 @@ class _Progress:
             print(text, file=sys.stderr, flush=True)
 
     def _left(self) -> str:
-        left = _time_left(self.durations, self.total - self.done)
+        left = _time_left(self.durations, self.total - self.done, self.workers)
         return "" if left is None else f", about {_clock(left)} left"
 
     def start(self, entrant: str, task: str) -> None:
@@ -212,13 +218,19 @@ class _Progress:
         if self.bar is not None:
             self.bar.set_postfix_str(f"{entrant} / {task}{self._left()}")
 
-    def step(self, entrant: str, task: str, result: dict[str, Any] | None, n: int = 1) -> None:
+    def step(
+        self, entrant: str, task: str, result: dict[str, Any] | None, n: int = 1, duration: float | None = None
+    ) -> None:
+        """``n`` pairs done (the last one's ``result``, None if it raised); ``duration`` defaults to the time since
+        :meth:`start`."""
         self.done += n
         if result is not None:
-            self.durations.append(time.perf_counter() - self.started)
+            self.durations.append(time.perf_counter() - self.started if duration is None else duration)
         if self.bar is not None:
             if self.done >= self.total:
                 self.bar.set_postfix_str("done", refresh=False)
+            elif duration is not None:
+                self.bar.set_postfix_str(f"finished {entrant} / {task}{self._left()}", refresh=False)
             self.bar.update(n)
         elif result is not None:
             agg = result["aggregate"]
@@ -304,6 +316,89 @@ def check_mergeable(existing: Mapping[str, Any], header: Mapping[str, Any], path
         raise LeaderboardError(f"{path} was produced with other run settings ({changes}); {hint}")
 
 
+def _record(entrant: Entrant, kwargs: dict[str, Any], run_index: int) -> dict[str, Any]:
+    """An entrant's row of results.json before its tasks are in."""
+    return {
+        "policy": entrant.policy,
+        "kwargs": kwargs,
+        "kwargs_file": entrant.kwargs_file,
+        "privileged": entrant.privileged,
+        "source": entrant.source,
+        "model": entrant.model if isinstance(entrant, ModelEntrant) else None,
+        "description": entrant.description,
+        "run": run_index,
+        "started": _now(),
+        "tasks": {},
+    }
+
+
+def _run_pairs(
+    suite: Suite,
+    prepared: Sequence[Prepared],
+    tasks: Sequence[TaskSpec],
+    episodes: int,
+    run_index: int,
+    backend: Backend,
+    progress: _Progress,
+    done: dict[str, Any],
+    errors: list[str],
+) -> None:
+    """Evaluate every (entrant, task) pair on ``backend``; put each entrant whose tasks all succeeded into ``done``
+    (also when interrupted: the entrants finished so far), in the order of ``prepared`` and with its tasks in the
+    order of ``tasks`` whatever order the pairs finished in. An entrant whose pair raises goes to ``errors`` (in the
+    order of ``prepared``) and its outstanding pairs are cancelled.
+
+    In this process (the local backend) the pairs run entrant after entrant, as :func:`evaluate_pair` calls (the
+    policy built by ``prepared.make``); an entrant's ``started``, ``finished`` and ``wall_time_s`` span its pairs.
+    On a remote backend every pair is submitted at once and rebuilds its policy in the worker
+    (:func:`~quad_env.benchmark.backends.evaluate_pairs`); ``started`` is then the submission, ``wall_time_s`` the
+    sum of its pairs' wall times."""
+    n = len(tasks)
+    records = [_record(p.entrant, p.kwargs, run_index) for p in prepared]
+    began: list[float | None] = [None] * len(prepared)  # perf_counter at an entrant's first pair (in this process)
+    results: list[Any] = [None] * (len(prepared) * n)
+    left = [n] * len(prepared)
+    complete: dict[int, dict[str, Any]] = {}
+    failed: set[int] = set()
+
+    def on_start(k: int) -> None:
+        e, j = divmod(k, n)
+        if began[e] is None:
+            records[e]["started"] = _now()
+            began[e] = time.perf_counter()
+        progress.start(prepared[e].entrant.name, tasks[j].name)
+
+    pairs = [(suite, task, p, episodes) for p in prepared for task in tasks]
+    try:
+        with evaluate_pairs(backend, pairs, evaluate_pair, on_start) as batch:
+            for outcome in batch:
+                e, j = divmod(outcome.index, n)
+                name, task = prepared[e].entrant.name, tasks[j].name
+                if outcome.error is not None:  # the entrant's code failed mid-run: keep the others
+                    err = outcome.error
+                    progress.note(f"error: entrant {name!r} on task {task!r}: {type(err).__name__}: {err}")
+                    skipped = batch.cancel(range(e * n, (e + 1) * n))
+                    progress.step(name, task, None, 1 + skipped)
+                    failed.add(e)
+                    continue
+                result = results[outcome.index] = outcome.result
+                progress.step(name, task, result, duration=result["wall_time_s"] if backend.remote else None)
+                left[e] -= 1
+                if left[e] == 0:
+                    record = records[e]
+                    record["tasks"] = {t.name: results[e * n + i] for i, t in enumerate(tasks)}
+                    record["finished"] = _now()
+                    if began[e] is not None:
+                        wall = time.perf_counter() - began[e]
+                    else:
+                        wall = sum(results[e * n + i]["wall_time_s"] for i in range(n))
+                    record["wall_time_s"] = round(wall, 3)
+                    complete[e] = record
+    finally:
+        done.update((prepared[e].entrant.name, complete[e]) for e in sorted(complete))
+        errors.extend(prepared[e].entrant.name for e in sorted(failed))
+
+
 def evaluate(
     suite: Suite,
     entrants: Sequence[Entrant],
@@ -312,6 +407,7 @@ def evaluate(
     existing: Mapping[str, Any] | None = None,
     command: str = "",
     note: Callable[[str], None] = print,
+    backend: Backend | None = None,
 ) -> tuple[dict[str, Any], list[str]]:
     """Evaluate ``entrants`` on ``tasks`` (default: all) and merge into ``existing`` results (already checked
     with :func:`check_mergeable`). Returns the results document and the names of entrants that raised; Ctrl-C
@@ -325,6 +421,10 @@ def evaluate(
     :data:`quad_env.evaluation.METRICS`), ``mean_error`` (error function per step, mean over episodes) and
     ``wall_time_s``), ``scores``, ``ranking`` and ``wins`` (:func:`~quad_env.benchmark.compute_scores`). A run's
     record says whether it was ``interrupted``.
+
+    ``backend`` runs the pairs (:mod:`~quad_env.benchmark.backends`; default in this process, in order); every
+    policy is built here once before any of them. The document does not depend on the backend apart from its
+    timing fields (wall times, timestamps, machine).
     """
     tasks = list(suite.tasks if tasks is None else tasks)
     episodes = suite.episodes if episodes is None else episodes
@@ -358,38 +458,10 @@ def evaluate(
     new_entrants: dict[str, Any] = {}
     errors: list[str] = []
     interrupted = False
-    progress = _Progress(len(prepared) * len(tasks))
+    backend = LocalBackend() if backend is None else backend
+    progress = _Progress(len(prepared) * len(tasks), backend.workers)
     try:
-        for p in prepared:
-            e = p.entrant
-            record: dict[str, Any] = {
-                "policy": e.policy,
-                "kwargs": p.kwargs,
-                "kwargs_file": e.kwargs_file,
-                "privileged": e.privileged,
-                "source": e.source,
-                "model": e.model if isinstance(e, ModelEntrant) else None,
-                "description": e.description,
-                "run": run_index,
-                "started": _now(),
-                "tasks": {},
-            }
-            start = time.perf_counter()
-            for i, task in enumerate(tasks):
-                progress.start(e.name, task.name)
-                try:
-                    result = evaluate_pair(suite, task, p, episodes)
-                except Exception as err:  # the entrant's code failed mid-run: keep the others
-                    progress.note(f"error: entrant {e.name!r} on task {task.name!r}: {type(err).__name__}: {err}")
-                    progress.step(e.name, task.name, None, len(tasks) - i)
-                    errors.append(e.name)
-                    break
-                record["tasks"][task.name] = result
-                progress.step(e.name, task.name, result)
-            else:
-                record["finished"] = _now()
-                record["wall_time_s"] = round(time.perf_counter() - start, 3)
-                new_entrants[e.name] = record
+        _run_pairs(suite, prepared, tasks, episodes, run_index, backend, progress, new_entrants, errors)
     except KeyboardInterrupt:  # keep what is done: the entrants finished so far
         interrupted = True
     finally:
