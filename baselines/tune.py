@@ -5,14 +5,22 @@ Usage::
     python -m baselines.tune                                  # every controller of the suite, default settings
     python -m baselines.tune --controller geometric --budget 30
     python -m baselines.tune --tasks nominal liquid --episodes 4 --steps 200 --budget 10 --out /tmp/tuned
+    python -m baselines.tune --backend ray                    # each evaluation's tasks in parallel (local Ray)
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`quad_env.benchmark.DEFAULT_SUITE`), ``--controller
 NAME ...`` (a key of :data:`CONTROLLERS`: ``pd_compensator``, ``geometric``, ``adaptive``, and for suite v2
 ``pd_integral``, ``pd_observer``, ``geometric_integral``, ``geometric_observer``, ``pd_scheduled``; default every one
 whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME ...`` (default
 every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget EVALS`` (default
-60), ``--seed-offset S`` (default 0) and ``--out DIR`` (default ``results/tuned`` of the working directory: tuning
-never writes into the package).
+60), ``--seed-offset S`` (default 0), ``--out DIR`` (default ``results/tuned`` of the working directory: tuning
+never writes into the package), ``--backend {local,ray}`` and ``--address ADDR``.
+
+``--backend ray`` runs the task batches of each objective evaluation (and the reference's, once) as Ray tasks of
+1 CPU in parallel, on a local Ray instance with this machine's CPUs or on the cluster at ``--address`` (``auto``,
+``host:6379``, ``ray://host:10001``; only with ``--backend ray``); it needs the ``scale`` extra (``pip install -e
+".[scale]" -c constraints.txt``). Nelder-Mead still evaluates one candidate at a time, so the speed-up is at most the
+number of tasks; the scores, hence the search and the tuned gains, are those of the default ``--backend local`` bit
+for bit.
 
 Objective
 ---------
@@ -138,8 +146,10 @@ import yaml
 from scipy.optimize import minimize
 
 from quad_env.benchmark import (
+    BACKENDS,
     DEFAULT_SUITE,
     SEED_STRIDE,
+    Backend,
     LeaderboardError,
     Prepared,
     Suite,
@@ -149,6 +159,7 @@ from quad_env.benchmark import (
     effective_kwargs,
     evaluate_pair,
     load_suite,
+    make_backend,
     resolve,
     unknown_names,
 )
@@ -325,8 +336,8 @@ class TuningObjective(SuiteObjective):
     and whose errors are :class:`TuneError`.
 
     ``suite`` is the loaded suite; ``tasks`` a subset of its tasks (default all), ``episodes`` per task, ``steps``
-    per episode. The reference entrant is evaluated on the first call and kept. Calling returns
-    ``(overall, {task: score})``."""
+    per episode; ``backend`` runs the task batches (default in this process; see the base class). The reference
+    entrant is evaluated on the first call and kept. Calling returns ``(overall, {task: score})``."""
 
     Error = TuneError
 
@@ -337,8 +348,9 @@ class TuningObjective(SuiteObjective):
         episodes: int = DEFAULT_EPISODES,
         steps: int = DEFAULT_STEPS,
         seed_offset: int = 0,
+        backend: Backend | None = None,
     ):
-        super().__init__(suite, tasks, episodes=episodes, steps=steps, seed_offset=seed_offset)
+        super().__init__(suite, tasks, episodes=episodes, steps=steps, seed_offset=seed_offset, backend=backend)
 
     def _seeds(
         self, tasks: Sequence[TaskSpec], episodes: Any, seed_offset: Any, allowed: range | None
@@ -734,6 +746,20 @@ def _parser() -> argparse.ArgumentParser:
         help="task k uses seeds S + 1000 k + i, all within 0-99,999 (default: %(default)s)",
     )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory (default: %(default)s)")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="where each evaluation's task batches run: in this process, one after the other, or as Ray tasks in "
+        "parallel (default: %(default)s)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: the cluster (auto, host:6379, ray://host:10001; default: a local Ray instance "
+        "with this machine's CPUs)",
+    )
     return p
 
 
@@ -759,6 +785,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     args = parser.parse_args(argv)
+    if args.address is not None and args.backend != "ray":
+        parser.error("--address needs --backend ray")
     command = shlex.join(["python", "-m", "baselines.tune", *argv])
     try:
         check_writable_dir(args.out)
@@ -775,14 +803,33 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise TuneError(unknown)
         tasks = [t for t in suite.tasks if not args.tasks or t.name in args.tasks]
         objective = TuningObjective(suite, tasks, args.episodes, args.steps, args.seed_offset)
+        objective.backend = make_backend(args.backend, args.address)  # (after the checks: Ray takes seconds to start)
     except (TuneError, LeaderboardError) as err:
         parser.exit(2, f"{parser.prog}: error: {err}\n")
+    try:
+        return _tune_all(args, suite, controllers, tasks, objective, command, t0)
+    finally:
+        objective.backend.close()
+
+
+def _tune_all(
+    args: argparse.Namespace,
+    suite: Suite,
+    controllers: Sequence[str],
+    tasks: Sequence[TaskSpec],
+    objective: TuningObjective,
+    command: str,
+    t0: float,
+) -> int:
+    """:func:`main` after its checks: tune and write each controller, print the summary; returns the exit status."""
     seeds = ", ".join(f"{t}: {a}-{b}" for t, (a, b) in objective.seeds.items())
     intro = (
         f"tuning {', '.join(controllers)} on suite {suite.name!r} v{suite.version}: {len(tasks)} tasks x "
         f"{args.episodes} episodes x {args.steps} steps, budget {args.budget}; seeds (task: first-last) {seeds}"
     )
     print(*textwrap.wrap(intro, 100, subsequent_indent="  "), sep="\n", flush=True)
+    if objective.backend.remote:
+        print(f"backend: {objective.backend}", flush=True)
     failed, summary = [], []
     try:
         note = cold_cache_note()

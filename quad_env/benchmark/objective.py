@@ -13,7 +13,9 @@ that plus ``i`` (:attr:`SuiteObjective.seeds`). Every seed must be ``>= 0`` and 
 ``allowed_seeds`` when given (the project's ranges: tuning 0-99,999, training 100,000-899,999, validation
 900,000-999,999).
 
-The reference entrant is evaluated once, on the first call that needs it, and kept. Scores are ratios to it (lower
+A run's task batches are independent: with a ``backend`` (:mod:`~quad_env.benchmark.backends`, e.g. Ray) they run
+in parallel, and the results are those of the default (in this process, one task after the other) bit for bit. The
+reference entrant is evaluated once, on the first call that needs it, and kept. Scores are ratios to it (lower
 is better, the reference scores exactly 1): per task ``exp(IQM over the episodes of log(IAE / IAE of the
 reference))``, overall their geometric mean.
 """
@@ -24,6 +26,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
+from quad_env.benchmark.backends import Backend, LocalBackend, evaluate_pairs
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
 from quad_env.benchmark.runner import evaluate_pair
 from quad_env.benchmark.schema import HELDOUT_MIN, SEED_STRIDE, Entrant, LeaderboardError, Suite, TaskSpec
@@ -49,6 +52,8 @@ class SuiteObjective:
         than the suite's transient.
     :param seed_offset: task ``k`` is reset with ``seed_offset + SEED_STRIDE k``.
     :param allowed_seeds: when given, every seed must lie in it (e.g. ``range(900_000, 1_000_000)``).
+    :param backend: where :meth:`run` evaluates the task batches (default: :class:`LocalBackend`, in this process,
+        in order; the attribute :attr:`backend` may be set later). The caller closes it.
 
     Raises :attr:`Error` (:data:`~quad_env.benchmark.LeaderboardError`, a ValueError) on a bad argument or a seed
     outside ``allowed_seeds``, negative, or in the held-out range (``>= HELDOUT_MIN``).
@@ -66,6 +71,7 @@ class SuiteObjective:
         steps: int | None = None,
         seed_offset: int,
         allowed_seeds: range | None = None,
+        backend: Backend | None = None,
     ):
         tasks = list(suite.tasks if tasks is None else tasks)
         steps = suite.episode_steps if steps is None else steps
@@ -86,6 +92,8 @@ class SuiteObjective:
         # suite.episode_steps steps: a copy of the suite with the offset in that field gives these seeds.
         self._run_suite = suite.model_copy(update={"heldout_seed": seed_offset, "episode_steps": steps})
         self._reference: dict[str, Any] | None = None
+        self.backend: Backend = LocalBackend() if backend is None else backend
+        """Where :meth:`run` evaluates the task batches."""
         self.evaluations = 0
         """Task batches run so far (the reference's included)."""
 
@@ -127,23 +135,36 @@ class SuiteObjective:
         """One task batch (the leaderboard's :func:`~quad_env.benchmark.evaluate_pair` on the objective's seeds)."""
         return evaluate_pair(self._run_suite, task, prepared, self.episodes)
 
-    def run_prepared(self, prepared: Prepared) -> dict[str, Any]:
-        """``{task: evaluate_pair result}`` of any prepared entrant on every task: ``prepared.make(env)`` builds its
-        policy for each task's vector env (``prepared.entrant.privileged`` selects the privileged observation)."""
+    def _run(self, prepared: Prepared, backend: Backend) -> dict[str, Any]:
+        """Every task of ``prepared`` on ``backend``: :meth:`_evaluate` in this process; a remote backend rebuilds
+        the policy in its workers (:func:`~quad_env.benchmark.backends.evaluate_pairs`). The first error raised is
+        raised here (the other batches are cancelled)."""
+        pairs = [(self._run_suite, t, prepared, self.episodes) for t in self.tasks]
+        results: list[Any] = [None] * len(pairs)
+        with evaluate_pairs(backend, pairs, lambda _s, task, p, _n: self._evaluate(task, p)) as batch:
+            for outcome in batch:
+                if outcome.error is not None:
+                    raise outcome.error
+                results[outcome.index] = outcome.result
+                self.evaluations += 1
         out = {}
-        for t in self.tasks:
-            result = self._evaluate(t, prepared)
+        for t, result in zip(self.tasks, results, strict=True):
             if result["seed"] != self.seeds[t.name][0]:  # (the suite copy fixes it; never differs)
                 raise AssertionError(f"task {t.name!r} ran with seed {result['seed']}, not {self.seeds[t.name][0]}")
             out[t.name] = result
-            self.evaluations += 1
         return out
+
+    def run_prepared(self, prepared: Prepared) -> dict[str, Any]:
+        """``{task: evaluate_pair result}`` of any prepared entrant on every task: ``prepared.make(env)`` builds its
+        policy for each task's vector env (``prepared.entrant.privileged`` selects the privileged observation).
+        Always in this process, one task after the other: ``make`` may be anything (a model being trained)."""
+        return self._run(prepared, LocalBackend())
 
     def run(self, policy: str, kwargs: Mapping[str, Any], name: str = "candidate") -> dict[str, Any]:
         """``{task: evaluate_pair result}`` of the entrant ``policy`` (``"module:attr"``, as in a suite file) built
-        with these kwargs."""
+        with these kwargs, on :attr:`backend` (the policy is resolved here first, so a bad name fails here)."""
         prepared = prepare(Entrant(name=name, policy=policy, kwargs=dict(kwargs)), dict(kwargs))
-        return self.run_prepared(prepared)
+        return self._run(prepared, self.backend)
 
     def reference_results(self) -> dict[str, Any]:
         """The reference entrant's results on these seeds (run on the first call, then kept)."""
