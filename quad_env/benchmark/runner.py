@@ -376,13 +376,12 @@ def _run_pairs(
                 name, task = prepared[e].entrant.name, tasks[j].name
                 if outcome.error is not None:  # the entrant's code failed mid-run: keep the others
                     err = outcome.error
-                    progress.note(f"error: entrant {name!r} on task {task!r}: {type(err).__name__}: {err}")
-                    skipped = batch.cancel(range(e * n, (e + 1) * n))
-                    progress.step(name, task, None, 1 + skipped)
                     failed.add(e)
+                    skipped = batch.cancel(range(e * n, (e + 1) * n))
+                    progress.note(f"error: entrant {name!r} on task {task!r}: {type(err).__name__}: {err}")
+                    progress.step(name, task, None, 1 + skipped)
                     continue
                 result = results[outcome.index] = outcome.result
-                progress.step(name, task, result, duration=result["wall_time_s"] if backend.remote else None)
                 left[e] -= 1
                 if left[e] == 0:
                     record = records[e]
@@ -394,6 +393,7 @@ def _run_pairs(
                         wall = sum(results[e * n + i]["wall_time_s"] for i in range(n))
                     record["wall_time_s"] = round(wall, 3)
                     complete[e] = record
+                progress.step(name, task, result, duration=result["wall_time_s"] if backend.remote else None)
     finally:
         done.update((prepared[e].entrant.name, complete[e]) for e in sorted(complete))
         errors.extend(prepared[e].entrant.name for e in sorted(failed))
