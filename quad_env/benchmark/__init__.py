@@ -9,6 +9,9 @@
   policies (:func:`prepare`);
 - :mod:`~quad_env.benchmark.runner`: the evaluation of entrant x task pairs (:func:`evaluate_pair`,
   :func:`evaluate`), results.json (:func:`read_results`, :func:`check_mergeable`, :func:`write_outputs`);
+- :mod:`~quad_env.benchmark.store`: results.json in an output directory: merging documents
+  (:func:`merge_documents`, :func:`combine`), a run's results committed under the directory's lock
+  (:func:`commit`, :func:`locked`), several results files merged into one (:func:`merge_files`);
 - :mod:`~quad_env.benchmark.scores`: scores relative to the reference entrant and the ranking
   (:func:`compute_scores`);
 - :mod:`~quad_env.benchmark.objective`: the same scores on other seeds below the held-out range, for tuning and
@@ -61,6 +64,7 @@ from quad_env.benchmark.schema import (
     unknown_names,
 )
 from quad_env.benchmark.scores import compute_scores
+from quad_env.benchmark.store import LOCK_FILE, ResultsLocked, combine, commit, locked, merge_documents, merge_files
 from quad_env.benchmark.tables import terminal_ranking
 
 __all__ = [
@@ -68,6 +72,7 @@ __all__ = [
     "DEFAULT_OUT",
     "DEFAULT_SUITE",
     "HELDOUT_MIN",
+    "LOCK_FILE",
     "RESULTS_FILE",
     "RESULTS_FORMAT",
     "SEED_STRIDE",
@@ -78,19 +83,25 @@ __all__ = [
     "ModelEntrant",
     "PolicyEntrant",
     "Prepared",
+    "ResultsLocked",
     "Suite",
     "SuiteObjective",
     "TaskSpec",
     "check_mergeable",
     "check_seeds",
     "cold_cache_note",
+    "combine",
+    "commit",
     "compute_scores",
     "effective_kwargs",
     "evaluate",
     "evaluate_pair",
     "load_suite",
+    "locked",
     "machine_info",
     "main",
+    "merge_documents",
+    "merge_files",
     "model_entrant",
     "parse_suite",
     "prepare",

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import datetime
 import importlib.metadata
-import json
 import math
 import os
 import platform
@@ -19,18 +18,23 @@ import statistics
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
-from quad_env.benchmark.html import render_html
-from quad_env.benchmark.markdown import render_markdown
 from quad_env.benchmark.schema import SEED_STRIDE, Entrant, LeaderboardError, ModelEntrant, Suite, TaskSpec, check_seeds
-from quad_env.benchmark.scores import compute_scores
+from quad_env.benchmark.store import (
+    HTML_FILE,
+    MARKDOWN_FILE,
+    RESULTS_FILE,
+    RESULTS_FORMAT,
+    check_mergeable,
+    merge_documents,
+    read_results,
+    write_outputs,
+)
 from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
-from quad_env.files import write_atomic_many
 from quad_env.sim.step import cache_is_warm
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
@@ -52,14 +56,6 @@ __all__ = [
     "write_outputs",
 ]
 
-RESULTS_FORMAT = 2
-"""Layout version of results.json (not the suite's version). 2: paired scores with bootstrap CIs and pairwise wins
-(:func:`~quad_env.benchmark.compute_scores`), transient IAEs that include the time after in-episode events; 1:
-unpaired scores (ratios of IQM IAEs), transients of the episode's start only."""
-
-RESULTS_FILE, MARKDOWN_FILE, HTML_FILE = "results.json", "leaderboard.md", "leaderboard.html"
-"""The output files of a run, in its output directory."""
-
 COLD_CACHE_NOTE = "compiling the simulator's kernels (first run only, about 1-2 min on 2 cores)..."
 """Printed before the first evaluation when numba's disk cache lacks the simulator's kernels."""
 
@@ -72,7 +68,7 @@ def cold_cache_note() -> str | None:
 
 class EvaluationInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`evaluate`: ``doc`` is the results document of the entrants finished before it (merged
-    with the existing results, as a complete run's), ``errors`` the entrants that raised."""
+    with ``existing``, if given, as a complete run's), ``errors`` the entrants that raised."""
 
     def __init__(self, doc: dict[str, Any], errors: list[str]):
         super().__init__("interrupted")
@@ -261,49 +257,6 @@ def results_header(suite: Suite, settings: dict[str, Any], tasks: Sequence[TaskS
     }
 
 
-def read_results(out_dir: Path) -> dict[str, Any] | None:
-    """The results.json in ``out_dir``, or None if there is none."""
-    path = out_dir / RESULTS_FILE
-    if not path.exists():
-        return None
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise LeaderboardError(f"cannot read the existing {path}: {err}; remove it or use another --out") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("entrants"), dict):
-        raise LeaderboardError(f"the existing {path} is not a leaderboard results file; use another --out")
-    return doc
-
-
-def check_mergeable(existing: Mapping[str, Any], header: Mapping[str, Any], path: Path) -> None:
-    """Refuse (LeaderboardError) to merge into results of another suite, version, task digest or settings."""
-    hint = "results are only merged within one suite version and identical run settings; use another --out"
-    if existing.get("format") != RESULTS_FORMAT:
-        raise LeaderboardError(
-            f"{path} has results format {existing.get('format')!r}, not {RESULTS_FORMAT}: its scores and transient "
-            f"IAEs are defined otherwise (format {RESULTS_FORMAT} pairs the episodes and counts the time after "
-            f"in-episode events as transient); {hint}"
-        )
-    old, new = existing.get("suite", {}), header["suite"]
-    if old.get("name") != new["name"]:
-        raise LeaderboardError(f"{path} holds suite {old.get('name')!r}, this run is suite {new['name']!r}; {hint}")
-    if old.get("version") != new["version"]:
-        raise LeaderboardError(
-            f"{path} holds suite {new['name']!r} version {old.get('version')!r}, this run is version "
-            f"{new['version']!r}; {hint}"
-        )
-    if old.get("digest") != new["digest"]:
-        raise LeaderboardError(
-            f"the tasks of suite {new['name']!r} version {new['version']!r} changed since {path} was written "
-            f"(digest {old.get('digest')} -> {new['digest']}): give the changed suite a new version; {hint}"
-        )
-    old_s, new_s = existing.get("settings", {}), header["settings"]
-    diff = [k for k in sorted(set(old_s) | set(new_s)) if old_s.get(k) != new_s.get(k)]
-    if diff:
-        changes = "; ".join(f"{k}: {old_s.get(k)!r} there, {new_s.get(k)!r} now" for k in diff)
-        raise LeaderboardError(f"{path} was produced with other run settings ({changes}); {hint}")
-
-
 def evaluate(
     suite: Suite,
     entrants: Sequence[Entrant],
@@ -313,9 +266,14 @@ def evaluate(
     command: str = "",
     note: Callable[[str], None] = print,
 ) -> tuple[dict[str, Any], list[str]]:
-    """Evaluate ``entrants`` on ``tasks`` (default: all) and merge into ``existing`` results (already checked
-    with :func:`check_mergeable`). Returns the results document and the names of entrants that raised; Ctrl-C
-    raises :class:`EvaluationInterrupted` with the document of the entrants finished before it.
+    """Evaluate ``entrants`` on ``tasks`` (default: all). Returns the results document and the names of entrants
+    that raised; Ctrl-C raises :class:`EvaluationInterrupted` with the document of the entrants finished before it.
+
+    Without ``existing`` the document is this run's own (one run record, the entrants evaluated now): what
+    :func:`~quad_env.benchmark.store.commit` merges into an output directory under its lock, so that runs into one
+    directory at the same time lose nothing. With ``existing`` (results already checked with
+    :func:`check_mergeable`) it is merged into those (:func:`~quad_env.benchmark.store.merge_documents`: entrants
+    not evaluated now are kept, re-evaluated ones replaced, the run appended).
 
     Document: ``format``, ``suite`` (name, version, digest, description, file), ``settings``, ``reference``,
     ``tasks`` (spec and seed of each), ``machine`` (of the latest run), ``runs`` (command, start, end, wall time,
@@ -331,9 +289,7 @@ def evaluate(
     check_seeds(suite.heldout_seed, len(tasks), episodes)
     settings = run_settings(suite, tasks, episodes)
     doc = results_header(suite, settings, tasks)
-    old_entrants = dict(existing["entrants"]) if existing else {}
-    runs = list(existing.get("runs", [])) if existing else []
-    run_index = len(runs)
+    run_index = 0  # in this run's own document; merge_documents renumbers it where the run is appended
     started, t0 = _now(), time.perf_counter()
 
     prepared = []
@@ -395,38 +351,19 @@ def evaluate(
     finally:
         progress.close()
 
-    merged = {name: rec for name, rec in old_entrants.items() if name not in new_entrants}
-    merged.update(new_entrants)
     machine = machine_info()
-    runs.append(
-        {
-            "command": command,
-            "started": started,
-            "finished": _now(),
-            "wall_time_s": round(time.perf_counter() - t0, 3),
-            "machine": machine,
-            "evaluated": list(new_entrants),
-            "errors": errors,
-            "interrupted": interrupted,
-        }
-    )
-    doc.update(machine=machine, runs=runs, entrants=merged)
-    doc.update(compute_scores(doc))
-    doc["written"] = _now()
+    run = {
+        "command": command,
+        "started": started,
+        "finished": _now(),
+        "wall_time_s": round(time.perf_counter() - t0, 3),
+        "machine": machine,
+        "evaluated": list(new_entrants),
+        "errors": errors,
+        "interrupted": interrupted,
+    }
+    doc.update(machine=machine, runs=[run], entrants=new_entrants)
+    doc = merge_documents(existing, _jsonable(doc))
     if interrupted:
-        raise EvaluationInterrupted(_jsonable(doc), errors)
-    return _jsonable(doc), errors
-
-
-def write_outputs(out_dir: Path, doc: Mapping[str, Any]) -> list[Path]:
-    """Write results.json, leaderboard.md and leaderboard.html into ``out_dir``, atomically and together: all
-    three are rendered and staged before any replaces its old version (:func:`quad_env.files.write_atomic_many`),
-    so a failure leaves the previous outputs untouched. Returns the paths."""
-    markdown, page = render_markdown(doc), render_html(doc)
-    return write_atomic_many(
-        [
-            (out_dir / RESULTS_FILE, lambda fh: json.dump(doc, fh, indent=1, allow_nan=False)),
-            (out_dir / MARKDOWN_FILE, markdown),
-            (out_dir / HTML_FILE, page),
-        ]
-    )
+        raise EvaluationInterrupted(doc, errors)
+    return doc, errors
