@@ -21,11 +21,18 @@ merged when suite name, version, task digest and run settings agree; otherwise t
 entrant replaces its row; a row of another origin under the same name (another model, or a suite entrant where a
 model is now) is replaced only with ``--replace``.
 
+Runs into one ``--out`` at the same time are safe: a run merges its results into ``--out`` under a file lock
+(``.results.json.lock`` there, :func:`~quad_env.benchmark.store.commit`), re-reading the results.json that is there
+*then*, so entrants another run wrote meanwhile are kept (an entrant both evaluated: the later commit wins; a row of
+another origin that appeared meanwhile: refused without ``--replace``, the run's results saved to a temporary file
+named in the error, as when ``--out`` cannot be written).
+
 Everything that can be checked is checked before the first rollout: the suite, the names, that ``--out`` is a
 writable directory, the merge, every entrant's policy. Ctrl-C keeps the entrants finished so far (written, status
-130); if ``--out`` cannot be written after all, results.json goes to a temporary file, named in the error. Exit
-status 0, or 1 if an entrant raised during its rollouts (the others are still written) or the outputs could not be
-written; usage, suite and output-directory errors exit with status 2 and a one-line message.
+130); if ``--out`` cannot be written after all (or its lock stays held, or its results no longer merge), the run's
+results go to a temporary file, named in the error. Exit status 0, or 1 if an entrant raised during its rollouts
+(the others are still written) or the outputs could not be written; usage, suite and output-directory errors exit
+with status 2 and a one-line message.
 """
 
 from __future__ import annotations
@@ -65,6 +72,7 @@ from quad_env.benchmark.schema import (
     load_suite,
     unknown_names,
 )
+from quad_env.benchmark.store import check_replacements, commit
 from quad_env.benchmark.tables import terminal_ranking
 from quad_env.files import check_writable_dir
 from quad_env.schema import validate
@@ -153,37 +161,34 @@ def _select(suite: Suite, args: argparse.Namespace) -> tuple[list[Entrant], list
     return entrants, tasks
 
 
-def _origin(source: str | None, policy: str | None, model: str | None) -> str:
-    return f"model {model}" if model else f"{source} entrant {policy}"
-
-
 def _check_replacements(entrants: Sequence[Entrant], existing: dict | None, path: Path, replace: bool) -> None:
-    """Refuse (unless ``replace``) to put an entrant into the row of an existing one of another origin."""
-    old = existing["entrants"] if existing else {}
-    clashes = []
-    for e in entrants:
-        model = e.model if isinstance(e, ModelEntrant) else None
-        if e.name in old and (old[e.name].get("source"), old[e.name].get("model")) != (e.source, model):
-            there = _origin(old[e.name].get("source"), old[e.name].get("policy"), old[e.name].get("model"))
-            clashes.append(f"{e.name!r} is {there} there, {_origin(e.source, e.policy, model)} now")
-    if clashes and not replace:
-        raise LeaderboardError(
-            f'{path} already has {"; ".join(clashes)}: give the model another name ("name" in its policy.json), '
-            "use another --out, or pass --replace to replace the row"
-        )
+    """Refuse (unless ``replace``) to put an entrant into the row of an existing one of another origin (the early
+    check; :func:`~quad_env.benchmark.store.commit` checks again against the results there when the run ends)."""
+    records = {
+        e.name: {"source": e.source, "policy": e.policy, "model": e.model if isinstance(e, ModelEntrant) else None}
+        for e in entrants
+    }
+    check_replacements(existing["entrants"] if existing else {}, records, path, replace)
 
 
-def _write(out: Path, doc: dict) -> list[Path]:
-    """:func:`write_outputs`; if that fails, results.json goes to a temporary file, named in the error."""
+def _note(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def _write(out: Path, run_doc: dict, replace: bool) -> dict:
+    """Merge this run's own document into --out's results and write the outputs, under --out's lock
+    (:func:`~quad_env.benchmark.store.commit` with :func:`write_outputs`); returns the merged document. If that fails
+    (--out not writable, its lock held too long, its results no longer mergeable or holding a row of another origin
+    by now), this run's results go to a temporary file, named in the error: nothing evaluated is lost."""
     try:
-        return write_outputs(out, doc)
-    except OSError as err:
+        return commit(out, run_doc, replace=replace, note=_note, write=write_outputs)
+    except (OSError, LeaderboardError) as err:
         fd, spare = tempfile.mkstemp(prefix="leaderboard-results-", suffix=".json")
         with open(fd, "w", encoding="utf-8") as f:
-            json.dump(doc, f, indent=1, allow_nan=False)
+            json.dump(run_doc, f, indent=1, allow_nan=False)
         raise OSError(
-            f"cannot write into --out {out}: {err}; the results are saved in {spare} (copy it to "
-            f"{out / RESULTS_FILE}: the next run into {out} merges it and writes the pages)"
+            f"this run's results were not written into --out {out}: {err}; the results are saved in {spare} (copy "
+            f"it to {out / RESULTS_FILE} if there is none, else merge it)"
         ) from None
 
 
@@ -229,7 +234,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         note = cold_cache_note()
         if note:
             print(note, file=sys.stderr, flush=True)
-        doc, errors = evaluate(suite, runnable, tasks, episodes, existing, command, note=lambda _: None)
+        doc, errors = evaluate(suite, runnable, tasks, episodes, None, command, note=lambda _: None)
     except LeaderboardError as err:
         parser.exit(2, f"{parser.prog}: error: {err}\n")
     except EvaluationInterrupted as stop:
@@ -238,15 +243,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("interrupted before an entrant finished: nothing written", file=sys.stderr)
             return 130
         try:
-            _write(args.out, stop.doc)
+            doc = _write(args.out, stop.doc, args.replace)
         except OSError as err:
             print(f"error: {err}", file=sys.stderr)
             return 130
-        _summary(args.out, stop.doc)
+        _summary(args.out, doc)
         print(f"interrupted: kept the entrants finished before it ({', '.join(finished)})", file=sys.stderr)
         return 130
     try:
-        _write(args.out, doc)
+        doc = _write(args.out, doc, args.replace)
     except OSError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
