@@ -7,12 +7,14 @@ Usage::
     python -m quad_env.leaderboard --model runs/ppo/0                # a trained model (run dir or .zip)
     python -m quad_env.leaderboard --policy mypkg.ctrl:MyController  # any class with from_env, or factory(env)
     python -m quad_env.leaderboard --tasks nominal pitch90 --episodes 8 --out /tmp/lb   # a reduced run
+    python -m quad_env.leaderboard --merge machine_a/ machine_b/results.json --out results/leaderboard
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`~quad_env.benchmark.DEFAULT_SUITE`),
 ``--controller NAME ...``, ``--model PATH ...``, ``--policy module:callable ...``, ``--tasks NAME ...``,
-``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``. Without ``--controller``,
-``--model`` or ``--policy`` every entrant of the suite is evaluated; with any of them, only those (plus the reference
-entrant when ``--out`` has no result for it). An entrant whose ``kwargs_file`` does not exist is skipped with a note.
+``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``, ``--merge PATH ...``. Without
+``--controller``, ``--model`` or ``--policy`` every entrant of the suite is evaluated; with any of them, only those
+(plus the reference entrant when ``--out`` has no result for it). An entrant whose ``kwargs_file`` does not exist is
+skipped with a note.
 
 Outputs in ``--out``: ``results.json`` (everything, see :func:`~quad_env.benchmark.evaluate`), ``leaderboard.md``
 and a self-contained ``leaderboard.html`` (tables and plots as inline PNGs), all written atomically; the terminal
@@ -27,12 +29,22 @@ Runs into one ``--out`` at the same time are safe: a run merges its results into
 another origin that appeared meanwhile: refused without ``--replace``, the run's results saved to a temporary file
 named in the error, as when ``--out`` cannot be written).
 
+``--merge PATH ...`` evaluates nothing: it combines the results.json files given (each a file or a directory with
+one, e.g. from other machines) and ``--out``'s own, if any, and writes the outputs into ``--out`` under the same lock
+(:func:`~quad_env.benchmark.store.merge_files`). Every file must merge with the others (same results format, suite
+name, version, task digest, run settings: the error names the file and what differs); an entrant in several files
+keeps its record that finished last (with a note); records of one name but different origins are refused unless
+``--replace`` (then too, the record that finished last is kept). Runs keep where they came from (``merged_from``),
+the scores are recomputed, and the reference entrant must be among the entrants. It cannot be combined with
+``--controller``, ``--model``, ``--policy``, ``--tasks`` or ``--episodes`` (and does not read ``--suite``: the files
+name their suite). Merging the same file again adds nothing.
+
 Everything that can be checked is checked before the first rollout: the suite, the names, that ``--out`` is a
 writable directory, the merge, every entrant's policy. Ctrl-C keeps the entrants finished so far (written, status
 130); if ``--out`` cannot be written after all (or its lock stays held, or its results no longer merge), the run's
-results go to a temporary file, named in the error. Exit status 0, or 1 if an entrant raised during its rollouts
-(the others are still written) or the outputs could not be written; usage, suite and output-directory errors exit
-with status 2 and a one-line message.
+results go to a temporary file, named in the error with the ``--merge`` command that adds them. Exit status 0, or 1
+if an entrant raised during its rollouts (the others are still written) or the outputs could not be written; usage,
+suite, merge and output-directory errors exit with status 2 and a one-line message.
 """
 
 from __future__ import annotations
@@ -72,7 +84,7 @@ from quad_env.benchmark.schema import (
     load_suite,
     unknown_names,
 )
-from quad_env.benchmark.store import check_replacements, commit
+from quad_env.benchmark.store import check_replacements, commit, merge_files
 from quad_env.benchmark.tables import terminal_ranking
 from quad_env.files import check_writable_dir
 from quad_env.schema import validate
@@ -122,7 +134,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--replace",
         action="store_true",
-        help="replace a row of --out's results that has an entrant's name but another origin (another model)",
+        help="replace a row of --out's results that has an entrant's name but another origin (another model); "
+        "with --merge: keep the record that finished last",
+    )
+    p.add_argument(
+        "--merge",
+        nargs="+",
+        default=None,
+        type=Path,
+        metavar="PATH",
+        help="evaluate nothing: merge these results.json files (or directories with one) and --out's into --out",
     )
     return p
 
@@ -187,14 +208,38 @@ def _write(out: Path, run_doc: dict, replace: bool) -> dict:
         with open(fd, "w", encoding="utf-8") as f:
             json.dump(run_doc, f, indent=1, allow_nan=False)
         raise OSError(
-            f"this run's results were not written into --out {out}: {err}; the results are saved in {spare} (copy "
-            f"it to {out / RESULTS_FILE} if there is none, else merge it)"
+            f"this run's results were not written into --out {out}: {err}; the results are saved in {spare} (add "
+            f"them with: python -m quad_env.leaderboard --merge {spare} --out {out})"
         ) from None
 
 
 def _summary(out: Path, doc: dict) -> None:
     print("", *terminal_ranking(doc), sep="\n")
     print(f"\nwrote {out}: {RESULTS_FILE}, {MARKDOWN_FILE} (per-task tables), {HTML_FILE} (tables and plots)")
+
+
+def _merge(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``--merge``: combine the given results files and --out's into --out
+    (:func:`~quad_env.benchmark.store.merge_files`), print the ranking. Returns 0, or 1 if the outputs could not be
+    written; exits with status 2 on a usage, merge or output-directory error."""
+    given = [f"--{o}" for o in ("controller", "model", "policy", "tasks") if getattr(args, o)]
+    if args.episodes is not None:
+        given.append("--episodes")
+    if given:
+        parser.error(f"--merge evaluates nothing: it cannot be combined with {', '.join(given)}")
+    try:
+        check_writable_dir(args.out)
+    except OSError as err:
+        parser.exit(2, f"{parser.prog}: error: --out {err}\n")
+    try:
+        doc = merge_files(args.merge, args.out, replace=args.replace, note=print, write=write_outputs)
+    except LeaderboardError as err:
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
+    except OSError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    _summary(args.out, doc)
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -206,6 +251,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     command = shlex.join(["python", "-m", "quad_env.leaderboard", *argv])
+    if args.merge is not None:
+        return _merge(parser, args)
     try:
         check_writable_dir(args.out)
     except OSError as err:
