@@ -8,10 +8,14 @@
   directories (:func:`model_entrant`), kwargs with their ``kwargs_file`` (:func:`effective_kwargs`), building
   policies (:func:`prepare`);
 - :mod:`~quad_env.benchmark.runner`: the evaluation of entrant x task pairs (:func:`evaluate_pair`,
-  :func:`evaluate`), results.json (:func:`read_results`, :func:`check_mergeable`, :func:`write_outputs`);
+  :func:`evaluate`) into a results document;
 - :mod:`~quad_env.benchmark.backends`: where the pairs run: in this process, in order (:class:`LocalBackend`, the
   default), or as Ray tasks in parallel (:class:`RayBackend`, the ``scale`` extra); :func:`make_backend`,
   :func:`evaluate_pairs`;
+- :mod:`~quad_env.benchmark.store`: results.json in an output directory (:func:`read_results`,
+  :func:`check_mergeable`, :func:`write_outputs`): merging documents
+  (:func:`merge_documents`, :func:`combine`), a run's results committed under the directory's lock
+  (:func:`commit`, :func:`locked`), several results files merged into one (:func:`merge_files`);
 - :mod:`~quad_env.benchmark.scores`: scores relative to the reference entrant and the ranking
   (:func:`compute_scores`);
 - :mod:`~quad_env.benchmark.objective`: the same scores on other seeds below the held-out range, for tuning and
@@ -76,6 +80,7 @@ from quad_env.benchmark.schema import (
     unknown_names,
 )
 from quad_env.benchmark.scores import compute_scores
+from quad_env.benchmark.store import LOCK_FILE, ResultsLocked, combine, commit, locked, merge_documents, merge_files
 from quad_env.benchmark.tables import terminal_ranking
 
 __all__ = [
@@ -84,6 +89,7 @@ __all__ = [
     "DEFAULT_OUT",
     "DEFAULT_SUITE",
     "HELDOUT_MIN",
+    "LOCK_FILE",
     "RAY_MISSING",
     "RESULTS_FILE",
     "RESULTS_FORMAT",
@@ -100,12 +106,15 @@ __all__ = [
     "PolicyEntrant",
     "Prepared",
     "RayBackend",
+    "ResultsLocked",
     "Suite",
     "SuiteObjective",
     "TaskSpec",
     "check_mergeable",
     "check_seeds",
     "cold_cache_note",
+    "combine",
+    "commit",
     "compute_scores",
     "effective_kwargs",
     "evaluate",
@@ -113,9 +122,12 @@ __all__ = [
     "evaluate_pairs",
     "evaluate_rebuilt",
     "load_suite",
+    "locked",
     "machine_info",
     "main",
     "make_backend",
+    "merge_documents",
+    "merge_files",
     "model_entrant",
     "parse_suite",
     "prepare",

@@ -9,13 +9,14 @@ Usage::
     python -m quad_env.leaderboard --tasks nominal pitch90 --episodes 8 --out /tmp/lb   # a reduced run
     python -m quad_env.leaderboard --backend ray                     # the pairs in parallel, a local Ray instance
     python -m quad_env.leaderboard --backend ray --address auto      # ... on a running Ray cluster
+    python -m quad_env.leaderboard --merge machine_a/ machine_b/results.json --out results/leaderboard
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`~quad_env.benchmark.DEFAULT_SUITE`),
 ``--controller NAME ...``, ``--model PATH ...``, ``--policy module:callable ...``, ``--tasks NAME ...``,
-``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``, ``--backend {local,ray}`` and
-``--address ADDR``. Without ``--controller``, ``--model`` or ``--policy`` every entrant of the suite is evaluated;
-with any of them, only those (plus the reference entrant when ``--out`` has no result for it). An entrant whose
-``kwargs_file`` does not exist is skipped with a note.
+``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``, ``--merge PATH ...``,
+``--backend {local,ray}`` and ``--address ADDR``. Without ``--controller``, ``--model`` or ``--policy`` every
+entrant of the suite is evaluated; with any of them, only those (plus the reference entrant when ``--out`` has no
+result for it). An entrant whose ``kwargs_file`` does not exist is skipped with a note.
 
 ``--backend ray`` runs every (entrant, task) pair as a Ray task of 1 CPU (:mod:`~quad_env.benchmark.backends`) on a
 local Ray instance with this machine's CPUs, or on the cluster at ``--address`` (``auto``, ``host:6379``,
@@ -30,11 +31,28 @@ merged when suite name, version, task digest and run settings agree; otherwise t
 entrant replaces its row; a row of another origin under the same name (another model, or a suite entrant where a
 model is now) is replaced only with ``--replace``.
 
+Runs into one ``--out`` at the same time are safe: a run merges its results into ``--out`` under a file lock
+(``.results.json.lock`` there, :func:`~quad_env.benchmark.store.commit`), re-reading the results.json that is there
+*then*, so entrants another run wrote meanwhile are kept (an entrant both evaluated: the later commit wins; a row of
+another origin that appeared meanwhile: refused without ``--replace``, the run's results saved to a temporary file
+named in the error, as when ``--out`` cannot be written).
+
+``--merge PATH ...`` evaluates nothing: it combines the results.json files given (each a file or a directory with
+one, e.g. from other machines) and ``--out``'s own, if any, and writes the outputs into ``--out`` under the same lock
+(:func:`~quad_env.benchmark.store.merge_files`). Every file must merge with the others (same results format, suite
+name, version, task digest, run settings: the error names the file and what differs); an entrant in several files
+keeps its record that finished last (with a note); records of one name but different origins are refused unless
+``--replace`` (then too, the record that finished last is kept). Runs keep where they came from (``merged_from``),
+the scores are recomputed, and the reference entrant must be among the entrants. It cannot be combined with
+``--controller``, ``--model``, ``--policy``, ``--tasks`` or ``--episodes`` (and does not read ``--suite``: the files
+name their suite). Merging the same file again adds nothing.
+
 Everything that can be checked is checked before the first rollout: the suite, the names, that ``--out`` is a
 writable directory, the merge, every entrant's policy. Ctrl-C keeps the entrants finished so far (written, status
-130); if ``--out`` cannot be written after all, results.json goes to a temporary file, named in the error. Exit
-status 0, or 1 if an entrant raised during its rollouts (the others are still written) or the outputs could not be
-written; usage, suite and output-directory errors exit with status 2 and a one-line message.
+130); if ``--out`` cannot be written after all (or its lock stays held, or its results no longer merge), the run's
+results go to a temporary file, named in the error with the ``--merge`` command that adds them. Exit status 0, or 1
+if an entrant raised during its rollouts (the others are still written) or the outputs could not be written; usage,
+suite, merge and output-directory errors exit with status 2 and a one-line message.
 """
 
 from __future__ import annotations
@@ -75,6 +93,7 @@ from quad_env.benchmark.schema import (
     load_suite,
     unknown_names,
 )
+from quad_env.benchmark.store import check_replacements, commit, merge_files
 from quad_env.benchmark.tables import terminal_ranking
 from quad_env.files import check_writable_dir
 from quad_env.schema import validate
@@ -124,7 +143,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--replace",
         action="store_true",
-        help="replace a row of --out's results that has an entrant's name but another origin (another model)",
+        help="replace a row of --out's results that has an entrant's name but another origin (another model); "
+        "with --merge: keep the record that finished last",
+    )
+    p.add_argument(
+        "--merge",
+        nargs="+",
+        default=None,
+        type=Path,
+        metavar="PATH",
+        help="evaluate nothing: merge these results.json files (or directories with one) and --out's into --out",
     )
     p.add_argument(
         "--backend",
@@ -177,43 +205,64 @@ def _select(suite: Suite, args: argparse.Namespace) -> tuple[list[Entrant], list
     return entrants, tasks
 
 
-def _origin(source: str | None, policy: str | None, model: str | None) -> str:
-    return f"model {model}" if model else f"{source} entrant {policy}"
-
-
 def _check_replacements(entrants: Sequence[Entrant], existing: dict | None, path: Path, replace: bool) -> None:
-    """Refuse (unless ``replace``) to put an entrant into the row of an existing one of another origin."""
-    old = existing["entrants"] if existing else {}
-    clashes = []
-    for e in entrants:
-        model = e.model if isinstance(e, ModelEntrant) else None
-        if e.name in old and (old[e.name].get("source"), old[e.name].get("model")) != (e.source, model):
-            there = _origin(old[e.name].get("source"), old[e.name].get("policy"), old[e.name].get("model"))
-            clashes.append(f"{e.name!r} is {there} there, {_origin(e.source, e.policy, model)} now")
-    if clashes and not replace:
-        raise LeaderboardError(
-            f'{path} already has {"; ".join(clashes)}: give the model another name ("name" in its policy.json), '
-            "use another --out, or pass --replace to replace the row"
-        )
+    """Refuse (unless ``replace``) to put an entrant into the row of an existing one of another origin (the early
+    check; :func:`~quad_env.benchmark.store.commit` checks again against the results there when the run ends)."""
+    records = {
+        e.name: {"source": e.source, "policy": e.policy, "model": e.model if isinstance(e, ModelEntrant) else None}
+        for e in entrants
+    }
+    check_replacements(existing["entrants"] if existing else {}, records, path, replace)
 
 
-def _write(out: Path, doc: dict) -> list[Path]:
-    """:func:`write_outputs`; if that fails, results.json goes to a temporary file, named in the error."""
+def _note(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def _write(out: Path, run_doc: dict, replace: bool) -> dict:
+    """Merge this run's own document into --out's results and write the outputs, under --out's lock
+    (:func:`~quad_env.benchmark.store.commit` with :func:`write_outputs`); returns the merged document. If that fails
+    (--out not writable, its lock held too long, its results no longer mergeable or holding a row of another origin
+    by now), this run's results go to a temporary file, named in the error: nothing evaluated is lost."""
     try:
-        return write_outputs(out, doc)
-    except OSError as err:
+        return commit(out, run_doc, replace=replace, note=_note, write=write_outputs)
+    except (OSError, LeaderboardError) as err:
         fd, spare = tempfile.mkstemp(prefix="leaderboard-results-", suffix=".json")
         with open(fd, "w", encoding="utf-8") as f:
-            json.dump(doc, f, indent=1, allow_nan=False)
+            json.dump(run_doc, f, indent=1, allow_nan=False)
         raise OSError(
-            f"cannot write into --out {out}: {err}; the results are saved in {spare} (copy it to "
-            f"{out / RESULTS_FILE}: the next run into {out} merges it and writes the pages)"
+            f"this run's results were not written into --out {out}: {err}; the results are saved in {spare} (add "
+            f"them with: python -m quad_env.leaderboard --merge {spare} --out {out})"
         ) from None
 
 
 def _summary(out: Path, doc: dict) -> None:
     print("", *terminal_ranking(doc), sep="\n")
     print(f"\nwrote {out}: {RESULTS_FILE}, {MARKDOWN_FILE} (per-task tables), {HTML_FILE} (tables and plots)")
+
+
+def _merge(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``--merge``: combine the given results files and --out's into --out
+    (:func:`~quad_env.benchmark.store.merge_files`), print the ranking. Returns 0, or 1 if the outputs could not be
+    written; exits with status 2 on a usage, merge or output-directory error."""
+    given = [f"--{o}" for o in ("controller", "model", "policy", "tasks") if getattr(args, o)]
+    if args.episodes is not None:
+        given.append("--episodes")
+    if given:
+        parser.error(f"--merge evaluates nothing: it cannot be combined with {', '.join(given)}")
+    try:
+        check_writable_dir(args.out)
+    except OSError as err:
+        parser.exit(2, f"{parser.prog}: error: --out {err}\n")
+    try:
+        doc = merge_files(args.merge, args.out, replace=args.replace, note=print, write=write_outputs)
+    except LeaderboardError as err:
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
+    except OSError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 1
+    _summary(args.out, doc)
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -227,6 +276,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.address is not None and args.backend != "ray":
         parser.error("--address needs --backend ray")
     command = shlex.join(["python", "-m", "quad_env.leaderboard", *argv])
+    if args.merge is not None:
+        return _merge(parser, args)
     try:
         check_writable_dir(args.out)
     except OSError as err:
@@ -260,7 +311,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if backend.remote:
                 print(f"backend: {backend}", file=sys.stderr, flush=True)
             doc, errors = evaluate(
-                suite, runnable, tasks, episodes, existing, command, note=lambda _: None, backend=backend
+                suite, runnable, tasks, episodes, None, command, note=lambda _: None, backend=backend
             )
         finally:
             backend.close()
@@ -272,15 +323,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("interrupted before an entrant finished: nothing written", file=sys.stderr)
             return 130
         try:
-            _write(args.out, stop.doc)
+            doc = _write(args.out, stop.doc, args.replace)
         except OSError as err:
             print(f"error: {err}", file=sys.stderr)
             return 130
-        _summary(args.out, stop.doc)
+        _summary(args.out, doc)
         print(f"interrupted: kept the entrants finished before it ({', '.join(finished)})", file=sys.stderr)
         return 130
     try:
-        _write(args.out, doc)
+        doc = _write(args.out, doc, args.replace)
     except OSError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
