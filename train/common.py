@@ -447,12 +447,21 @@ class TrainingMonitor(BaseCallback):
     checkpoints every ``checkpoint_freq`` steps, and freezes the actor for the first ``critic_warmup_steps``.
 
     Evaluations and checkpoints happen at the start of a rollout, i.e. right after a policy update.
+    ``on_evaluation(record, best)``, if given, is called after each evaluation is recorded and written (the new
+    record, and the best so far, restored ones included): how a sweep reports to its scheduler.
     """
 
-    def __init__(self, config: Config, run_dir: Path, state: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        config: Config,
+        run_dir: Path,
+        state: dict[str, Any] | None = None,
+        on_evaluation: Callable[[dict[str, Any], dict[str, Any] | None], None] | None = None,
+    ):
         super().__init__(verbose=0)
         self.config = config
         self.run_dir = run_dir
+        self.on_evaluation = on_evaluation  # (record, best so far), after each evaluation is recorded
         state = state or {}
         self.records: list[dict[str, Any]] = list(state.get("records", []))
         self.best: dict[str, Any] | None = state.get("best")
@@ -515,6 +524,8 @@ class TrainingMonitor(BaseCallback):
             _save_model(self.model, self.run_dir / "best_model.zip")
             _save_pickle(self.model.get_vec_normalize_env(), self.run_dir / "best_vecnormalize.pkl")
         self.write_curve()
+        if self.on_evaluation is not None:
+            self.on_evaluation(record, self.best)
         return record
 
     def _policy_for(self, env: Any) -> ResidualPolicy:
@@ -834,12 +845,14 @@ def train(
     progress_bar: bool = True,
     callbacks: Sequence[Any] = (),
     note: Callable[[str], None] = _note,
+    on_evaluation: Callable[[dict[str, Any], dict[str, Any] | None], None] | None = None,
 ) -> Path:
     """Train ``config`` into ``run_dir`` (default: a new dir under ``config.output``); returns the run dir.
 
     ``device`` is checked (:func:`check_device`) before anything is written; ``n_timesteps`` is rounded up to
     whole rollouts (:func:`whole_rollouts`), and config.yaml records the rounded count. ``callbacks``: extra SB3
-    callbacks; ``note``: receives the one-line notes (rounding, a reused directory; default: stderr)."""
+    callbacks; ``note``: receives the one-line notes (rounding, a reused directory; default: stderr);
+    ``on_evaluation``: see :class:`TrainingMonitor`."""
     check_device(device)
     config, rounded = whole_rollouts(config)
     set_threads(config)
@@ -850,7 +863,7 @@ def train(
             note(message)
     env = make_training_env(config)
     model = build_model(config, env, tensorboard_log=str(run_dir / "tb"), device=device)
-    monitor = TrainingMonitor(config, run_dir)
+    monitor = TrainingMonitor(config, run_dir, on_evaluation=on_evaluation)
     _train_and_close(model, config, monitor, env, run_dir, callbacks, progress_bar)
     return run_dir
 
@@ -876,6 +889,7 @@ def resume(
     progress_bar: bool = True,
     callbacks: Sequence[Any] = (),
     note: Callable[[str], None] = _note,
+    on_evaluation: Callable[[dict[str, Any], dict[str, Any] | None], None] | None = None,
 ) -> Path:
     """Continue the run in ``run_dir`` from its latest checkpoint up to its ``n_timesteps`` (or the given one,
     rounded up to whole rollouts).
@@ -883,7 +897,8 @@ def resume(
     The model's weights, its optimizer state, the VecNormalize statistics, the replay buffer (SAC), the step count
     and the evaluations so far come from the checkpoint; the episodes after it are fresh (SB3 saves neither the
     env state nor the random streams), so the result is not bit-identical to an uninterrupted run's. A run that
-    stopped before its first checkpoint is trained again from step 0 in the same directory.
+    stopped before its first checkpoint is trained again from step 0 in the same directory. ``callbacks``,
+    ``note`` and ``on_evaluation`` as for :func:`train`.
     """
     check_device(device)
     run_dir = Path(run_dir)
@@ -892,7 +907,8 @@ def resume(
         config = config.replace(n_timesteps=n_timesteps)
     ckpt = run_dir / _CKPT
     if not _resumable(run_dir):
-        return train(config, run_dir, device=device, progress_bar=progress_bar, callbacks=callbacks, note=note)
+        return train(config, run_dir, device=device, progress_bar=progress_bar, callbacks=callbacks, note=note,
+                     on_evaluation=on_evaluation)  # fmt: skip
     config, rounded = whole_rollouts(config)
     if rounded:
         note(rounded)
@@ -932,7 +948,7 @@ def resume(
         "last_checkpoint": steps,
         "wall_time": latest.get("wall_time", 0.0),
     }
-    monitor = TrainingMonitor(config, run_dir, state)
+    monitor = TrainingMonitor(config, run_dir, state, on_evaluation)
     monitor.write_curve()
     _train_and_close(model, config, monitor, env, run_dir, callbacks, progress_bar)
     return run_dir
