@@ -67,13 +67,15 @@ Resume: the same command again continues the sweep. With ``<out>/tune`` present 
 (``Tuner.restore``: unfinished and errored trials run again, finished ones are not re-run); a trial whose run
 directory has a checkpoint continues from it (:func:`train.common.resume`), and one with a final model only
 reports its evaluations. A sweep file, ``--set`` or ``--samples`` that differs from ``<out>/sweep.json`` is refused.
+With ``--address`` the trials run on the cluster's nodes: ``out`` must be on a file system they all see, and the
+project importable there.
 
 Summary: per point the mean of the metric over its seeds (and each seed's value, status, steps), the best point
-(lowest mean among points with every seed scored), then -- once every trial is done, unless ``--no-leaderboard``
--- the held-out leaderboard evaluation (:func:`quad_env.benchmark.evaluate`) on the training config's suite
-(default :data:`quad_env.benchmark.DEFAULT_SUITE`): the suite's reference, the residual's base if it is a suite
-entrant, and each seed's run of the best point as a model entrant, with each one's overall score and bootstrap 95%
-CI, and each seed's paired ratio to the base with its CI (:func:`quad_env.benchmark.compute_scores`).
+(lowest mean among points with every seed scored), then -- once no trial is left to run, unless
+``--no-leaderboard`` -- the held-out leaderboard evaluation (:func:`quad_env.benchmark.evaluate`) on the training
+config's suite (default :data:`quad_env.benchmark.DEFAULT_SUITE`): the suite's reference, the residual's base if
+it is a suite entrant, and each seed's run of the best point as a model entrant, with each one's overall score and
+bootstrap 95% CI, and each seed's paired ratio to the base with its CI (:func:`quad_env.benchmark.compute_scores`).
 ``--leaderboard-tasks`` and ``--leaderboard-episodes`` reduce it. Written atomically to ``summary.md`` and
 ``summary.json`` and printed. Exit status 0; 1 if a trial failed, the sweep is unfinished or the leaderboard
 failed; 2 for a bad sweep file or option (nothing started).
@@ -774,7 +776,8 @@ def summarize(sweep: Sweep, statuses: Mapping[tuple[str, int], Any]) -> dict[str
         p["complete"] = len(values) == len(sweep.seeds)
     ranked = sorted(points.values(), key=lambda p: (p["mean"] is None, p["mean"] or 0.0, p["point"]))
     complete = [p for p in ranked if p["complete"] and p["mean"] is not None]
-    done = bool(rows) and all(r["status"] in ("finished", "stopped") for r in rows)
+    counts = {k: sum(r["status"] == k for r in rows) for k in ("finished", "stopped", "error", "unfinished")}
+    done = bool(rows) and counts["error"] == counts["unfinished"] == 0
     spec = sweep.file
     return {
         "format": FORMAT,
@@ -789,6 +792,7 @@ def summarize(sweep: Sweep, statuses: Mapping[tuple[str, int], Any]) -> dict[str
         "scheduler": None if spec.scheduler is None else spec.scheduler.model_dump(),
         "out": str(sweep.out),
         "done": done,
+        "counts": counts,
         "trials": rows,
         "points": ranked,
         "best": complete[0] if complete else None,
@@ -926,8 +930,14 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
     else:
         values = ", ".join(f"{k}={_value_text(v)}" for k, v in best["values"].items()) or "the base config"
         lines += [f"Best point: {best['point']} ({values}), mean {metric} {_score(best['mean'])}.", ""]
-    if not summary["done"]:
-        lines += ["The sweep is unfinished: run the same command again to continue it.", ""]
+    counts = summary["counts"]
+    if counts["unfinished"]:
+        lines += [f"The sweep is unfinished ({_trials(counts['unfinished'])} to run): run the same command again to "
+                  "continue it.", ""]  # fmt: skip
+    if counts["error"]:
+        where = Path(summary["out"]) / "tune"
+        lines += [f"{_trials(counts['error'])} failed (see error.txt in {where}/<point>-seed<seed>/); the same "
+                  "command again retries them.", ""]  # fmt: skip
     lines += ["## Trials", ""]
     header = ["point", "seed", "status", "steps", "best_score", "score", "base", "selected", "run directory"]
     rows = [_trial_cells(r) for r in summary["trials"]]
@@ -957,6 +967,10 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
         if lb["errors"]:
             lines += [f"Entrants that failed: {', '.join(lb['errors'])}.", ""]
     return "\n".join(lines)
+
+
+def _trials(n: int) -> str:
+    return f"{n} trial{'s' * (n != 1)}"
 
 
 def _trial_cells(r: Mapping[str, Any]) -> list[str]:
@@ -1018,7 +1032,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     summary = summarize(sweep, statuses)
     status = 0 if summary["done"] else 1
-    if plan is not None and summary["done"] and summary["best"] is not None:
+    if plan is not None and not summary["counts"]["unfinished"] and summary["best"] is not None:
         command = shlex.join(["python", "-m", "train.sweep", *argv])
         try:
             summary["leaderboard"] = run_leaderboard(plan, summary, sweep.out / "leaderboard", command)
