@@ -11,6 +11,10 @@ Usage::
     python -m train.sweep SWEEP.yaml --no-leaderboard
     python -m train.sweep SWEEP.yaml --dry-run                           # validate, list the trials, run nothing
 
+Without ``--address`` the sweep starts a Ray instance of its own (never one that ``ray start`` left running on the
+machine), dashboard off, and shuts it down at the end; trials run as many at a time as the CPUs allow
+(``cpus_per_trial`` each).
+
 The sweep file (every key checked, strict types, errors name the dotted key; relative paths: ``config`` from the
 sweep file's directory, ``out`` from the working directory, like a training config's ``output``)::
 
@@ -92,7 +96,7 @@ import os
 import shlex
 import sys
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -378,7 +382,6 @@ class Sweep:
     base_config: Config  # the base with set and --set (and the first seed)
     points: list[dict[str, Any]] | None  # grid and random: every point; optuna: None (proposed during the sweep)
     max_steps: int  # the most env steps of a trial (ASHA's max_t)
-    cli_overrides: tuple[str, ...] = field(default=())
 
     @property
     def name(self) -> str:
@@ -478,7 +481,7 @@ def load_sweep(
                 configs.append(settings.config_for(point, seed))
             except ConfigError as err:
                 raise _rejected(f"{what}: space point {_canonical(point)} with seed {seed}", err) from None
-    sweep = Sweep(spec, path, settings, configs[0], points, _max_steps(configs), tuple(overrides))
+    sweep = Sweep(spec, path, settings, configs[0], points, _max_steps(configs))
     _check_scheduler(sweep, what)
     return sweep
 
@@ -493,21 +496,20 @@ def _validate_trials(spec: SweepFile, settings: TrialSettings, what: str) -> lis
         except ConfigError as err:
             where = "set / --set" if i == 0 else f"seeds[{i}]"
             raise _rejected(f"{what}: {where}", err) from None
-    n_envs = configs[0].env.n_envs
-    ordered = sorted(spec.seeds)
-    for a, b in itertools.pairwise(ordered):
-        if b - a < n_envs:
-            i = spec.seeds.index(b)
-            raise ConfigError(
-                f"{what}: seeds[{i}]: {b} is within {n_envs} (env.n_envs) of seed {a}: env i of a run is seeded "
-                "seed + i, so the two runs would share episodes; space the seeds at least env.n_envs apart"
-            )
     for key, dist in spec.space.items():
         for value in dist.candidates():
             try:
                 configs.append(settings.config_for({key: value}, spec.seeds[0]))
             except ConfigError as err:
                 raise _rejected(f"{what}: space.{key}: {value!r}", err) from None
+    n_envs = max(c.env.n_envs for c in configs)
+    for a, b in itertools.pairwise(sorted(spec.seeds)):
+        if b - a < n_envs:
+            raise ConfigError(
+                f"{what}: seeds[{spec.seeds.index(b)}]: {b} is within {n_envs} (env.n_envs) of seed {a}: env i of a "
+                "run is seeded seed + i, so the two runs would share episodes; space the seeds at least env.n_envs "
+                "apart"
+            )
     return configs
 
 
@@ -666,8 +668,8 @@ def _init_ray(num_cpus: int | None, address: str | None, cpus_per_trial: int) ->
 
     if address is not None:
         ray.init(address=address)
-    else:
-        ray.init(num_cpus=num_cpus, include_dashboard=False)
+    else:  # a new instance of our own ("local": never one that someone else started here with ray start)
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
     available = ray.cluster_resources().get("CPU", 0)
     if available < cpus_per_trial:
         ray.shutdown()
