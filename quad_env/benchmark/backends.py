@@ -207,7 +207,8 @@ class _RayBatch(Batch):
 
 class RayBackend(Backend):
     """Every call a Ray task of 1 CPU, on the cluster at ``address`` (``"auto"``, ``"host:6379"``,
-    ``"ray://host:10001"``) or, without one, on a local Ray instance with ``num_cpus`` CPUs (default: the machine's).
+    ``"ray://host:10001"``) or, without one, on a new local Ray instance with ``num_cpus`` CPUs (default: the
+    machine's).
     If Ray is already initialized in this process, that instance is used and ``address``/``num_cpus`` are ignored.
     :meth:`close` shuts down only what this backend started (the local instance, or the connection to the cluster).
 
@@ -228,8 +229,8 @@ class RayBackend(Backend):
         self.address = address
         self._started = False
         if not ray.is_initialized():
-            if address is None:
-                ray.init(num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False)
+            if address is None:  # a new instance of its own, never one that `ray start` left running here
+                ray.init(address="local", num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False)
             else:
                 ray.init(address=address)
             self._started = True
