@@ -146,7 +146,6 @@ import yaml
 from scipy.optimize import minimize
 
 from quad_env.benchmark import (
-    BACKENDS,
     DEFAULT_SUITE,
     SEED_STRIDE,
     Backend,
@@ -155,6 +154,8 @@ from quad_env.benchmark import (
     Suite,
     SuiteObjective,
     TaskSpec,
+    add_backend_options,
+    check_backend_options,
     cold_cache_note,
     effective_kwargs,
     evaluate_pair,
@@ -746,20 +747,7 @@ def _parser() -> argparse.ArgumentParser:
         help="task k uses seeds S + 1000 k + i, all within 0-99,999 (default: %(default)s)",
     )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory (default: %(default)s)")
-    p.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        default="local",
-        help="where each evaluation's task batches run: in this process, one after the other, or as Ray tasks in "
-        "parallel (default: %(default)s)",
-    )
-    p.add_argument(
-        "--address",
-        default=None,
-        metavar="ADDR",
-        help="with --backend ray: the cluster (auto, host:6379, ray://host:10001; default: a local Ray instance "
-        "with this machine's CPUs)",
-    )
+    add_backend_options(p, "each evaluation's task batches")
     return p
 
 
@@ -785,8 +773,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     args = parser.parse_args(argv)
-    if args.address is not None and args.backend != "ray":
-        parser.error("--address needs --backend ray")
+    check_backend_options(parser, args)
     command = shlex.join(["python", "-m", "baselines.tune", *argv])
     try:
         check_writable_dir(args.out)

@@ -16,6 +16,7 @@ import yaml
 pytest.importorskip("stable_baselines3")
 
 from quad_env.schema import ConfigError  # noqa: E402
+from tests.test_train_suite import SMOKE_SCHEDULE  # noqa: E402
 from train import common, sweep  # noqa: E402
 from train.config import load_config  # noqa: E402
 
@@ -28,15 +29,7 @@ TINY = [
     "env.tasks=[nominal, gust]",
     "env.n_envs=4",
     "env.kwargs={max_episode_steps: 40}",
-    "algo.n_steps=32",
-    "algo.batch_size=64",
-    "algo.n_epochs=1",
-    "policy_kwargs.net_arch={pi: [16], vf: [16]}",
-    "critic_warmup_steps=0",
-    "eval.episodes=2",
-    "eval.freq=128",
-    "checkpoint_freq=128",
-    "n_timesteps=256",
+    *SMOKE_SCHEDULE,
 ]
 
 

@@ -29,6 +29,19 @@ REPO = Path(__file__).resolve().parents[1]
 SUITE = load_suite("v2")
 ENTRANT = next(e for e in SUITE.entrants if e.name == "pd_observer_tuned")
 
+# Rollouts of 128 env steps (4 envs), one epoch, tiny nets; evaluations and checkpoints every rollout, 2 rollouts.
+SMOKE_SCHEDULE = [
+    "algo.n_steps=32",
+    "algo.batch_size=64",
+    "algo.n_epochs=1",
+    "policy_kwargs.net_arch={pi: [16], vf: [16]}",
+    "critic_warmup_steps=0",
+    "eval.episodes=2",
+    "eval.freq=128",
+    "checkpoint_freq=128",
+    "n_timesteps=256",
+]
+
 # Two tasks of suite v2, 4 envs (2 per task), 40-step episodes, evaluations on 2 episodes per task.
 TINY = [
     "env.id=QuadSO3Track-v0",
@@ -41,15 +54,7 @@ TINY = [
     "residual.scale=0.5",
     "residual.history=0",
     "residual.include_base_action=false",
-    "algo.n_steps=32",
-    "algo.batch_size=64",
-    "algo.n_epochs=1",
-    "policy_kwargs.net_arch={pi: [16], vf: [16]}",
-    "critic_warmup_steps=0",
-    "eval.episodes=2",
-    "eval.freq=128",
-    "checkpoint_freq=128",
-    "n_timesteps=256",
+    *SMOKE_SCHEDULE,
     "torch_threads=1",
 ]
 

@@ -36,6 +36,8 @@ __all__ = [
     "Outcome",
     "RayBackend",
     "evaluate_pairs",
+    "add_backend_options",
+    "check_backend_options",
     "evaluate_rebuilt",
     "make_backend",
 ]
@@ -290,3 +292,28 @@ def evaluate_pairs(
         return backend.map(evaluate, pairs, on_start)
     calls = [(suite, task, p.entrant, p.kwargs, episodes) for suite, task, p, episodes in pairs]
     return backend.map(evaluate_rebuilt, calls, on_start)
+
+
+def add_backend_options(parser: Any, runs: str) -> None:
+    """The CLIs' ``--backend {local,ray}`` and ``--address ADDR`` (an ``argparse`` parser); ``runs`` says what runs
+    where in the help text ("the (entrant, task) pairs")."""
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help=f"where {runs} run: in this process, one after the other, or as Ray tasks in parallel "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: the cluster (auto, host:6379, ray://host:10001; default: a new local Ray instance "
+        "with this machine's CPUs)",
+    )
+
+
+def check_backend_options(parser: Any, args: Any) -> None:
+    """A usage error (``parser.error``, exit status 2) for ``--address`` without ``--backend ray``."""
+    if args.address is not None and args.backend != "ray":
+        parser.error("--address needs --backend ray")

@@ -66,7 +66,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from quad_env.benchmark.backends import BACKENDS, make_backend
+from quad_env.benchmark.backends import add_backend_options, check_backend_options, make_backend
 from quad_env.benchmark.entrants import effective_kwargs, model_entrant
 from quad_env.benchmark.runner import (
     HTML_FILE,
@@ -154,20 +154,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="PATH",
         help="evaluate nothing: merge these results.json files (or directories with one) and --out's into --out",
     )
-    p.add_argument(
-        "--backend",
-        choices=BACKENDS,
-        default="local",
-        help="where the (entrant, task) pairs run: in this process, in order, or as Ray tasks in parallel "
-        "(default: %(default)s)",
-    )
-    p.add_argument(
-        "--address",
-        default=None,
-        metavar="ADDR",
-        help="with --backend ray: the cluster (auto, host:6379, ray://host:10001; default: a local Ray instance "
-        "with this machine's CPUs)",
-    )
+    add_backend_options(p, "the (entrant, task) pairs")
     return p
 
 
@@ -273,8 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = _parser()
     args = parser.parse_args(argv)
-    if args.address is not None and args.backend != "ray":
-        parser.error("--address needs --backend ray")
+    check_backend_options(parser, args)
     command = shlex.join(["python", "-m", "quad_env.leaderboard", *argv])
     if args.merge is not None:
         return _merge(parser, args)
