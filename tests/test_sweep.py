@@ -291,6 +291,24 @@ def test_the_summary_ranks_points_by_their_mean_over_seeds(tmp_path):
     assert means[sweep.point_id(a)] == pytest.approx(0.75)  # the last evaluations: 0.9 and 0.6
 
 
+def test_points_of_equal_means_rank_by_their_latest_scores(tmp_path):
+    # Every run's best is its base's score at step 0 (a tie to round-off); the latest evaluations decide.
+    s = load(tmp_path, TINY, seeds=[100000, 200000], space={"algo.gamma": {"grid": [0.9, 0.95]}})
+    a, b = s.points
+    fake_run(sweep.Trial(a, 100000).run_dir(s.out), [0.75, 0.76], base=0.75)
+    fake_run(sweep.Trial(a, 200000).run_dir(s.out), [0.75, 0.78], base=0.75)
+    fake_run(sweep.Trial(b, 100000).run_dir(s.out), [0.75 + 1e-15, 0.755], base=0.75)
+    fake_run(sweep.Trial(b, 200000).run_dir(s.out), [0.75, 0.757], base=0.75)
+    statuses = {(t.point_id, t.seed): (t.point, "TERMINATED") for t in s.trials()}
+    summary = sweep.summarize(s, statuses)
+    by_id = {p["point"]: p for p in summary["points"]}
+    assert by_id[sweep.point_id(a)]["latest_mean"] == pytest.approx(0.77)
+    assert by_id[sweep.point_id(b)]["latest_mean"] == pytest.approx(0.756)
+    assert by_id[sweep.point_id(b)]["mean"] > by_id[sweep.point_id(a)]["mean"]  # by 5e-16
+    assert [p["point"] for p in summary["points"]] == [sweep.point_id(b), sweep.point_id(a)]
+    assert summary["best"]["point"] == sweep.point_id(b)
+
+
 # -- a trial without Ray --------------------------------------------------------------------------------------------
 
 
@@ -373,7 +391,7 @@ def test_a_sweep_on_ray_summarizes_evaluates_and_resumes(tmp_path, capsys):
         assert [e["steps"] for e in json.loads((run_dir / "evaluations.json").read_text())["evaluations"]] == [0, 128]
     assert summary["done"] and len(summary["points"]) == 2
     best = summary["best"]
-    assert best["point"] == min(summary["points"], key=lambda p: p["mean"])["point"]
+    assert best["point"] == min(summary["points"], key=lambda p: (round(p["mean"], 9), p["latest_mean"]))["point"]
     assert best["mean"] == next(r["best_score"] for r in summary["trials"] if r["point"] == best["point"])
     lb = summary["leaderboard"]
     assert (lb["tasks"], lb["episodes"], lb["reduced"]) == (["nominal"], 2, True)

@@ -75,7 +75,8 @@ With ``--address`` the trials run on the cluster's nodes: ``out`` must be on a f
 project importable there.
 
 Summary: per point the mean of the metric over its seeds (and each seed's value, status, steps), the best point
-(lowest mean among points with every seed scored), then -- once no trial is left to run, unless
+(lowest mean among points with every seed scored; equal means, to 1e-9, as when every run kept its base's score,
+rank by the mean of their latest evaluations' scores, ``latest_mean``), then -- once no trial is left to run, unless
 ``--no-leaderboard`` -- the held-out leaderboard evaluation (:func:`quad_env.benchmark.evaluate`) on the training
 config's suite (default :data:`quad_env.benchmark.DEFAULT_SUITE`): the suite's reference, the residual's base if
 it is a suite entrant, and each seed's run of the best point as a model entrant, with each one's overall score and
@@ -768,15 +769,25 @@ def summarize(sweep: Sweep, statuses: Mapping[tuple[str, int], Any]) -> dict[str
         trials.sort(key=lambda t: (t.point_id, sweep.seeds.index(t.seed)))
     rows = [_outcome(sweep, t, statuses.get((t.point_id, t.seed), (None, None))[1]) for t in trials]
     points: dict[str, dict[str, Any]] = {}
+    latest: dict[str, list[float]] = {}
     for t, row in zip(trials, rows, strict=True):
         p = points.setdefault(t.point_id, {"point": t.point_id, "values": dict(t.point), "seeds": {}})
         p["seeds"][str(t.seed)] = row["value"]
+        if row["score"] is not None:
+            latest.setdefault(t.point_id, []).append(row["score"])
     for p in points.values():
         values = [v for v in p["seeds"].values() if v is not None]
         p["mean"] = float(np.mean(values)) if values else None
         p["scored"] = len(values)
         p["complete"] = len(values) == len(sweep.seeds)
-    ranked = sorted(points.values(), key=lambda p: (p["mean"] is None, p["mean"] or 0.0, p["point"]))
+        scores = latest.get(p["point"])
+        p["latest_mean"] = float(np.mean(scores)) if scores else None
+
+    def rank(p: dict[str, Any]) -> tuple:  # equal means (to 1e-9; e.g. every seed kept the base): the latest scores
+        tie = p["latest_mean"] if p["latest_mean"] is not None else math.inf
+        return (p["mean"] is None, round(p["mean"] or 0.0, 9), tie, p["point"])
+
+    ranked = sorted(points.values(), key=rank)
     complete = [p for p in ranked if p["complete"] and p["mean"] is not None]
     counts = {k: sum(r["status"] == k for r in rows) for k in ("finished", "stopped", "error", "unfinished")}
     done = bool(rows) and counts["error"] == counts["unfinished"] == 0
