@@ -41,18 +41,9 @@ TINY = {
         {"name": "geometric", "policy": "baselines.geometric:GeometricLee", "kwargs": {"scale_with_inertia": True}},
     ],
 }
-EXPLODING = "tests.test_backends:exploding_policy"
+EXPLODING = "tests.test_leaderboard:exploding_policy"  # raises at its first step
 SLOW = "tests.test_backends:slow_policy"
 TIMING = ("started", "finished", "wall_time_s")  # an entrant record's fields that depend on the backend
-
-
-def exploding_policy(env):
-    """A factory whose policy raises at its first step (after the construction check has passed)."""
-
-    def act(obs):
-        raise RuntimeError("boom")
-
-    return act
 
 
 def slow_policy(env):

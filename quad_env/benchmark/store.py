@@ -189,7 +189,7 @@ def check_replacements(
 
 
 def _finished(record: Mapping[str, Any]) -> datetime.datetime:
-    """When an entrant's evaluation finished (its ``finished`` timestamp, UTC if it names no zone); the earliest
+    """When an entrant's evaluation finished (its ``finished`` timestamp, at zone +00:00 if it names none); the earliest
     time if it has none."""
     try:
         t = datetime.datetime.fromisoformat(record["finished"])
