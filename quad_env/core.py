@@ -202,6 +202,9 @@ class TrackingCore:
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         out, _, flags = self._results()
         self._scratch = (np.zeros((n, 3)), out, flags)  # what an observation without scores leaves as it was
+        out, torques, flags = self._results()  # a first run (empty numba cache) compiles on two cores
+        args = (self._scratch[0], torques, self._obs, out, flags, 0, max_episode_steps or 0, False)
+        step.prepare_first_step((*args, *self._fixed_step_args()), self._lean)
 
     def _results(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """New arrays for a step's results: ``out`` (STEP_OUT rows), ``torques`` (TORQUES), ``flags`` (FLAGS)."""
@@ -443,9 +446,7 @@ class TrackingCore:
         out, torques, flags = self._results()
         obs = np.empty((n, self.obs_dim), np.float32)  # new: earlier observations handed out stay as they were
         if self._step_args is None:  # the arguments that stay the same objects from step to step
-            self._step_args = (
-                self._state, self._counters, self._params, self.has_liquid, self.command_queue, self._config,
-            )  # fmt: skip
+            self._step_args = self._fixed_step_args()
             self._step_kernel = None
         args = (action, torques, obs, out, flags, self.queue_head, self.max_episode_steps or 0, False, *self._step_args)
         if self._step_kernel is None:  # every argument keeps its type until the task changes (set_task)
@@ -462,6 +463,10 @@ class TrackingCore:
         if slots:
             self.queue_head = (self.queue_head + self.n_substeps) % slots
         return out, torques, flags
+
+    def _fixed_step_args(self) -> tuple:
+        """The control step's (``quad_env.sim.step``) last arguments: the same objects from step to step."""
+        return self._state, self._counters, self._params, self.has_liquid, self.command_queue, self._config
 
     @staticmethod
     def _raise_non_finite(action: np.ndarray) -> None:

@@ -9,8 +9,12 @@ validated with.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
+import pickle
+import subprocess
+import sys
 import types
 from pathlib import Path
 
@@ -24,6 +28,8 @@ __all__ = [
     "kernel_twin",
     "parallel_kernel",
     "compiled_entry",
+    "compile_ahead",
+    "COMPILE_AHEAD",
     "prange",
     "set_num_threads",
     "PARALLEL_THRESHOLD",
@@ -122,9 +128,90 @@ def parallel_kernel(fn):
 
 def compiled_entry(dispatcher, args: tuple):
     """The compiled code ``dispatcher`` runs for arguments of the types of ``args`` (compiled, or loaded from the
-    cache, if need be), as a callable that skips the dispatcher's type resolution of every argument on each call
-    (about 30 ns per argument). It does not check the arguments: call it only with arguments of those types."""
-    return dispatcher.compile(tuple(dispatcher.typeof_pyval(a) for a in args))
+    cache, if need be; after the helper of :func:`compile_ahead`, if one compiles it), as a callable that skips the
+    dispatcher's type resolution of every argument on each call (about 30 ns per argument). It does not check the
+    arguments: call it only with arguments of those types."""
+    sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+    helper, owner = _helpers.pop((dispatcher, sig), (None, None))
+    if helper is not None and owner == os.getpid():  # (a forked child inherits the table, not the helpers)
+        try:
+            helper.wait(timeout=HELPER_TIMEOUT)
+        except subprocess.TimeoutExpired:  # (then it is compiled here)
+            helper.kill()
+            helper.wait()
+    return dispatcher.compile(sig)
+
+
+COMPILE_AHEAD = "QUAD_ENV_COMPILE_AHEAD"
+"""The environment variable that turns :func:`compile_ahead` off when set to ``0``."""
+
+HELPER_TIMEOUT = 900.0
+"""Seconds :func:`compiled_entry` waits for a helper of :func:`compile_ahead` before it compiles the kernel itself."""
+
+_HELPER = """
+import importlib, pickle, sys
+sys.path[:] = pickle.load(sys.stdin.buffer)
+module, name, sig = pickle.load(sys.stdin.buffer)
+getattr(importlib.import_module(module), name).compile(sig)
+"""
+"""What a helper of :func:`compile_ahead` runs: this process's import path first (the signature's types may name
+the package's classes), then the kernel's module, global name and signature, from its standard input."""
+
+_helpers: dict[tuple, tuple[subprocess.Popen, int]] = {}
+"""The helpers still to wait for, and the process that started them, by (dispatcher, signature)."""
+
+
+def compile_ahead(dispatcher, args: tuple) -> bool:
+    """Start compiling ``dispatcher`` for the types of ``args`` in a helper process, and return at once: the helper
+    leaves the kernel in numba's disk cache, and :func:`compiled_entry` waits for it and loads the kernel from there.
+    A first run (an empty cache) compiles the rest of what it needs in the meantime, on another core.
+
+    Returns whether a helper started. It does not if the kernel is compiled in this process or cached already, if
+    numba has no disk cache for it, on a single core, or if ``QUAD_ENV_COMPILE_AHEAD=0``; if a helper fails,
+    :func:`compiled_entry` compiles the kernel here as it would have."""
+    sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+    if os.environ.get(COMPILE_AHEAD) == "0" or _cores() < 2 or (dispatcher, sig) in _helpers:
+        return False
+    if tuple(sig) in dispatcher.overloads or _cached(dispatcher, sig):
+        return False
+    module = sys.modules[dispatcher.py_func.__module__]
+    name = next((k for k, v in vars(module).items() if v is dispatcher), None)
+    if name is None or module.__name__ == "__main__":  # the helper could not import it
+        return False
+    helper = subprocess.Popen(
+        [sys.executable, "-c", _HELPER], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    with helper.stdin:
+        pickle.dump(sys.path, helper.stdin)
+        pickle.dump((module.__name__, name, sig), helper.stdin)
+    _helpers[dispatcher, sig] = helper, os.getpid()
+    return True
+
+
+def _cores() -> int:
+    """Cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def _cached(dispatcher, sig) -> bool:
+    """Whether numba's disk cache holds ``dispatcher``'s kernel for ``sig`` (through numba's own cache objects;
+    True if they are not where numba 0.68 keeps them, or there is no cache: nothing to compile ahead then)."""
+    try:
+        cache = dispatcher._cache
+        cache._impl.locator.ensure_cache_path()
+        return cache._index_key(sig, dispatcher.targetctx.codegen()) in cache._cache_file._load_index()
+    except Exception:
+        return True
+
+
+@atexit.register
+def _stop_helpers() -> None:
+    """Stop the helpers no kernel waited for (numba writes its cache files whole, by renaming)."""
+    for helper, owner in _helpers.values():
+        if owner == os.getpid():
+            helper.kill()
+            helper.wait()
+    _helpers.clear()
 
 
 def set_num_threads(n: int) -> None:

@@ -25,13 +25,29 @@ from quad_env.sim.integrator import (
     advance_parallel_lean,
     uses_optional_models,
 )
-from quad_env.sim.jit import PARALLEL_THRESHOLD, compiled_entry, kernel, kernel_twin, parallel_kernel, prange
+from quad_env.sim.jit import (
+    PARALLEL_THRESHOLD,
+    compile_ahead,
+    compiled_entry,
+    kernel,
+    kernel_twin,
+    parallel_kernel,
+    prange,
+)
 from quad_env.sim.layout import COUNTERS, FLAGS, OBS, PARAMS, REWARD_WEIGHTS, STATE, STEP_OUT, view
 from quad_env.sim.metrics import error_function_of, geodesic_angle_of
 from quad_env.sim.references import desired_body_rates_into, sum_of_sines_into
 from quad_env.sim.so3 import exp_into, log_into
 
-__all__ = ["SYM_ROWS", "SYM_COLS", "control_step_kernel", "observe", "is_lean", "cache_is_warm"]
+__all__ = [
+    "SYM_ROWS",
+    "SYM_COLS",
+    "control_step_kernel",
+    "prepare_first_step",
+    "observe",
+    "is_lean",
+    "cache_is_warm",
+]
 
 SYM_ROWS, SYM_COLS = (0, 1, 2, 0, 0, 1), (0, 1, 2, 1, 2, 2)
 """The entries (xx, yy, zz, xy, xz, yz) of a symmetric 3 x 3 matrix in the observation (``OBS.J``)."""
@@ -230,6 +246,21 @@ def control_step_kernel(args: tuple, lean: bool):
     argument type resolution: serial or multi-threaded by the batch size, full or ``lean``."""
     n = args[0].shape[0]
     return compiled_entry(_CONTROL[lean][n >= PARALLEL_THRESHOLD], args)
+
+
+def prepare_first_step(step_args: tuple, lean: bool) -> bool:
+    """On a first run (the control step for arguments like ``step_args`` neither compiled nor cached), start
+    compiling the control step in a helper process (:func:`~quad_env.sim.jit.compile_ahead`), and compile the
+    observation here meanwhile, first: the helper's control step, which calls it, then loads it from the cache. The
+    first reset compiles the rest (the sampling) while the helper finishes. Returns whether a helper started."""
+    action, _, obs, out, flags, *_, state, counters, params, _, _, config = step_args
+    n = action.shape[0]
+    if not compile_ahead(_CONTROL[lean][n >= PARALLEL_THRESHOLD], step_args):
+        return False
+    idx = counters[COUNTERS.env_index]
+    compiled_entry(_EVALUATE[lean][n >= PARALLEL_THRESHOLD],
+                   (0, n, idx, state, counters, params, config, obs, False, action, out, flags))  # fmt: skip
+    return True
 
 
 def observe(idx, state, counters, params, config, obs, lean: bool, scratch: tuple) -> None:
