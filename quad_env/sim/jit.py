@@ -178,12 +178,20 @@ def compile_ahead(dispatcher, args: tuple) -> bool:
     name = next((k for k, v in vars(module).items() if v is dispatcher), None)
     if name is None or module.__name__ == "__main__":  # the helper could not import it
         return False
-    helper = subprocess.Popen(
-        [sys.executable, "-c", _HELPER], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    with helper.stdin:
-        pickle.dump(sys.path, helper.stdin)
-        pickle.dump((module.__name__, name, sig), helper.stdin)
+    try:
+        helper = subprocess.Popen(
+            [sys.executable, "-c", _HELPER], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+    except OSError:
+        return False
+    try:
+        with helper.stdin:
+            pickle.dump(sys.path, helper.stdin)
+            pickle.dump((module.__name__, name, sig), helper.stdin)
+    except OSError:  # the helper ended at once (a broken pipe)
+        helper.kill()
+        helper.wait()
+        return False
     _helpers[dispatcher, sig] = helper, os.getpid()
     return True
 
