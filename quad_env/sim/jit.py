@@ -172,7 +172,7 @@ def compile_ahead(dispatcher, args: tuple) -> bool:
     sig = tuple(dispatcher.typeof_pyval(a) for a in args)
     if os.environ.get(COMPILE_AHEAD) == "0" or _cores() < 2 or (dispatcher, sig) in _helpers:
         return False
-    if tuple(sig) in dispatcher.overloads or _cached(dispatcher, sig):
+    if sig in dispatcher.overloads or _cached(dispatcher, sig):
         return False
     module = sys.modules[dispatcher.py_func.__module__]
     name = next((k for k, v in vars(module).items() if v is dispatcher), None)
