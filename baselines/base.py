@@ -34,7 +34,7 @@ with every multiplier 1 its action equals ``__call__``'s bit for bit. :func:`sca
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -42,7 +42,7 @@ import numpy as np
 from baselines.filters import AttitudeFilter
 from quad_env.core import OBS_LAYOUT
 
-__all__ = ["Controller", "split_obs", "scaled_inertia", "check_multipliers"]
+__all__ = ["Controller", "ControllerBlocks", "split_obs", "scaled_inertia", "check_multipliers", "nominal_parameters"]
 
 
 def split_obs(obs: np.ndarray) -> dict[str, np.ndarray]:
@@ -58,6 +58,50 @@ def scaled_inertia(J0: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
     kept, and ``s = 1`` gives ``J0`` exactly."""
     root = np.sqrt(np.asarray(inertia_scale, dtype=np.float64))
     return (root[:, :, None] * root[:, None, :]) * np.asarray(J0, dtype=np.float64)
+
+
+def _cores(env: Any) -> tuple[list[Any], list[int] | None]:
+    """The env's TrackingCore (one, sizes None) or, for a task mix, its cores and their row counts."""
+    unwrapped = env.unwrapped if hasattr(env, "unwrapped") else env
+    if hasattr(unwrapped, "core"):
+        return [unwrapped.core], None
+    if hasattr(unwrapped, "cores") and hasattr(unwrapped, "sizes"):
+        return list(unwrapped.cores), [int(n) for n in unwrapped.sizes]
+    if hasattr(env, "core"):
+        return [env.core], None
+    raise ValueError(f"env {env!r} has no TrackingCore 'core' (nor 'cores' and 'sizes' of a task mix)")
+
+
+def nominal_parameters(env: Any) -> dict[str, Any]:
+    """What a controller is told of ``env``: ``{"nominal_inertia", "max_torque", "dt", "privileged"}``.
+
+    ``env`` is a single or vector env, possibly wrapped, whose ``unwrapped`` has a TrackingCore ``core``: its
+    ``nominal_inertia`` (3, 3), ``max_torque`` (3,), ``control_dt`` and ``privileged``. Or a task mix, whose
+    ``unwrapped`` has ``cores`` (one per consecutive block of rows) and ``sizes`` (the blocks' row counts;
+    ``train.envs.TaskMixVectorEnv``): then ``nominal_inertia`` is ``(N, 3, 3)`` and ``max_torque`` ``(N, 3)``, row
+    ``i`` its block's, ``dt`` the blocks' common control step (a ValueError if they differ) and ``privileged``
+    whether every block has privileged observations."""
+    cores, sizes = _cores(env)
+    if sizes is None:
+        (core,) = cores
+        return {"nominal_inertia": core.nominal_inertia, "max_torque": core.max_torque, "dt": core.control_dt,
+                "privileged": bool(core.privileged)}  # fmt: skip
+    steps = sorted({float(core.control_dt) for core in cores})
+    if len(steps) != 1:
+        raise ValueError(f"the task mix's blocks have different control steps {steps} s; a controller has one dt")
+    return {
+        "nominal_inertia": np.concatenate(
+            [
+                np.broadcast_to(np.asarray(c.nominal_inertia, np.float64), (n, 3, 3))
+                for c, n in zip(cores, sizes, strict=True)
+            ]
+        ),
+        "max_torque": np.concatenate(
+            [np.broadcast_to(np.asarray(c.max_torque, np.float64), (n, 3)) for c, n in zip(cores, sizes, strict=True)]
+        ),
+        "dt": steps[0],
+        "privileged": all(bool(c.privileged) for c in cores),
+    }
 
 
 def check_multipliers(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
@@ -81,7 +125,16 @@ class Controller:
     ``nominal_inertia``, never the plant's); ``max_torque`` (N m, scalar or per axis) to normalize torques into
     actions; ``dt`` (s) the control step, for controllers that integrate; ``attitude_filter`` (None or a mapping of
     :class:`baselines.filters.AttitudeFilter` options; the module docstring).
+
+    Per-env nominal parameters. A controller with :attr:`per_env_nominal` also takes one set per env:
+    ``nominal_inertia`` ``(N, 3, 3)`` and/or ``max_torque`` ``(N, 3)`` (a batch that mixes tasks, e.g. a training
+    env over several suite tasks; :func:`nominal_parameters`). It then serves batches of exactly ``N`` envs
+    (:attr:`rows`), row ``i`` with the parameters of row ``i``; every other controller refuses them with a
+    ValueError, as does the attitude filter (whose model has one inertia).
     """
+
+    per_env_nominal: bool = False
+    """Whether the law accepts per-env nominal parameters (the class docstring); False here."""
 
     def __init__(
         self,
@@ -91,14 +144,29 @@ class Controller:
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         J = np.asarray(nominal_inertia, dtype=np.float64)
-        if J.shape != (3, 3) or not np.all(np.isfinite(J)):
-            raise ValueError(f"nominal_inertia must be a finite (3, 3) matrix, got shape {J.shape}")
+        torque = np.asarray(max_torque, dtype=np.float64)
+        if J.ndim not in (2, 3) or J.shape[-2:] != (3, 3) or not np.all(np.isfinite(J)):
+            raise ValueError(f"nominal_inertia must be a finite (3, 3) matrix (or (N, 3, 3)), got shape {J.shape}")
+        if not (torque.ndim == 0 or (torque.ndim == 1 and torque.size in (1, 3)) or torque.shape[1:] == (3,)):
+            raise ValueError(f"max_torque must be one number, three (per axis) or (N, 3), got shape {torque.shape}")
+        rows = {a.shape[0] for a, per_env in ((J, J.ndim == 3), (torque, torque.ndim == 2)) if per_env}
+        if len(rows) > 1:
+            raise ValueError(f"nominal_inertia and max_torque are for different numbers of envs: {sorted(rows)}")
+        self.rows: int | None = rows.pop() if rows else None
+        """Envs of the per-env nominal parameters (None: one set for any batch)."""
+        if self.rows is not None and not type(self).per_env_nominal:
+            raise ValueError(
+                f"{type(self).__name__} takes one set of nominal parameters (nominal_inertia (3, 3), max_torque "
+                f"per axis), got per-env ones for {self.rows} envs"
+            )
         self.J = J
-        self.max_torque = np.broadcast_to(np.asarray(max_torque, dtype=np.float64), (3,)).copy()
+        self.max_torque = np.broadcast_to(torque, (3,) if self.rows is None else (self.rows, 3)).copy()
         if not np.all(self.max_torque > 0):
             raise ValueError(f"max_torque must be > 0 N m per axis, got {max_torque}")
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be finite and > 0 s, got {dt}")
+        if self.rows is not None and attitude_filter is not None:
+            raise ValueError("attitude_filter needs one nominal_inertia (3, 3), got per-env nominal parameters")
         self.dt = float(dt)
         self.num_envs = 0
         self._state_parts: list[Any] = []  # per-env state objects with reset(n) and reset_envs(mask)
@@ -109,9 +177,10 @@ class Controller:
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> Controller:
-        """Build for an env (single, vector, or wrapped): its nominal inertia, torque limit and control step."""
-        core = env.unwrapped.core if hasattr(env, "unwrapped") and hasattr(env.unwrapped, "core") else env.core
-        return cls(core.nominal_inertia, max_torque=core.max_torque, dt=core.control_dt, **kwargs)
+        """Build for an env (single, vector, or wrapped): its nominal inertia, torque limit and control step
+        (:func:`nominal_parameters`; per env for a task mix, which needs :attr:`per_env_nominal`)."""
+        p = nominal_parameters(env)
+        return cls(p["nominal_inertia"], max_torque=p["max_torque"], dt=p["dt"], **kwargs)
 
     # -- state ---------------------------------------------------------------------------------------------------
 
@@ -127,7 +196,12 @@ class Controller:
         return bool(self._state_parts) or type(self).reset_envs is not Controller.reset_envs
 
     def reset(self, num_envs: int) -> None:
-        """Allocate state for ``num_envs`` envs and start all of them afresh."""
+        """Allocate state for ``num_envs`` envs and start all of them afresh (with per-env nominal parameters,
+        ``num_envs`` must be :attr:`rows`)."""
+        if self.rows is not None and int(num_envs) != self.rows:
+            raise ValueError(
+                f"{type(self).__name__} has nominal parameters for {self.rows} envs, got a batch of {int(num_envs)}"
+            )
         self.num_envs = int(num_envs)
         for part in self._state_parts:
             part.reset(self.num_envs)
@@ -228,6 +302,79 @@ class Controller:
                 self.reset_envs(mask)
         action = self(obs)
         return (action[0] if single else action), state
+
+
+class ControllerBlocks:
+    """Controllers that each serve a consecutive block of rows of one batch: ``controllers[j]`` gets rows
+    ``slices[j]`` (``sizes[j]`` of them; default one row each). E.g. a task mix's base when the controller's class
+    takes one set of nominal parameters (one controller per task, each built for its task), or several controllers
+    side by side on one env.
+
+    It has the controller interface that a residual's base and the evaluator use: calling it (normalized actions),
+    :meth:`structured` (if every controller has ``supports_structured``), ``stateful`` (any controller's),
+    ``num_envs``, :meth:`reset` (the batch size is fixed: the sum of ``sizes``) and :meth:`reset_envs`; each
+    returns the controllers' actions in row order.
+    """
+
+    def __init__(self, controllers: Sequence[Any], sizes: Sequence[int] | None = None):
+        self.controllers = list(controllers)
+        sizes = [1] * len(self.controllers) if sizes is None else list(sizes)
+        if not self.controllers or len(sizes) != len(self.controllers):
+            raise ValueError(
+                f"controllers and sizes must be non-empty and of one length, got {len(self.controllers)}, {len(sizes)}"
+            )
+        if any(isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1 for n in sizes):
+            raise ValueError(f"sizes must be integers >= 1, got {sizes}")
+        self.sizes = [int(n) for n in sizes]
+        starts = np.cumsum([0, *self.sizes[:-1]])
+        self.slices = [slice(int(o), int(o) + n) for o, n in zip(starts, self.sizes, strict=True)]
+        self.num_envs = int(sum(self.sizes))
+        self.supports_structured = all(bool(getattr(c, "supports_structured", False)) for c in self.controllers)
+        self.stateful = any(
+            callable(getattr(c, "reset_envs", None)) and bool(getattr(c, "stateful", True)) for c in self.controllers
+        )
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = self._rows(obs)
+        return np.concatenate([np.asarray(c(obs[sl])) for c, sl in zip(self.controllers, self.slices, strict=True)])
+
+    def structured(self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
+        """The controllers' structured steps on their rows (:meth:`Controller.structured`)."""
+        if not self.supports_structured:
+            raise TypeError("ControllerBlocks.structured: a controller does not support structured steps")
+        obs, g, i = self._rows(obs), np.asarray(gain_scale), np.asarray(inertia_scale)
+        return np.concatenate(
+            [
+                np.asarray(c.structured(obs[sl], g[sl], i[sl]))
+                for c, sl in zip(self.controllers, self.slices, strict=True)
+            ]
+        )
+
+    def reset(self, num_envs: int) -> None:
+        """Start every env afresh; ``num_envs`` must be the blocks' total."""
+        if int(num_envs) != self.num_envs:
+            raise ValueError(f"ControllerBlocks serves {self.num_envs} envs, got a batch of {int(num_envs)}")
+        self.reset_envs(np.ones(self.num_envs, dtype=bool))
+
+    def reset_envs(self, mask: np.ndarray) -> None:
+        """New episodes in the rows ``mask``: each controller with state resets its rows (allocating them first)."""
+        mask = np.asarray(mask, dtype=bool).reshape(self.num_envs)
+        for c, sl in zip(self.controllers, self.slices, strict=True):
+            part = mask[sl]
+            if not part.any() or not callable(getattr(c, "reset_envs", None)):
+                continue
+            if callable(getattr(c, "reset", None)) and getattr(c, "num_envs", part.size) != part.size:
+                c.reset(part.size)
+            else:
+                c.reset_envs(part)
+
+    def _rows(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs)
+        if obs.ndim != 2 or obs.shape[0] != self.num_envs:
+            raise ValueError(
+                f"ControllerBlocks serves {self.num_envs} envs: obs must be ({self.num_envs}, d), got {obs.shape}"
+            )
+        return obs
 
 
 class _Multipliers:

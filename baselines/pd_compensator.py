@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from baselines import integral
-from baselines.base import Controller, scaled_inertia, split_obs
+from baselines.base import Controller, nominal_parameters, scaled_inertia, split_obs
 from quad_env.core import PRIVILEGED_LAYOUT
 from quad_env.so3 import hat, right_jacobian, right_jacobian_inv
 
@@ -144,9 +144,14 @@ class PDCompensator(Controller):
     scaled ``J0`` is a different design model throughout. With ``use_true_inertia`` it scales the privileged ``J``.
     The attitude filter keeps the nominal ``self.J`` (it runs before the law, on the sensors). The gain multipliers
     act on the feedback ``Kp zeta_e + Kd Omega_e`` only: at zero tracking error they change nothing.
+
+    Per-env nominal parameters (``per_env_nominal = True``; :class:`baselines.base.Controller`): ``nominal_inertia``
+    ``(N, 3, 3)`` and ``max_torque`` ``(N, 3)`` are used row by row in the law and its options (the default bounds
+    ``max_torque / 20`` per row), the same torques as one controller per row.
     """
 
     supports_structured = True
+    per_env_nominal = True
 
     def __init__(
         self,
@@ -174,8 +179,7 @@ class PDCompensator(Controller):
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> PDCompensator:
         """As :meth:`Controller.from_env`; with ``use_true_inertia=True`` the env must have privileged obs."""
-        core = env.unwrapped.core if hasattr(env, "unwrapped") and hasattr(env.unwrapped, "core") else env.core
-        if kwargs.get("use_true_inertia", False) and not core.privileged:
+        if kwargs.get("use_true_inertia", False) and not nominal_parameters(env)["privileged"]:
             raise ValueError("use_true_inertia=True needs an env made with privileged=True")
         return super().from_env(env, **kwargs)  # type: ignore[return-value]
 

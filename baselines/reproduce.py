@@ -5,8 +5,9 @@
 Every simulation runs the controller at the physics rate (``control_dt = physics_dt = 1e-3`` s, as the paper does)
 for 10 s, on the ``sim*`` task presets of :mod:`quad_env.tasks` (references :func:`quad_env.references.paper_tracking`
 and :func:`quad_env.references.pitch_through_90`; the paper's own references are in its missing figures). Several
-controllers on the same task share one vector env, one row each (:class:`PerRow`); each task has its own env (a
-vector env holds one task). Outputs in ``DIR`` (default ``results/reproduce``), each written atomically:
+controllers on the same task share one vector env, one row each (:class:`baselines.base.ControllerBlocks`); each
+task has its own env (a vector env holds one task). Outputs in ``DIR`` (default ``results/reproduce``), each
+written atomically:
 
 * ``sim1_nominal.png``: zeta vs zeta_d, Omega vs Omega_d, torques and the error function (eq 69);
 * ``sim2_pitch90.png``: the Euler-angle PD (:class:`baselines.euler_pd.EulerPD`, both reference branches) against
@@ -29,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.base import Controller
+from baselines.base import Controller, ControllerBlocks
 from baselines.euler_pd import EulerPD, euler_zyx
 from baselines.geometric import GeometricLee
 from baselines.pd_compensator import PDCompensator
@@ -39,7 +40,7 @@ from quad_env.evaluation import Rollout, rollout
 from quad_env.files import write_atomic
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
-__all__ = ["PerRow", "run", "main", "PAPER"]
+__all__ = ["run", "main", "PAPER"]
 
 DT = 1e-3
 """s, control and physics step of the paper runs."""
@@ -53,18 +54,6 @@ PAPER: dict[str, float] = {
     "sim4_final_error": 0.0005,  # "at the end of the simulation, the error is less than 0.0005"
 }
 """The paper's published numbers."""
-
-
-class PerRow:
-    """A policy that applies ``controllers[i]`` to row ``i`` of the observation batch (one env per controller)."""
-
-    def __init__(self, controllers: Sequence[Controller]):
-        self.controllers = list(controllers)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        if obs.shape[0] != len(self.controllers):
-            raise ValueError(f"PerRow has {len(self.controllers)} controllers, got {obs.shape[0]} observations")
-        return np.concatenate([c(obs[i : i + 1]) for i, c in enumerate(self.controllers)])
 
 
 @dataclass
@@ -93,7 +82,7 @@ def run(
 ) -> Run:
     """Run each controller (built by ``factories[name](env)``) on ``task`` for ``duration`` s, one env row each."""
     env = QuadSO3TrackVectorEnv(num_envs=len(factories), task=task, control_dt=dt, physics_dt=dt)
-    policy = PerRow([make(env) for make in factories.values()])
+    policy = ControllerBlocks([make(env) for make in factories.values()])
     result = rollout(env, policy, seed=seed, num_steps=round(duration / dt))
     return Run(task, list(factories), result, env.core.max_torque.copy())
 

@@ -178,8 +178,11 @@ class ScheduledPD(PDCompensator):
     """:class:`PDCompensator` with ``eta`` scheduled on the estimated measurement noise (module docstring).
 
     The current ``eta`` of each env is :attr:`eta_now` (rad/s, ``(N,)``) and the noise estimates
-    ``self.noise.sigma_R`` (rad) and ``self.noise.sigma_W`` (rad/s). ``self.eta`` is ``eta_high``.
+    ``self.noise.sigma_R`` (rad) and ``self.noise.sigma_W`` (rad/s). ``self.eta`` is ``eta_high``. One set of
+    nominal parameters (the noise estimator's model has one inertia).
     """
+
+    per_env_nominal = False
 
     def __init__(
         self,

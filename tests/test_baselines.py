@@ -13,7 +13,7 @@ import pytest
 
 import quad_env  # noqa: F401  (registers the environments)
 from baselines import EulerPD, GeometricLee, PDCompensator, linearized_closed_loop
-from baselines.reproduce import PerRow
+from baselines.base import ControllerBlocks
 from quad_env import inertia, so3, tasks
 from quad_env.evaluation import rollout
 from quad_env.vector_env import QuadSO3TrackVectorEnv
@@ -65,7 +65,7 @@ def test_linearized_closed_loop_matches_eq_53_for_other_damping():
 def sim1():
     """Sim 1 (nominal) at the physics rate for 3 s: rows PDCompensator, EulerPD, GeometricLee."""
     env = _env("sim1_nominal", n=3)
-    policy = PerRow([cls.from_env(env) for cls in CONTROLLERS])
+    policy = ControllerBlocks([cls.from_env(env) for cls in CONTROLLERS])
     return rollout(env, policy, seed=0, num_steps=3000)
 
 
@@ -116,7 +116,7 @@ def test_pd_true_inertia_needs_privileged_obs_and_improves_tracking():
     with pytest.raises(ValueError, match="privileged"):
         ctrl.torque(np.zeros((2, 15)))
     env = _env("sim3_scenario3", n=2, dt=2e-3, privileged=True)
-    policy = PerRow([PDCompensator.from_env(env), PDCompensator.from_env(env, use_true_inertia=True)])
+    policy = ControllerBlocks([PDCompensator.from_env(env), PDCompensator.from_env(env, use_true_inertia=True)])
     r = rollout(env, policy, seed=0, num_steps=1000)
     iae = r.iae()
     assert iae[1] < 0.5 * iae[0]
@@ -129,7 +129,7 @@ def test_pd_true_inertia_needs_privileged_obs_and_improves_tracking():
 def sim2():
     """Sim 2 for 4 s at 2 ms: rows EulerPD (principal), EulerPD (small_roll), PDCompensator."""
     env = _env("sim2_pitch90", n=3, dt=2e-3)
-    policy = PerRow(
+    policy = ControllerBlocks(
         [EulerPD.from_env(env), EulerPD.from_env(env, reference_branch="small_roll"), PDCompensator.from_env(env)]
     )
     return rollout(env, policy, seed=0, num_steps=2000), env.core.max_torque
@@ -297,3 +297,68 @@ def test_stateful_options_batched_equals_per_env(cls, kwargs):
         for i, r in enumerate(rows):
             np.testing.assert_allclose(r(obs[i : i + 1])[0], action[i], rtol=0, atol=1e-6)
         obs, *_ = env.step(action)
+
+
+# -- per-env nominal parameters, blocks of controllers ----------------------------------------------------------
+
+
+def _obs_stream(n: int, steps: int, seed: int = 0):
+    """Observation batches ``(n, 15)`` of a slowly moving state (rates and errors of flight size)."""
+    rng = np.random.default_rng(seed)
+    base = rng.normal(scale=0.3, size=(n, 15))
+    return [base + 0.02 * k * rng.normal(size=(n, 15)) for k in range(steps)]
+
+
+@pytest.mark.parametrize("structured", [False, True])
+def test_per_env_nominal_parameters_are_one_controller_per_block(structured):
+    J1, J2 = inertia.J0, 0.8 * inertia.J0 + inertia.PRINTED_DELTA_J["scenario3"]
+    options = {"eta": 9.0, "ki": 2.0, "observer_bandwidth": 20.0}  # both stateful options, default bounds
+    per_env = PDCompensator(np.stack([J1] * 3 + [J2] * 2), max_torque=np.array([[2.0] * 3] * 3 + [[0.5] * 3] * 2),
+                            **options)  # fmt: skip
+    blocks = ControllerBlocks([PDCompensator(J1, 2.0, **options), PDCompensator(J2, 0.5, **options)], [3, 2])
+    assert per_env.rows == 5 and per_env.stateful and blocks.stateful
+    np.testing.assert_array_equal(per_env.integral.bound, [[0.1] * 3] * 3 + [[0.025] * 3] * 2)  # max_torque / 20
+    rng = np.random.default_rng(1)
+    for k, obs in enumerate(_obs_stream(5, 12)):
+        if k == 6:  # new episodes in rows 1 and 4
+            mask = np.array([False, True, False, False, True])
+            per_env.reset_envs(mask)
+            blocks.reset_envs(mask)
+        if structured:
+            g, i = np.exp(0.2 * rng.normal(size=(5, 6))), np.exp(0.2 * rng.normal(size=(5, 3)))
+            np.testing.assert_array_equal(per_env.structured(obs, g, i), blocks.structured(obs, g, i))
+        else:
+            np.testing.assert_array_equal(per_env(obs), blocks(obs))
+
+
+def test_per_env_nominal_parameters_are_checked():
+    J = np.stack([inertia.J0] * 4)
+    with pytest.raises(ValueError, match="GeometricLee takes one set of nominal parameters"):
+        GeometricLee(J)
+    with pytest.raises(ValueError, match=r"different numbers of envs: \[3, 4\]"):
+        PDCompensator(J, max_torque=np.ones((3, 3)))
+    with pytest.raises(ValueError, match=r"max_torque must be one number, three \(per axis\) or \(N, 3\)"):
+        PDCompensator(inertia.J0, max_torque=np.ones((4, 2)))
+    with pytest.raises(ValueError, match="attitude_filter needs one nominal_inertia"):
+        PDCompensator(J, attitude_filter={"kind": "complementary"})
+    controller = PDCompensator(J)
+    with pytest.raises(ValueError, match="nominal parameters for 4 envs, got a batch of 3"):
+        controller(np.zeros((3, 15)))
+    assert PDCompensator(inertia.J0).rows is None  # one set: any batch
+    assert PDCompensator(inertia.J0, max_torque=np.full((2, 3), 1.5)).rows == 2  # per-env torque limits alone
+
+
+def test_controller_blocks_dispatch_rows_and_check_sizes():
+    blocks = ControllerBlocks([PDCompensator(inertia.J0), GeometricLee(inertia.J0)], [2, 1])
+    obs = _obs_stream(3, 1)[0]
+    expected = np.concatenate([PDCompensator(inertia.J0)(obs[:2]), GeometricLee(inertia.J0)(obs[2:])])
+    np.testing.assert_array_equal(blocks(obs), expected)
+    assert blocks.supports_structured and not blocks.stateful and blocks.num_envs == 3
+    with pytest.raises(ValueError, match=r"serves 3 envs: obs must be \(3, d\)"):
+        blocks(obs[:2])
+    with pytest.raises(ValueError, match="serves 3 envs, got a batch of 4"):
+        blocks.reset(4)
+    with pytest.raises(ValueError, match="sizes must be integers >= 1"):
+        ControllerBlocks([PDCompensator(inertia.J0)], [0])
+    with pytest.raises(TypeError, match="does not support structured steps"):
+        ControllerBlocks([EulerPD(inertia.J0)]).structured(obs[:1], np.ones((1, 6)), np.ones((1, 3)))

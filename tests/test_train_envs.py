@@ -470,6 +470,59 @@ def test_reward_relative_tracking():
     np.testing.assert_allclose(fresh.terms(first, np.zeros((3, 3)))["tracking"], -50.0 * np.array([1, 2, 6]) / 3)
 
 
+def test_reward_relative_tracking_per_group():
+    env = TrainingReward(native(5), tracking="relative", effort="none", groups=[2, 3])
+    step = {"reward_rate": np.zeros(5), "reward_termination": np.zeros(5), "reward_effort": np.zeros(5)}
+    e1 = np.array([1e-3, 3e-3, 1e-2, 2e-2, 3e-2])
+    np.testing.assert_allclose(
+        env.terms({**step, "error_function": e1}, np.zeros((5, 3)))["tracking"],
+        -50.0 * e1 / np.repeat([2e-3, 2e-2], [2, 3]),  # the first step's group means
+        rtol=1e-12,
+    )
+    e2 = np.array([np.inf, 1.0, 4e-2, 4e-2, 4e-2])  # group 0's mean is not finite: its level stays
+    level = np.array([2e-3, (1 - RELATIVE_DECAY) * 2e-2 + RELATIVE_DECAY * 4e-2])
+    env.terms({**step, "error_function": e2}, np.zeros((5, 3)))
+    np.testing.assert_allclose(env.error_level, level, rtol=1e-12)
+    with pytest.raises(ValueError, match=r"groups must sum to num_envs = 5, got \[2, 2\]"):
+        TrainingReward(native(5), tracking="relative", groups=[2, 2])
+    with pytest.raises(ValueError, match=r"groups\[\] must be an integer >= 1"):
+        TrainingReward(native(5), tracking="relative", groups=[5, 0])
+
+
+def test_nominal_parameters_of_a_task_mix_are_per_row():
+    from baselines.base import nominal_parameters
+
+    mix = TaskMixVectorEnv([suite_env("slosh", 2), suite_env("torque_limited", 1), suite_env("nominal", 1)])
+    p = nominal_parameters(mix)
+    cores = mix.cores
+    rows = [cores[0].nominal_inertia] * 2 + [cores[1].nominal_inertia, cores[2].nominal_inertia]
+    np.testing.assert_array_equal(p["nominal_inertia"], np.stack(rows))
+    np.testing.assert_array_equal(p["max_torque"], [cores[0].max_torque] * 2 + [[0.5] * 3, cores[2].max_torque])
+    assert p["dt"] == DT and p["privileged"] is False
+    assert not np.allclose(cores[0].nominal_inertia, cores[2].nominal_inertia)  # slosh: 0.8 x the vehicle's
+    with pytest.raises(ValueError, match="different control steps"):
+        nominal_parameters(TaskMixVectorEnv([native(1), native(1, control_dt=0.02, physics_dt=0.002)]))
+    with pytest.raises(ValueError, match="has no TrackingCore"):
+        nominal_parameters(object())
+
+
+def test_critic_features_over_a_task_mix_use_each_rows_core():
+    mix = TaskMixVectorEnv([suite_env("torque_limited", 2), suite_env("rotor_fault", 1)])
+    env = CriticFeatures(mix)
+    assert env.core == mix.cores
+    obs, _ = env.reset(seed=4)
+    for a in actions(5, 3, high=1.0):
+        obs, _, _, _, info = env.step(a)
+    feats = obs[:, RAW:]
+    expected = info["disturbance_torque"] / np.stack([[0.5] * 3] * 2 + [mix.cores[1].max_torque])
+    np.testing.assert_allclose(feats[:, CRITIC_LAYOUT["disturbance_torque"]], expected, rtol=1e-6)
+    hover = np.array([mix.cores[0].task.actuator.hover_speed] * 2 + [mix.cores[1].task.actuator.hover_speed])
+    speeds = np.concatenate([c.rotor_speed for c in mix.cores])
+    np.testing.assert_allclose(feats[:, CRITIC_LAYOUT["rotor_speed"]], speeds / hover[:, None], rtol=1e-6)
+    with pytest.raises(ValueError, match=r"num_envs must sum to the env's 3, got \[2\]"):
+        CriticFeatures(mix, mix.cores[:1])
+
+
 def test_reward_residual_effort():
     scale, w = 0.2, 0.5
     env = TrainingReward(ResidualActionWrapper(native(3), scale=scale), effort="residual", effort_weight=w)

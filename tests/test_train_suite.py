@@ -117,7 +117,7 @@ def test_the_training_env_is_the_task_mix_with_the_critics_entries():
     cfg = tiny(Path("runs"), "privileged_critic=true", "reward={tracking: log, e0: 0.001}")
     env = common.make_training_env(cfg)
     try:
-        mix = env.venv.venv.venv  # VecNormalize(VecMonitor(SB3VecEnv(mix)))
+        mix = env.venv.venv.venv.unwrapped  # VecNormalize(VecMonitor(SB3VecEnv(wrappers over the mix)))
         assert [part.num_envs for part in mix.envs] == [2, 2]
         tasks = [part.unwrapped.core.task for part in mix.envs]
         assert tasks == [get_task(t.task) for t in cfg.env.suite_tasks()]
@@ -128,6 +128,59 @@ def test_the_training_env_is_the_task_mix_with_the_critics_entries():
         assert obs.shape == (4, dim)
     finally:
         env.close()
+
+
+def _per_task_stacks(cfg):
+    """The training env built the long way, for comparison: each task's own native env and wrappers (its own
+    controller, critic features and reward level), joined by the task mix; no staggering."""
+    from gymnasium.vector import AutoresetMode
+
+    from quad_env.wrappers import ResidualActionWrapper
+    from train.envs import CriticFeatures, TaskMixVectorEnv, TrainingReward, split_envs
+
+    parts = []
+    tasks = cfg.env.suite_tasks()
+    for task, n in zip(tasks, split_envs(cfg.env.n_envs, len(tasks)), strict=True):
+        venv = common.make_native_env(cfg, n, AutoresetMode.SAME_STEP, task, privileged=True)
+        core = venv.unwrapped.core
+        venv = CriticFeatures(ResidualActionWrapper(venv, **common._residual_args(cfg, venv)), move_privileged=True)
+        rw = cfg.reward
+        parts.append(TrainingReward(venv, tracking=rw.tracking, effort=rw.effort, weights=core.reward_weights))
+    return TaskMixVectorEnv(parts)
+
+
+@pytest.mark.parametrize("entrant", ["pd_observer_tuned", "geometric_integral_tuned"])
+def test_the_training_env_runs_each_wrapper_once_and_equals_the_per_task_stacks(entrant):
+    # slosh: a nominal inertia 0.8 x the vehicle's; torque_limited: max_torque 0.5 N m; rotor_fault: critic entries.
+    # pd_observer_tuned: one controller with per-env nominal parameters; geometric_integral_tuned: one per task.
+    cfg = tiny(Path("runs"), "env.tasks=[slosh, torque_limited, rotor_fault]", "env.n_envs=7", "algo.batch_size=32",
+               "env.stagger=false", f"residual.entrant={entrant}", "residual.history=2", "privileged_critic=true",
+               "reward={tracking: relative, effort: residual}")  # fmt: skip
+    env = common.make_training_env(cfg)
+    fast = env.venv.venv.venv  # the gymnasium vector env under SB3VecEnv
+    slow = _per_task_stacks(cfg)
+    assert fast.unwrapped.sizes == [3, 2, 2] and fast.observation_space == slow.observation_space
+    base = fast.env.env.transform.base  # TrainingReward(CriticFeatures(ResidualActionWrapper(mix)))
+    assert type(base).__name__ == ("PDCompensator" if entrant == "pd_observer_tuned" else "ControllerBlocks")
+    a, _ = fast.reset(seed=11)
+    b, _ = slow.reset(seed=11)
+    np.testing.assert_array_equal(a, b)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(55):  # 40-step episodes: every env ends one and starts the next
+        act = rng.uniform(-1, 1, (7, 9)).astype(np.float32)
+        fa, fb = fast.step(act), slow.step(act)
+        for x, y in zip(fa[:4:2], fb[:4:2], strict=True):  # observations, terminations
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(fa[3], fb[3])
+        np.testing.assert_allclose(fa[1], fb[1], rtol=1e-12)  # (the relative level's mean, summed another way)
+        done = np.flatnonzero(fa[2] | fa[3])
+        ends += done.size
+        for i in done:
+            np.testing.assert_array_equal(fa[4]["final_obs"][i], fb[4]["final_obs"][i])
+    assert ends >= 7
+    env.close()
+    slow.close()
 
 
 def test_validation_objective_uses_validation_seeds_per_task():

@@ -8,12 +8,13 @@ that gives the leaderboard a trained policy.
    anything else (one thread each by default: torch's, numba's and other processes' threads would otherwise
    compete for the same few cores, and the env's parallel kernels stall when they do);
 2. training env: ``gymnasium.make_vec(env.id, num_envs=n_envs, autoreset_mode=SAME_STEP, **env.kwargs)`` (the
-   native vector env), with ``env.stagger`` :class:`train.envs.StaggeredStarts`, then
-   :class:`quad_env.wrappers.ResidualActionWrapper` with the base built by ``Base.from_env(venv, **base_kwargs)``
-   (no wrapper without a ``residual`` section), with ``privileged_critic`` :class:`train.envs.CriticFeatures`,
-   with a ``reward`` section :class:`train.envs.TrainingReward`; with ``env.suite``, one such part per suite task
-   (its task and env arguments), joined by :class:`train.envs.TaskMixVectorEnv`; then
-   :class:`train.sb3_vec.SB3VecEnv`, ``VecMonitor`` and ``VecNormalize``;
+   native vector env; with ``env.suite``, one per suite task with its task and env arguments, joined by
+   :class:`train.envs.TaskMixVectorEnv`), then over all its rows: with ``env.stagger``
+   :class:`train.envs.StaggeredStarts`, :class:`quad_env.wrappers.ResidualActionWrapper` with the base built by
+   ``Base.from_env(venv, **base_kwargs)`` (per-env nominal parameters over a mix, or a
+   :class:`baselines.base.ControllerBlocks`; no wrapper without a ``residual`` section), with ``privileged_critic``
+   :class:`train.envs.CriticFeatures`, with a ``reward`` section :class:`train.envs.TrainingReward` (``relative``
+   per task); then :class:`train.sb3_vec.SB3VecEnv`, ``VecMonitor`` and ``VecNormalize``;
 3. the model (``policy_kwargs``, ``log_std_init``, ``zero_init_residual``; with ``privileged_critic``
    :class:`train.policies.AsymmetricActorCriticPolicy`), trained with SB3's progress bar; :class:`TrainingMonitor`
    evaluates (with ``env.suite``: the leaderboard's score on the suite's tasks, validation seeds, and the base's),
@@ -170,12 +171,12 @@ def make_native_env(
 
 def _residual_args(config: Config, env: Any) -> dict[str, Any]:
     """Arguments of ResidualActionWrapper / ResidualTransform for ``config`` (the base built for ``env``)."""
-    from quad_env.wrappers import base_reset_hook, make_base
+    from quad_env.wrappers import base_reset_hook
 
     res = config.residual
     if res is None:
         return {"base": None, "scale": 1.0, "include_base_action": False, "history": 0}
-    base = make_base(res.base, env, res.base_kwargs)
+    base = _make_base(config, env)
     return {
         "base": base,
         "scale": res.scale,
@@ -186,6 +187,24 @@ def _residual_args(config: Config, env: Any) -> dict[str, Any]:
         "gain_range": res.gain_range,
         "inertia_range": res.inertia_range,
     }
+
+
+def _make_base(config: Config, env: Any) -> Any:
+    """The residual's base for ``env``; for a task mix (``env.unwrapped`` is a :class:`train.envs.TaskMixVectorEnv`)
+    one controller with per-env nominal parameters when its class has them, else
+    :class:`baselines.base.ControllerBlocks` of one controller per task."""
+    from baselines.base import ControllerBlocks
+    from quad_env.wrappers import make_base, resolve_name
+    from train.envs import TaskMixVectorEnv
+
+    res = config.residual
+    mix = env.unwrapped
+    if not isinstance(mix, TaskMixVectorEnv):
+        return make_base(res.base, env, res.base_kwargs)
+    cls = resolve_name(res.base) if isinstance(res.base, str) else res.base
+    if getattr(cls, "per_env_nominal", False):
+        return make_base(cls, env, res.base_kwargs)
+    return ControllerBlocks([make_base(cls, sub, res.base_kwargs) for sub in mix.envs], mix.sizes)
 
 
 def _is_stateful(base: Any) -> bool:
@@ -214,32 +233,44 @@ def critic_dim(config: Config) -> int:
     return sum(s.stop - s.start for s in PRIVILEGED_LAYOUT.values()) + CRITIC_DIM  # (moved, then the features)
 
 
-def _training_part(config: Config, num_envs: int, task: Any) -> Any:
-    """One task's part of the training env: native (SAME_STEP) -> staggered starts -> residual -> critic's
-    entries -> training reward, as the config asks."""
-    from gymnasium.vector import AutoresetMode
-
+def _training_stack(config: Config, venv: Any) -> Any:
+    """The training env over ``venv`` (native SAME_STEP envs: one, or a task mix of them): staggered starts ->
+    residual -> critic's entries -> training reward, as the config asks, each wrapper once over all rows."""
     from quad_env.wrappers import ResidualActionWrapper
-    from train.envs import CriticFeatures, StaggeredStarts, TrainingReward
+    from train.envs import CriticFeatures, StaggeredStarts, TaskMixVectorEnv, TrainingReward
 
-    venv = make_native_env(config, num_envs, AutoresetMode.SAME_STEP, task, privileged=config.privileged_critic)
-    core = venv.unwrapped.core
+    mix = venv if isinstance(venv, TaskMixVectorEnv) else None
+    cores = mix.cores if mix is not None else [venv.unwrapped.core]
     if config.env.stagger:
-        venv = StaggeredStarts(venv, max_steps=core.max_episode_steps, seed=config.seed)
+        venv = StaggeredStarts(venv, max_steps=max(c.max_episode_steps or 0 for c in cores), seed=config.seed)
     if config.residual is not None:
         venv = ResidualActionWrapper(venv, **_residual_args(config, venv))
     if config.privileged_critic:
-        venv = CriticFeatures(venv, core, move_privileged=True)
+        venv = CriticFeatures(venv, cores, move_privileged=True)
     if config.reward is not None:
         rw = config.reward  # (the residual penalty's scale is the residual wrapper's)
         venv = TrainingReward(venv, tracking=rw.tracking, e0=rw.e0, effort=rw.effort, effort_weight=rw.effort_weight,
-                              weights=core.reward_weights, dt=core.control_dt)  # fmt: skip
+                              weights=cores[0].reward_weights, dt=cores[0].control_dt,
+                              groups=None if mix is None else mix.sizes)  # fmt: skip
     return venv
 
 
+TRAINING_INFO_KEYS = (
+    "error_function",
+    "reward_effort",
+    "reward_rate",
+    "reward_termination",
+    "disturbance_torque",
+    "time",
+)
+"""The natives' step infos that the training wrappers read (a task mix merges only these, and the final ones)."""
+
+
 def make_training_env(config: Config, num_envs: int | None = None) -> Any:
-    """``VecNormalize(VecMonitor(SB3VecEnv(env)))`` (not yet seeded), ``env`` one :func:`_training_part` or, with
-    a suite, a :class:`train.envs.TaskMixVectorEnv` of one part per task (the envs split evenly)."""
+    """``VecNormalize(VecMonitor(SB3VecEnv(env)))`` (not yet seeded), ``env`` the :func:`_training_stack` over one
+    native env or, with a suite, over a :class:`train.envs.TaskMixVectorEnv` of one native env per task (the envs
+    split evenly)."""
+    from gymnasium.vector import AutoresetMode
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from train.envs import TaskMixVectorEnv, split_envs
@@ -247,14 +278,16 @@ def make_training_env(config: Config, num_envs: int | None = None) -> Any:
 
     n = num_envs or config.env.n_envs
     tasks = config.env.suite_tasks()
+    same_step, privileged = AutoresetMode.SAME_STEP, config.privileged_critic
     if tasks:
-        parts = [_training_part(config, k, t) for t, k in zip(tasks, split_envs(n, len(tasks)), strict=True)]
-        venv = TaskMixVectorEnv(parts, info_keys=())  # (SB3 reads no info of ours: see SB3VecEnv's info_keys)
+        natives = [make_native_env(config, k, same_step, t, privileged=privileged)
+                   for t, k in zip(tasks, split_envs(n, len(tasks)), strict=True)]  # fmt: skip
+        native = TaskMixVectorEnv(natives, info_keys=TRAINING_INFO_KEYS)
     else:
-        venv = _training_part(config, n, None)
+        native = make_native_env(config, n, same_step, None, privileged=privileged)
     norm = config.normalize
     return VecNormalize(
-        VecMonitor(SB3VecEnv(venv, info_keys=())),  # (SB3 reads no info of ours: no per-env copies)
+        VecMonitor(SB3VecEnv(_training_stack(config, native), info_keys=())),  # (SB3 reads no info of ours)
         norm_obs=norm.obs,
         norm_reward=norm.reward,
         clip_obs=norm.clip_obs,

@@ -6,16 +6,18 @@ task's episodes, all started together, sees a narrow slice of them. The pieces h
 each a Gymnasium ``VectorEnv`` over batched arrays (per-env Python work only for the few envs whose episode ends):
 
 * :class:`TaskMixVectorEnv` concatenates several vector envs (one per suite task) into one batch, so that every
-  rollout holds every task; :func:`split_envs` shares ``n_envs`` among them;
+  rollout holds every task; :func:`split_envs` shares ``n_envs`` among them; the wrappers below then run once
+  over all its rows, each row with its own task's constants (its core's), and a base controller for all of them is
+  one controller with per-env nominal parameters or a ``baselines.base.ControllerBlocks``;
 * :class:`StaggeredStarts` truncates the first episode of each env after a random number of steps, so that envs
   reset together drift apart and every rollout holds the same mix of episode phases;
 * :class:`CriticFeatures` appends privileged, critic-only entries (rotor speeds, efficiencies, disturbance,
   event flags, episode phase) after the actor's inputs, and optionally moves the privileged inertia entries there;
 * :class:`TrainingReward` replaces the env's reward by a training reward built from the step's reward terms.
 
-A training stack for one task, innermost first: ``QuadSO3TrackVectorEnv(..., autoreset_mode="same_step")`` ->
-:class:`StaggeredStarts` -> ``quad_env.wrappers.ResidualActionWrapper`` -> :class:`CriticFeatures` ->
-:class:`TrainingReward`; then :class:`TaskMixVectorEnv` over the tasks' stacks and ``train.sb3_vec.SB3VecEnv``.
+The training stack, innermost first: ``QuadSO3TrackVectorEnv(..., autoreset_mode="same_step")`` (one per task,
+in a :class:`TaskMixVectorEnv`) -> :class:`StaggeredStarts` -> ``quad_env.wrappers.ResidualActionWrapper`` ->
+:class:`CriticFeatures` -> :class:`TrainingReward` -> ``train.sb3_vec.SB3VecEnv``.
 """
 
 from __future__ import annotations
@@ -152,7 +154,9 @@ class TaskMixVectorEnv(VectorEnv):
     :param info_keys: the step infos' keys to merge (None: all; the final observations always): merging is a
         cost on every step, and a trainer that reads none of them passes ``()``.
 
-    ``envs`` (the list) and ``slices`` (the rows of each) are attributes. The observation space is the union of
+    ``envs`` (the list), ``sizes`` and ``slices`` (the rows of each) are attributes, and :attr:`cores` the sub-envs'
+    TrackingCores (for a mix of native envs): what the wrappers over the whole mix read, one core per block of rows
+    (``baselines.base.nominal_parameters``, :class:`CriticFeatures`). The observation space is the union of
     theirs (elementwise min of the lows, max of the highs). ``step`` splits the actions by rows, steps every
     sub-env and concatenates observations, rewards, terminations and truncations; the infos are merged with
     :func:`merge_infos` (a key that a sub-env lacks is masked False in its rows).
@@ -197,6 +201,15 @@ class TaskMixVectorEnv(VectorEnv):
         self.action_space = batch_space(act, self.num_envs)
         self._last_obs: list[np.ndarray | None] = [None] * len(envs)
         self.info_keys = None if info_keys is None else frozenset(info_keys) | _FINAL
+
+    @property
+    def cores(self) -> list[Any]:
+        """The TrackingCore of each sub-env (``env.unwrapped.core``), in row order; AttributeError if a sub-env is
+        not a quad_env env."""
+        cores = [getattr(env.unwrapped, "core", None) for env in self.envs]
+        if any(core is None for core in cores):
+            raise AttributeError("TaskMixVectorEnv.cores: every sub-env must be a quad_env vector env")
+        return cores
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
@@ -373,8 +386,39 @@ DISTURBANCE_BOUND = 10.0
 """``disturbance_torque`` (in units of ``max_torque``) is clipped to ``[-DISTURBANCE_BOUND, DISTURBANCE_BOUND]``."""
 
 
-def _capture(core: Any, disturbance: np.ndarray) -> dict[str, np.ndarray]:
-    """The core's state that the features read, copied (one record per step)."""
+class _Rows:
+    """One TrackingCore, or several as consecutive blocks of rows (a task mix), as :class:`CriticFeatures` reads
+    them: the state of all rows, each row's constants, and what the blocks share."""
+
+    def __init__(self, cores: Sequence[Any]):
+        self.cores = list(cores)
+        first = self.cores[0]
+        for name in ("obs_dim", "privileged", "control_dt"):
+            values = {getattr(core, name) for core in self.cores}
+            if len(values) > 1:
+                raise ValueError(f"core: the cores must share {name}, got {sorted(values)}")
+        self.obs_dim, self.privileged, self.control_dt = first.obs_dim, first.privileged, first.control_dt
+
+        def per_row(value: Any, width: int | None = None) -> np.ndarray:
+            tail = (width,) if width else ()
+            return np.concatenate(
+                [np.broadcast_to(np.asarray(value(c), np.float64), (c.num_envs, *tail)) for c in self.cores]
+            )
+
+        self.hover_speed = per_row(lambda c: c.task.actuator.hover_speed)[:, None]  # (N, 1) rad/s
+        self.speed_high = max(c.task.actuator.speed_range[1] / c.task.actuator.hover_speed for c in self.cores)
+        self.max_torque = per_row(lambda c: c.max_torque, 3)  # (N, 3) N m
+        self.episode_steps = per_row(lambda c: c.max_episode_steps or 0)  # (N,), 0: no time limit
+
+    def capture(self, disturbance: np.ndarray) -> dict[str, np.ndarray]:
+        """The state that the features read, copied (one record per step), with ``disturbance`` (N, 3)."""
+        parts = [_capture(core) for core in self.cores]
+        record = parts[0] if len(parts) == 1 else {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+        record["disturbance_torque"] = disturbance
+        return record
+
+
+def _capture(core: Any) -> dict[str, np.ndarray]:
     events = core.event_times()
     return {
         "time": core.time.copy(),
@@ -382,7 +426,6 @@ def _capture(core: Any, disturbance: np.ndarray) -> dict[str, np.ndarray]:
         "rotor_speed": core.rotor_speed.copy(),
         "fault_time": core.fault_time.copy(),
         "rotor_efficiency": core.rotor_efficiency.copy(),
-        "disturbance_torque": disturbance,
         "events": np.stack([events["gust_time"], events["rotor_fault_time"], events["slosh_time"]], axis=1),
     }
 
@@ -390,8 +433,12 @@ def _capture(core: Any, disturbance: np.ndarray) -> dict[str, np.ndarray]:
 class CriticFeatures(VectorWrapper):
     """Privileged, critic-only entries appended to the observation, from the core's public state.
 
-    :param env: a vector env over a native quad_env env (normally the residual wrapper), either autoreset mode.
-    :param core: the env's :class:`quad_env.core.TrackingCore` (default: ``env.unwrapped.core``).
+    :param env: a vector env over a native quad_env env or a task mix of them (normally the residual wrapper),
+        either autoreset mode.
+    :param core: the env's :class:`quad_env.core.TrackingCore`, or a sequence of cores, one per consecutive block
+        of rows (in row order; their ``num_envs`` sum to the env's), which must share ``obs_dim``, ``privileged``
+        and ``control_dt`` (default: ``env.unwrapped.core``, or a task mix's ``env.unwrapped.cores``). Each row's
+        features use its own core's constants (hover speed, ``max_torque``, ``max_episode_steps``).
     :param move_privileged: move the privileged entries of the raw observation (``privileged=True``:
         ``quad_env.core.PRIVILEGED_LAYOUT``, the true ``J`` and ``dJ/dt``) from their place to the critic-only
         block, so that the actor's inputs are a prefix of the observation.
@@ -402,7 +449,8 @@ class CriticFeatures(VectorWrapper):
     the observation space):
 
     * ``rotor_speed``: ``core.rotor_speed / hover_speed`` of the task (the speed that carries the vehicle: 1 at
-      hover, and always 1 without the rotor model); bounds ``[0, speed_range[1] / hover_speed]``;
+      hover, and always 1 without the rotor model); bounds ``[0, speed_range[1] / hover_speed]`` (the largest over
+      the cores);
     * ``rotor_efficiency``: ``core.rotor_efficiency`` from ``core.fault_time`` on, 1 before; ``[0, 1]``;
     * ``disturbance_torque``: ``info["disturbance_torque"] / max_torque`` of the last step, 0 in an episode's first
       observation; clipped to ``[-DISTURBANCE_BOUND, DISTURBANCE_BOUND]``;
@@ -422,15 +470,24 @@ class CriticFeatures(VectorWrapper):
 
     def __init__(self, env: VectorEnv, core: Any = None, move_privileged: bool = False):
         super().__init__(env)
-        self.core = core if core is not None else getattr(env.unwrapped, "core", None)
-        if self.core is None:
-            raise ValueError("core must be given: env.unwrapped has no TrackingCore 'core'")
+        if core is None:
+            unwrapped = env.unwrapped
+            core = getattr(unwrapped, "core", None)
+            core = getattr(unwrapped, "cores", None) if core is None else core
+        if core is None:
+            raise ValueError("core must be given: env.unwrapped has no TrackingCore 'core' (nor a task mix's 'cores')")
+        cores = list(core) if isinstance(core, Sequence) else [core]
+        if not cores or sum(c.num_envs for c in cores) != self.num_envs:
+            raise ValueError(f"core: the cores' num_envs must sum to the env's {self.num_envs}, got "
+                             f"{[c.num_envs for c in cores]}")  # fmt: skip
+        self.core = cores[0] if len(cores) == 1 else cores
+        self._rows = rows = _Rows(cores)
         space = env.single_observation_space
-        if not isinstance(space, spaces.Box) or len(space.shape) != 1 or space.shape[0] < self.core.obs_dim:
+        if not isinstance(space, spaces.Box) or len(space.shape) != 1 or space.shape[0] < rows.obs_dim:
             raise ValueError(f"env must have a 1-d Box observation starting with the raw one, got {space}")
         if not isinstance(move_privileged, bool):
             raise ValueError(f"move_privileged must be True or False, got {move_privileged!r}")
-        if move_privileged and not self.core.privileged:
+        if move_privileged and not rows.privileged:
             raise ValueError("move_privileged=True needs an env built with privileged=True")
         self._same_step = _autoreset_mode(env) == AutoresetMode.SAME_STEP
         dim = space.shape[0]
@@ -445,10 +502,9 @@ class CriticFeatures(VectorWrapper):
         self.privileged_dim = int(moved.size)
         self.critic_dim = CRITIC_DIM
         self._order = np.concatenate([kept, moved]).astype(np.int64)
-        act = self.core.task.actuator
         low = np.zeros(CRITIC_DIM, np.float32)
         high = np.ones(CRITIC_DIM, np.float32)
-        high[CRITIC_LAYOUT["rotor_speed"]] = max(1.0, act.speed_range[1] / act.hover_speed)
+        high[CRITIC_LAYOUT["rotor_speed"]] = max(1.0, rows.speed_high)
         low[CRITIC_LAYOUT["disturbance_torque"]] = -DISTURBANCE_BOUND
         high[CRITIC_LAYOUT["disturbance_torque"]] = DISTURBANCE_BOUND
         high[CRITIC_LAYOUT["time_since_event"]] = EVENT_HORIZON
@@ -463,24 +519,28 @@ class CriticFeatures(VectorWrapper):
 
     # -- features ------------------------------------------------------------------------------------------------
 
-    def features(self, record: Mapping[str, np.ndarray]) -> np.ndarray:
-        """The features ``(n, critic_dim)`` float32 of a record of the core's state (see the class docstring)."""
-        core = self.core
+    def features(self, record: Mapping[str, np.ndarray], rows: np.ndarray | None = None) -> np.ndarray:
+        """The features ``(n, critic_dim)`` float32 of a record of the cores' state (see the class docstring), for
+        every env or, with ``rows`` (indices), for those envs (the record then holds their rows only)."""
+        const = self._rows
+        hover, max_torque, limit = const.hover_speed, const.max_torque, const.episode_steps
+        if rows is not None:
+            hover, max_torque, limit = hover[rows], max_torque[rows], limit[rows]
         time = record["time"]
         n = time.shape[0]
         out = np.empty((n, CRITIC_DIM), dtype=np.float64)
-        out[:, CRITIC_LAYOUT["rotor_speed"]] = record["rotor_speed"] / core.task.actuator.hover_speed
+        out[:, CRITIC_LAYOUT["rotor_speed"]] = record["rotor_speed"] / hover
         faulted = time >= record["fault_time"]
         out[:, CRITIC_LAYOUT["rotor_efficiency"]] = np.where(faulted[:, None], record["rotor_efficiency"], 1.0)
-        out[:, CRITIC_LAYOUT["disturbance_torque"]] = record["disturbance_torque"] / core.max_torque
+        out[:, CRITIC_LAYOUT["disturbance_torque"]] = record["disturbance_torque"] / max_torque
         events = record["events"]
         happened = time[:, None] >= events
         out[:, CRITIC_LAYOUT["event_flags"]] = happened
         latest = np.max(np.where(happened, events, -np.inf), axis=1)
         since = np.where(np.isfinite(latest), time - latest, EVENT_HORIZON)
         out[:, CRITIC_LAYOUT["time_since_event"]] = since[:, None]
-        limit = core.max_episode_steps
-        out[:, CRITIC_LAYOUT["elapsed"]] = (record["steps"] / limit)[:, None] if limit else 0.0
+        elapsed = np.divide(record["steps"], limit, out=np.zeros(n), where=limit > 0)
+        out[:, CRITIC_LAYOUT["elapsed"]] = elapsed[:, None]
         return np.clip(out, self.feature_low, self.feature_high).astype(np.float32)
 
     def _extend(self, obs: np.ndarray, feats: np.ndarray) -> np.ndarray:
@@ -494,7 +554,7 @@ class CriticFeatures(VectorWrapper):
         dist = np.zeros((self.num_envs, 3))
         if self._record is not None:
             dist[~mask] = self._record["disturbance_torque"][~mask]
-        self._record = _capture(self.core, dist)
+        self._record = self._rows.capture(dist)
         return self._extend(obs, self.features(self._record)), info
 
     def step(self, actions: np.ndarray):
@@ -507,7 +567,7 @@ class CriticFeatures(VectorWrapper):
         if self._same_step:
             valid = valid & ~done  # a new episode's first observation
         dist = np.where(valid[:, None], np.asarray(info.get("disturbance_torque", np.zeros((n, 3)))), 0.0)
-        previous, self._record = self._record, _capture(self.core, dist)
+        previous, self._record = self._record, self._rows.capture(dist)
         ext = self._extend(obs, self.features(self._record))
         final_mask = np.asarray(info.get("_final_obs", np.zeros(n, dtype=bool)), dtype=bool)
         if "final_obs" in info and final_mask.any():
@@ -526,9 +586,9 @@ class CriticFeatures(VectorWrapper):
 
         record = {key: value[idx] for key, value in previous.items()}
         record["steps"] = record["steps"] + 1
-        record["time"] = last("time", record["time"] + self.core.control_dt)
+        record["time"] = last("time", record["time"] + self._rows.control_dt)
         record["disturbance_torque"] = last("disturbance_torque", np.zeros((idx.size, 3)))
-        feats = self.features(record)
+        feats = self.features(record, idx)
         rows = np.stack([np.asarray(info["final_obs"][i], dtype=np.float32) for i in idx])
         extended = self._extend(rows, feats)
         out = np.full(self.num_envs, None, dtype=object)
@@ -579,12 +639,12 @@ class TrainingReward(VectorWrapper):
         ``"log"``: ``-w_tracking * e0 * log(1 + e / e0)``, the same slope ``-w_tracking`` at ``e = 0`` and never
         larger in magnitude than ``"error"`` (``log(1 + x) <= x``), growing only logarithmically beyond ``e0``:
         robust to the large errors of transients and failures, which would otherwise dominate the returns;
-        ``"relative"``: ``-w_tracking * e / e_bar``, with ``e_bar`` a running mean of this env's batch's ``e``
+        ``"relative"``: ``-w_tracking * e / e_bar``, with ``e_bar`` a running mean of ``e`` over a group of envs
         (the mean over its envs on each step, averaged with weight :data:`RELATIVE_DECAY` per step; the first
-        step's mean to begin with). The benchmark scores each task by log-ratios of IAEs, and
-        ``d log(IAE) = d IAE / IAE``: dividing by the task's own error level makes a relative improvement count
-        the same on every task of a mix (one such wrapper per task part), where ``"error"`` lets the tasks with
-        large errors outweigh the others.
+        step's mean to begin with), one per group of ``groups``. The benchmark scores each task by log-ratios of
+        IAEs, and ``d log(IAE) = d IAE / IAE``: dividing by the task's own error level makes a relative improvement
+        count the same on every task of a mix (one group per task), where ``"error"`` lets the tasks with large
+        errors outweigh the others.
     :param e0: scale of the log (> 0, at most 2, the largest ``e``); where the log bends.
     :param effort: ``"action"``: the env's ``reward_effort`` (``-w_effort |a|^2`` of the applied action, base plus
         residual); ``"residual"``: ``-w_effort * (3 / m) * sum_k (scale * clip(r_k, -1, 1))^2`` over the ``m``
@@ -598,6 +658,9 @@ class TrainingReward(VectorWrapper):
         (default: the env core's ``reward_weights``). The rate and termination terms are the env's
         (``reward_rate``, ``reward_termination``), with the env's weights.
     :param dt: control step (s; default the core's): ``info["train_iae"] = e * dt``, the IAE increment, for logs.
+    :param groups: ``"relative"``'s groups, the row counts of consecutive blocks of envs (summing to ``num_envs``;
+        a task mix's ``sizes``, one block per task); default one group of every env. :attr:`error_level` holds
+        their ``e_bar`` (``(len(groups),)``; None before the first step).
 
     ``info`` gets ``train_reward_<term>`` for each of :data:`REWARD_TERMS` and ``train_iae`` (arrays over the envs,
     with ``_`` masks; also in ``final_info`` for done envs). Rows whose step info is masked out (NEXT_STEP's reset
@@ -614,8 +677,12 @@ class TrainingReward(VectorWrapper):
         scale: float | None = None,
         weights: RewardWeights | Mapping[str, float] | None = None,
         dt: float | None = None,
+        groups: Sequence[int] | None = None,
     ):
         super().__init__(env)
+        sizes = [self.num_envs] if groups is None else [_int("groups[]", g, 1) for g in groups]
+        if sum(sizes) != self.num_envs:
+            raise ValueError(f"groups must sum to num_envs = {self.num_envs}, got {list(groups or [])}")
         if tracking not in TRACKING_MODES:
             raise ValueError(f"tracking must be one of {', '.join(map(repr, TRACKING_MODES))}, got {tracking!r}")
         if effort not in EFFORT_MODES:
@@ -643,7 +710,11 @@ class TrainingReward(VectorWrapper):
             weights.effort if effort_weight is None else _real("effort_weight", effort_weight, 0.0, MAX_REWARD_WEIGHT)
         )
         self._effort_factor = 1.0
-        self.error_level: float | None = None  # e_bar of "relative"
+        self.groups = sizes
+        self._starts = np.cumsum([0, *sizes[:-1]])
+        self._group_sizes = np.asarray(sizes, dtype=np.float64)
+        self._row_group = np.repeat(np.arange(len(sizes)), sizes)
+        self.error_level: np.ndarray | None = None  # e_bar of "relative", one per group
         if effort == "action" and effort_weight is not None:
             env_weight = (core.reward_weights if core is not None else weights).effort
             if env_weight <= 0:
@@ -653,14 +724,16 @@ class TrainingReward(VectorWrapper):
                 )
             self._effort_factor = self.effort_weight / env_weight
 
-    def _update_level(self, e: np.ndarray) -> float:
-        """The running mean error ``e_bar`` of ``"relative"``, updated with this step's batch mean."""
-        mean = float(np.mean(e)) if e.size else 0.0
-        if np.isfinite(mean):
-            self.error_level = mean if self.error_level is None else (
-                (1.0 - RELATIVE_DECAY) * self.error_level + RELATIVE_DECAY * mean
-            )  # fmt: skip
-        return max(self.error_level or 0.0, 1e-12)
+    def _update_level(self, e: np.ndarray) -> np.ndarray:
+        """The running mean errors ``e_bar`` of ``"relative"`` per row (its group's), updated with this step's group
+        means; a group whose mean is not finite keeps its level."""
+        mean = np.add.reduceat(e, self._starts) / self._group_sizes
+        if self.error_level is None:
+            self.error_level = np.full(mean.shape, np.nan)
+        level = self.error_level
+        blended = np.where(np.isnan(level), mean, (1.0 - RELATIVE_DECAY) * level + RELATIVE_DECAY * mean)
+        self.error_level = np.where(np.isfinite(mean), blended, level)
+        return np.maximum(np.nan_to_num(self.error_level, nan=0.0), 1e-12)[self._row_group]
 
     def terms(self, info: Mapping[str, Any], actions: np.ndarray) -> dict[str, np.ndarray]:
         """The reward terms ``{term: (N,)}`` of a step from its info and the action passed to :meth:`step`."""
