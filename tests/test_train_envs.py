@@ -489,6 +489,42 @@ def test_reward_relative_tracking_per_group():
         TrainingReward(native(5), tracking="relative", groups=[5, 0])
 
 
+def test_reward_paired_terms_are_the_formulas():
+    step = {"reward_rate": np.zeros(3), "reward_termination": np.zeros(3), "reward_effort": np.zeros(3)}
+    e, e_base = np.array([1e-3, 4e-3, 2e-2]), np.array([2e-3, 4e-3, 1e-2])
+    info = {**step, "error_function": e, "base_error_function": e_base,
+            "_base_error_function": np.array([True, True, False])}  # fmt: skip
+    paired_base = np.where(info["_base_error_function"], e_base, e)  # masked out: no pairing, term 0
+    error = TrainingReward(native(3), tracking="error", paired=True).terms(info, np.zeros((3, 3)))["tracking"]
+    np.testing.assert_allclose(error, -50.0 * (e - paired_base), rtol=1e-12)
+    log = TrainingReward(native(3), tracking="log", e0=1e-3, paired=True).terms(info, np.zeros((3, 3)))["tracking"]
+    np.testing.assert_allclose(log, -50.0 * 1e-3 * (np.log1p(e / 1e-3) - np.log1p(paired_base / 1e-3)), rtol=1e-12)
+    relative = TrainingReward(native(3), tracking="relative", paired=True).terms(info, np.zeros((3, 3)))["tracking"]
+    np.testing.assert_allclose(relative, -50.0 * (e - paired_base) / e.mean(), rtol=1e-12)
+    assert relative[1] == 0.0 and relative[2] == 0.0 and relative[0] > 0  # better than the base: positive
+    with pytest.raises(ValueError, match="paired=True needs info\\['base_error_function'\\]"):
+        TrainingReward(native(3), paired=True).terms({**step, "error_function": e}, np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="paired must be True or False"):
+        TrainingReward(native(3), paired=1)
+
+
+def test_base_shadow_refuses_a_twin_built_otherwise():
+    from baselines import PDCompensator
+    from train.envs import BaseShadow
+
+    env = TaskMixVectorEnv([suite_env("gust", 2), suite_env("nominal", 1)])
+    with pytest.raises(ValueError, match=r"twin must have env's blocks of envs: \[1, 2\] != \[2, 1\]"):
+        BaseShadow(env, TaskMixVectorEnv([suite_env("gust", 1), suite_env("nominal", 2)]), PDCompensator.from_env(env))
+    twin = TaskMixVectorEnv([suite_env("gust", 2), suite_env("slosh", 1)])
+    with pytest.raises(ValueError, match="twin's block 1 is not built as env's"):
+        BaseShadow(env, twin, PDCompensator.from_env(env))
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        BaseShadow(native(2, mode=AutoresetMode.NEXT_STEP), native(2), PDCompensator.from_env(native(2)))
+    shadow = BaseShadow(native(2), native(2), PDCompensator.from_env(native(2)))
+    with pytest.raises(RuntimeError, match="call reset"):
+        shadow.step(np.zeros((2, 3), np.float32))
+
+
 def test_nominal_parameters_of_a_task_mix_are_per_row():
     from baselines.base import nominal_parameters
 

@@ -183,6 +183,37 @@ def test_the_training_env_runs_each_wrapper_once_and_equals_the_per_task_stacks(
     slow.close()
 
 
+def test_a_paired_reward_is_zero_for_the_base_on_every_episode():
+    # The twin flies each episode with the base alone, on the same draws: with a zero residual (the base itself)
+    # the two fly the same, through staggered cuts, time limits and events, and the paired term is exactly 0.
+    cfg = tiny(Path("runs"), "env.tasks=[rotor_fault, gust, slosh]", "env.n_envs=6", "algo.batch_size=32",
+               "privileged_critic=true", "reward={tracking: relative, effort: residual, paired: true}")  # fmt: skip
+    env = common.make_training_env(cfg)
+    top = env.venv.venv.venv  # TrainingReward(CriticFeatures(ResidualActionWrapper(StaggeredStarts(BaseShadow))))
+    shadow = top.env.env.env.env
+    assert type(shadow).__name__ == "BaseShadow" and top.paired
+    top.reset(seed=5)
+    cores = shadow.env.unwrapped.cores
+    ends = 0
+    for _ in range(60):
+        _, _, terminated, truncated, info = top.step(np.zeros((6, 9), np.float32))
+        np.testing.assert_array_equal(info["train_reward_tracking"], 0.0)
+        np.testing.assert_array_equal(info["base_error_function"], info["error_function"])
+        np.testing.assert_array_equal(shadow.twin_observation, np.concatenate([c.last_observation for c in cores]))
+        ends += int(np.sum(terminated | truncated))
+    assert ends >= 6  # (every env's first episode is cut, then 40-step episodes)
+    _, _, _, _, info = top.step(np.full((6, 9), 0.8, np.float32))  # gains x 1.7: the policy's own effect
+    assert np.all(info["train_reward_tracking"] != 0.0)
+    e, e_base = info["error_function"], info["base_error_function"]
+    np.testing.assert_allclose(info["train_reward_tracking"], -50.0 * (e - e_base) / np.repeat(top.error_level, 2))
+    env.close()
+
+
+def test_a_paired_reward_needs_a_residual():
+    with pytest.raises(ConfigError, match=r"reward\.paired: needs a residual section"):
+        tiny(Path("runs"), "residual=null", "reward={effort: none, paired: true}")
+
+
 def test_validation_objective_uses_validation_seeds_per_task():
     cfg = tiny(Path("runs"))
     objective = common.validation_objective(cfg)

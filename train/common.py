@@ -233,14 +233,17 @@ def critic_dim(config: Config) -> int:
     return sum(s.stop - s.start for s in PRIVILEGED_LAYOUT.values()) + CRITIC_DIM  # (moved, then the features)
 
 
-def _training_stack(config: Config, venv: Any) -> Any:
-    """The training env over ``venv`` (native SAME_STEP envs: one, or a task mix of them): staggered starts ->
-    residual -> critic's entries -> training reward, as the config asks, each wrapper once over all rows."""
+def _training_stack(config: Config, venv: Any, twin: Any = None) -> Any:
+    """The training env over ``venv`` (native SAME_STEP envs: one, or a task mix of them): with ``twin`` (an env
+    built as ``venv``, for ``reward.paired``) the base's shadow -> staggered starts -> residual -> critic's entries
+    -> training reward, as the config asks, each wrapper once over all rows."""
     from quad_env.wrappers import ResidualActionWrapper
-    from train.envs import CriticFeatures, StaggeredStarts, TaskMixVectorEnv, TrainingReward
+    from train.envs import BaseShadow, CriticFeatures, StaggeredStarts, TaskMixVectorEnv, TrainingReward
 
     mix = venv if isinstance(venv, TaskMixVectorEnv) else None
     cores = mix.cores if mix is not None else [venv.unwrapped.core]
+    if twin is not None:
+        venv = BaseShadow(venv, twin, _make_base(config, twin))
     if config.env.stagger:
         venv = StaggeredStarts(venv, max_steps=max(c.max_episode_steps or 0 for c in cores), seed=config.seed)
     if config.residual is not None:
@@ -251,7 +254,7 @@ def _training_stack(config: Config, venv: Any) -> Any:
         rw = config.reward  # (the residual penalty's scale is the residual wrapper's)
         venv = TrainingReward(venv, tracking=rw.tracking, e0=rw.e0, effort=rw.effort, effort_weight=rw.effort_weight,
                               weights=cores[0].reward_weights, dt=cores[0].control_dt,
-                              groups=None if mix is None else mix.sizes)  # fmt: skip
+                              groups=None if mix is None else mix.sizes, paired=rw.paired)  # fmt: skip
     return venv
 
 
@@ -279,15 +282,19 @@ def make_training_env(config: Config, num_envs: int | None = None) -> Any:
     n = num_envs or config.env.n_envs
     tasks = config.env.suite_tasks()
     same_step, privileged = AutoresetMode.SAME_STEP, config.privileged_critic
-    if tasks:
-        natives = [make_native_env(config, k, same_step, t, privileged=privileged)
-                   for t, k in zip(tasks, split_envs(n, len(tasks)), strict=True)]  # fmt: skip
-        native = TaskMixVectorEnv(natives, info_keys=TRAINING_INFO_KEYS)
-    else:
-        native = make_native_env(config, n, same_step, None, privileged=privileged)
+
+    def natives() -> Any:
+        if not tasks:
+            return make_native_env(config, n, same_step, None, privileged=privileged)
+        parts = [make_native_env(config, k, same_step, t, privileged=privileged)
+                 for t, k in zip(tasks, split_envs(n, len(tasks)), strict=True)]  # fmt: skip
+        return TaskMixVectorEnv(parts, info_keys=TRAINING_INFO_KEYS)
+
+    paired = config.reward is not None and config.reward.paired
+    stack = _training_stack(config, natives(), twin=natives() if paired else None)
     norm = config.normalize
     return VecNormalize(
-        VecMonitor(SB3VecEnv(_training_stack(config, native), info_keys=())),  # (SB3 reads no info of ours)
+        VecMonitor(SB3VecEnv(stack, info_keys=())),  # (SB3 reads no info of ours)
         norm_obs=norm.obs,
         norm_reward=norm.reward,
         clip_obs=norm.clip_obs,

@@ -640,6 +640,9 @@ class RewardConfig(StrictModel):
     # "action": the env's penalty on the applied action (base + residual); "residual": on the residual only
     effort: Literal["action", "residual", "none"] = "residual"
     effort_weight: Annotated[pydantic.FiniteFloat, _range(0)] | None = None  # None: the env's effort weight
+    # true: the tracking term against the base's error on the same episode (a twin env flies it with the base
+    # alone, train.envs.BaseShadow): zero for the base, positive where the policy beats it
+    paired: bool = False
 
 
 class AlgoConfig(StrictModel):
@@ -767,6 +770,8 @@ class Config(StrictModel):
             errors.append((("env", "kwargs", "privileged"), "the actor must not see the true inertia", True))
         if self.reward is not None and self.reward.effort == "residual" and self.residual is None:
             errors.append((("reward", "effort"), "'residual' needs a residual section", "residual"))
+        if self.reward is not None and self.reward.paired and self.residual is None:
+            errors.append((("reward", "paired"), "needs a residual section (the base to pair with)", True))
         if self.residual is not None and self.residual.mode == "structured":
             base = resolve_name(self.residual.base)
             if not getattr(base, "supports_structured", False):

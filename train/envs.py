@@ -38,6 +38,7 @@ __all__ = [
     "CRITIC_LAYOUT",
     "DISTURBANCE_BOUND",
     "EVENT_HORIZON",
+    "BaseShadow",
     "CriticFeatures",
     "StaggeredStarts",
     "TaskMixVectorEnv",
@@ -358,6 +359,109 @@ def _with_final(info: Mapping[str, Any], last_obs: np.ndarray, cut: np.ndarray, 
     return info
 
 
+# -- the base on the same episodes ---------------------------------------------------------------------------------
+
+
+class BaseShadow(VectorWrapper):
+    """The base controller alone on a twin of each env, on the same random numbers: the error it makes on the
+    episode that the policy flies, for a paired reward (:class:`TrainingReward`'s ``paired``).
+
+    Why: the score compares controllers per episode, on the same seeds; in training, one episode's return differs
+    from another's mostly by its draw (payload, events, sensor noise), not by the policy. The twin flies every
+    episode that the env flies with the base alone -- the same initial state, payload, events and noise, since a
+    quad_env env draws an episode and its noise from its own per-env generator -- so ``e - e_base`` is the policy's
+    own effect on the episode, and its expectation over episodes the same as ``e``'s up to a constant (the base's
+    error does not depend on the policy): an unbiased and much less noisy training signal.
+
+    :param env: a native quad_env vector env in SAME_STEP autoreset mode, or a :class:`TaskMixVectorEnv` of them.
+    :param twin: an env built exactly as ``env`` (same tasks, env counts and arguments); the wrapper resets it
+        whenever ``env`` is reset (same seeds and masks) and whenever an episode of ``env`` ends, and steps its cores
+        directly (so that it never ends an episode by itself).
+    :param base: the base controller over all rows (its own instance: its state is the twin's), e.g.
+        ``baselines.base.Controller.from_env(twin)``; called on the twin's observations once per step.
+
+    ``info["base_error_function"]`` (``_base_error_function`` mask) holds the twin's ``e`` (eq 69) after the step,
+    also in ``final_info`` for the episodes that ended. A row whose twin left the finite range (its base action is
+    not finite) is masked out until its episode ends. ``twin_observation`` is the twin's current observation.
+    """
+
+    def __init__(self, env: VectorEnv, twin: VectorEnv, base: Any):
+        super().__init__(env)
+        if _autoreset_mode(env) != AutoresetMode.SAME_STEP:
+            raise ValueError(f"env must be in AutoresetMode.SAME_STEP, got {env.metadata.get('autoreset_mode')!r}")
+        mine, theirs = _blocks(env), _blocks(twin)
+        if [c.num_envs for c in mine] != [c.num_envs for c in theirs]:
+            raise ValueError("twin must have env's blocks of envs: "
+                             f"{[c.num_envs for c in theirs]} != {[c.num_envs for c in mine]}")  # fmt: skip
+        for j, (a, b) in enumerate(zip(mine, theirs, strict=True)):
+            if a.task != b.task or a.max_torque.tolist() != b.max_torque.tolist() or a.control_dt != b.control_dt:
+                raise ValueError(f"twin's block {j} is not built as env's (task, max_torque or control_dt differ)")
+        from quad_env.wrappers import base_reset_hook
+
+        self.twin, self.base = twin, base
+        self._cores = theirs
+        self._reset_hook = base_reset_hook(base)
+        self.valid = np.ones(self.num_envs, dtype=bool)
+        self.twin_observation: np.ndarray | None = None
+
+    def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.twin.reset(seed=seed, options=options)
+        self._new_episodes(_mask(options, self.num_envs))
+        return obs, info
+
+    def step(self, actions: np.ndarray):
+        if self.twin_observation is None:
+            raise RuntimeError("BaseShadow: call reset() before step()")
+        obs, reward, terminated, truncated, info = self.env.step(actions)
+        base_action = np.asarray(self.base(self.twin_observation), dtype=np.float64)
+        finite = np.all(np.isfinite(base_action), axis=1)
+        self.valid &= finite
+        base_action = np.where(finite[:, None], base_action, 0.0)
+        rows = np.cumsum([0, *[c.num_envs for c in self._cores]])
+        e_base = np.concatenate([core.step(base_action[lo:hi])[4]["error_function"]
+                                 for core, lo, hi in zip(self._cores, rows[:-1], rows[1:], strict=True)])  # fmt: skip
+        info = dict(info)
+        info["base_error_function"], info["_base_error_function"] = e_base, self.valid.copy()
+        done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
+        if "final_info" in info:
+            final = dict(info["final_info"])
+            final["base_error_function"] = e_base
+            final["_base_error_function"] = np.asarray(info["_final_info"], dtype=bool) & self.valid
+            info["final_info"] = final
+        if done.any():
+            self.twin.reset(options={"reset_mask": done})
+            self._new_episodes(done)
+        else:
+            self._observe()
+        return obs, reward, terminated, truncated, info
+
+    def _observe(self) -> None:
+        # (the cores' own observations: the twin env's reset returns stale rows for blocks it does not reset, since
+        # its cores are stepped here, not through it)
+        self.twin_observation = np.concatenate([core.last_observation for core in self._cores])
+
+    def _new_episodes(self, mask: np.ndarray) -> None:
+        self._observe()
+        self.valid[mask] = True
+        if self._reset_hook is not None and mask.any():
+            self._reset_hook(mask.copy())
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.twin.close(**kwargs)
+
+
+def _blocks(env: VectorEnv) -> list[Any]:
+    """The TrackingCores of a native env (one) or of a task mix (one per block), in row order."""
+    unwrapped = env.unwrapped
+    if isinstance(unwrapped, TaskMixVectorEnv):
+        return unwrapped.cores
+    core = getattr(unwrapped, "core", None)
+    if core is None:
+        raise ValueError("env must be a native quad_env vector env or a TaskMixVectorEnv of them")
+    return [core]
+
+
 # -- critic-only features ------------------------------------------------------------------------------------------
 
 CRITIC_FEATURES: list[tuple[str, int]] = [
@@ -658,6 +762,11 @@ class TrainingReward(VectorWrapper):
         (default: the env core's ``reward_weights``). The rate and termination terms are the env's
         (``reward_rate``, ``reward_termination``), with the env's weights.
     :param dt: control step (s; default the core's): ``info["train_iae"] = e * dt``, the IAE increment, for logs.
+    :param paired: the tracking term of the policy's error against the base's on the same episode,
+        ``info["base_error_function"]`` (:class:`BaseShadow` under this wrapper): ``"error"``
+        ``-w_tracking * (e - e_base)``, ``"log"`` ``-w_tracking * e0 * (log(1 + e / e0) - log(1 + e_base / e0))``,
+        ``"relative"`` ``-w_tracking * (e - e_base) / e_bar``; 0 where ``e_base`` is masked out. Zero for the base
+        itself, positive where the policy does better than the base on that episode.
     :param groups: ``"relative"``'s groups, the row counts of consecutive blocks of envs (summing to ``num_envs``;
         a task mix's ``sizes``, one block per task); default one group of every env. :attr:`error_level` holds
         their ``e_bar`` (``(len(groups),)``; None before the first step).
@@ -678,8 +787,12 @@ class TrainingReward(VectorWrapper):
         weights: RewardWeights | Mapping[str, float] | None = None,
         dt: float | None = None,
         groups: Sequence[int] | None = None,
+        paired: bool = False,
     ):
         super().__init__(env)
+        if not isinstance(paired, bool):
+            raise ValueError(f"paired must be True or False, got {paired!r}")
+        self.paired = paired
         sizes = [self.num_envs] if groups is None else [_int("groups[]", g, 1) for g in groups]
         if sum(sizes) != self.num_envs:
             raise ValueError(f"groups must sum to num_envs = {self.num_envs}, got {list(groups or [])}")
@@ -740,12 +853,17 @@ class TrainingReward(VectorWrapper):
         n = self.num_envs
         e = np.asarray(info["error_function"], dtype=np.float64)
         w = self.weights.tracking
-        if self.tracking == "error":
-            tracking = -w * e
-        elif self.tracking == "log":
-            tracking = -w * self.e0 * np.log1p(e / self.e0)
-        else:
-            tracking = -w * e / self._update_level(e)
+        level = self._update_level(e) if self.tracking == "relative" else 1.0
+
+        def term(err: np.ndarray) -> np.ndarray:
+            return -w * self.e0 * np.log1p(err / self.e0) if self.tracking == "log" else -w * err / level
+
+        tracking = term(e)
+        if self.paired:
+            if "base_error_function" not in info:
+                raise ValueError("paired=True needs info['base_error_function']: wrap the env in BaseShadow")
+            valid = np.asarray(info.get("_base_error_function", np.ones(n, dtype=bool)), dtype=bool)
+            tracking = tracking - term(np.where(valid, np.asarray(info["base_error_function"], np.float64), e))
         if self.effort == "action":
             effort = self._effort_factor * np.asarray(info["reward_effort"], dtype=np.float64)
         elif self.effort == "residual":
