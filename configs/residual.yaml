@@ -4,13 +4,15 @@
 #   python -m train.ppo configs/residual.yaml            # -> runs/residual-ppo-seed100000-<timestamp>/
 # The policy outputs per-axis multipliers of the base's Kp, Kd (in [1/2, 2]) and of its inertia estimate (in
 # [1/1.5, 1.5]): zero output is the base, and the gain part acts on the tracking error only. The critic also sees
-# privileged entries (true J and dJ/dt, rotor state, events, elapsed time); the actor, which ships, does not.
+# privileged entries (true J and dJ/dt, rotor state, events, elapsed time); the actor, which ships, does not. The
+# reward is paired: a twin of every env flies the same episode with the base alone, and the tracking term is the
+# policy's error less the base's, over the task's running mean error.
 algo:
   name: ppo
   learning_rate: 1.0e-4
   n_steps: 32               # 0.32 s of each of the 1152 envs per rollout (36864 transitions)
   batch_size: 12288         # 3 minibatches per epoch
-  n_epochs: 3
+  n_epochs: 2               # 6 gradient steps per rollout: updates are a third of the time
   gamma: 0.985              # horizon ~ 1 / (1 - gamma) = 67 steps = 0.67 s
   gae_lambda: 0.95
   clip_range: 0.2
@@ -36,12 +38,12 @@ log_std_init: -2.5             # multipliers' exploration: about +-6% (gain_rang
 zero_init_residual: true      # at step 0 the policy is exactly the base
 critic_warmup_steps: 737280   # 20 rollouts: fit the value function before the actor moves
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-reward: {tracking: relative, effort: residual}   # -w e / e_bar per task: every task counts alike, as in the score
+reward: {tracking: relative, effort: residual, paired: true}   # -w (e - e_base) / e_bar
 privileged_critic: true
-n_timesteps: 18432000         # 500 rollouts
+n_timesteps: 36864000         # 1000 rollouts
 seed: 100000
 torch_threads: 2              # the updates use both cores (the env is idle during them)
 numba_threads: 1
-eval: {freq: 3686400, episodes: 8, seed: 900000}   # every 100 rollouts, 8 episodes per task
+eval: {freq: 3686400, episodes: 16, seed: 900000}   # every 100 rollouts, 16 episodes per task
 checkpoint_freq: 3686400
 output: runs

@@ -9,7 +9,8 @@ that gives the leaderboard a trained policy.
    compete for the same few cores, and the env's parallel kernels stall when they do);
 2. training env: ``gymnasium.make_vec(env.id, num_envs=n_envs, autoreset_mode=SAME_STEP, **env.kwargs)`` (the
    native vector env; with ``env.suite``, one per suite task with its task and env arguments, joined by
-   :class:`train.envs.TaskMixVectorEnv`), then over all its rows: with ``env.stagger``
+   :class:`train.envs.TaskMixVectorEnv`), then over all its rows: with ``reward.paired``
+   :class:`train.envs.BaseShadow` (a twin of the env flown by the base alone), with ``env.stagger``
    :class:`train.envs.StaggeredStarts`, :class:`quad_env.wrappers.ResidualActionWrapper` with the base built by
    ``Base.from_env(venv, **base_kwargs)`` (per-env nominal parameters over a mix, or a
    :class:`baselines.base.ControllerBlocks`; no wrapper without a ``residual`` section), with ``privileged_critic``

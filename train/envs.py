@@ -9,6 +9,8 @@ each a Gymnasium ``VectorEnv`` over batched arrays (per-env Python work only for
   rollout holds every task; :func:`split_envs` shares ``n_envs`` among them; the wrappers below then run once
   over all its rows, each row with its own task's constants (its core's), and a base controller for all of them is
   one controller with per-env nominal parameters or a ``baselines.base.ControllerBlocks``;
+* :class:`BaseShadow` flies a twin of the env with the base controller alone, on the same episodes and random
+  numbers, for a reward paired with the base's error (:class:`TrainingReward`'s ``paired``);
 * :class:`StaggeredStarts` truncates the first episode of each env after a random number of steps, so that envs
   reset together drift apart and every rollout holds the same mix of episode phases;
 * :class:`CriticFeatures` appends privileged, critic-only entries (rotor speeds, efficiencies, disturbance,
@@ -16,8 +18,9 @@ each a Gymnasium ``VectorEnv`` over batched arrays (per-env Python work only for
 * :class:`TrainingReward` replaces the env's reward by a training reward built from the step's reward terms.
 
 The training stack, innermost first: ``QuadSO3TrackVectorEnv(..., autoreset_mode="same_step")`` (one per task,
-in a :class:`TaskMixVectorEnv`) -> :class:`StaggeredStarts` -> ``quad_env.wrappers.ResidualActionWrapper`` ->
-:class:`CriticFeatures` -> :class:`TrainingReward` -> ``train.sb3_vec.SB3VecEnv``.
+in a :class:`TaskMixVectorEnv`) -> :class:`BaseShadow` (paired reward) -> :class:`StaggeredStarts` ->
+``quad_env.wrappers.ResidualActionWrapper`` -> :class:`CriticFeatures` -> :class:`TrainingReward` ->
+``train.sb3_vec.SB3VecEnv``.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from quad_env.core import MAX_REWARD_WEIGHT, PRIVILEGED_LAYOUT, RewardWeights
+from quad_env.wrappers import base_reset_hook
 
 __all__ = [
     "CRITIC_DIM",
@@ -396,8 +400,6 @@ class BaseShadow(VectorWrapper):
         for j, (a, b) in enumerate(zip(mine, theirs, strict=True)):
             if a.task != b.task or a.max_torque.tolist() != b.max_torque.tolist() or a.control_dt != b.control_dt:
                 raise ValueError(f"twin's block {j} is not built as env's (task, max_torque or control_dt differ)")
-        from quad_env.wrappers import base_reset_hook
-
         self.twin, self.base = twin, base
         self._cores = theirs
         self._reset_hook = base_reset_hook(base)
