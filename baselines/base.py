@@ -41,6 +41,7 @@ import numpy as np
 
 from baselines.filters import AttitudeFilter
 from quad_env.core import OBS_LAYOUT
+from quad_env.wrappers import base_reset_hook
 
 __all__ = ["Controller", "ControllerBlocks", "split_obs", "scaled_inertia", "check_multipliers", "nominal_parameters"]
 
@@ -333,6 +334,7 @@ class ControllerBlocks:
         self.stateful = any(
             callable(getattr(c, "reset_envs", None)) and bool(getattr(c, "stateful", True)) for c in self.controllers
         )
+        self._hooks = [base_reset_hook(c) for c in self.controllers]  # None: a controller without state to reset
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = self._rows(obs)
@@ -359,14 +361,9 @@ class ControllerBlocks:
     def reset_envs(self, mask: np.ndarray) -> None:
         """New episodes in the rows ``mask``: each controller with state resets its rows (allocating them first)."""
         mask = np.asarray(mask, dtype=bool).reshape(self.num_envs)
-        for c, sl in zip(self.controllers, self.slices, strict=True):
-            part = mask[sl]
-            if not part.any() or not callable(getattr(c, "reset_envs", None)):
-                continue
-            if callable(getattr(c, "reset", None)) and getattr(c, "num_envs", part.size) != part.size:
-                c.reset(part.size)
-            else:
-                c.reset_envs(part)
+        for hook, sl in zip(self._hooks, self.slices, strict=True):
+            if hook is not None and mask[sl].any():
+                hook(mask[sl])
 
     def _rows(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs)

@@ -239,10 +239,10 @@ def _training_stack(config: Config, venv: Any, twin: Any = None) -> Any:
     built as ``venv``, for ``reward.paired``) the base's shadow -> staggered starts -> residual -> critic's entries
     -> training reward, as the config asks, each wrapper once over all rows."""
     from quad_env.wrappers import ResidualActionWrapper
-    from train.envs import BaseShadow, CriticFeatures, StaggeredStarts, TaskMixVectorEnv, TrainingReward
+    from train.envs import BaseShadow, CriticFeatures, StaggeredStarts, TaskMixVectorEnv, TrainingReward, cores_of
 
     mix = venv if isinstance(venv, TaskMixVectorEnv) else None
-    cores = mix.cores if mix is not None else [venv.unwrapped.core]
+    cores = cores_of(venv)
     if twin is not None:
         venv = BaseShadow(venv, twin, _make_base(config, twin))
     if config.env.stagger:

@@ -46,6 +46,7 @@ __all__ = [
     "CriticFeatures",
     "StaggeredStarts",
     "TaskMixVectorEnv",
+    "cores_of",
     "TrainingReward",
     "RELATIVE_DECAY",
     "REWARD_TERMS",
@@ -393,7 +394,7 @@ class BaseShadow(VectorWrapper):
         super().__init__(env)
         if _autoreset_mode(env) != AutoresetMode.SAME_STEP:
             raise ValueError(f"env must be in AutoresetMode.SAME_STEP, got {env.metadata.get('autoreset_mode')!r}")
-        mine, theirs = _blocks(env), _blocks(twin)
+        mine, theirs = cores_of(env), cores_of(twin)
         if [c.num_envs for c in mine] != [c.num_envs for c in theirs]:
             raise ValueError("twin must have env's blocks of envs: "
                              f"{[c.num_envs for c in theirs]} != {[c.num_envs for c in mine]}")  # fmt: skip
@@ -453,14 +454,17 @@ class BaseShadow(VectorWrapper):
         self.twin.close(**kwargs)
 
 
-def _blocks(env: VectorEnv) -> list[Any]:
-    """The TrackingCores of a native env (one) or of a task mix (one per block), in row order."""
+def cores_of(env: VectorEnv) -> list[Any]:
+    """The TrackingCores under ``env``, in row order: a native quad_env env's one (``env.unwrapped.core``), or a
+    :class:`TaskMixVectorEnv`'s, one per block of rows; a ValueError for any other env."""
     unwrapped = env.unwrapped
     if isinstance(unwrapped, TaskMixVectorEnv):
         return unwrapped.cores
     core = getattr(unwrapped, "core", None)
     if core is None:
-        raise ValueError("env must be a native quad_env vector env or a TaskMixVectorEnv of them")
+        raise ValueError(
+            "env must be over a native quad_env vector env or a TaskMixVectorEnv of them (or give its cores)"
+        )
     return [core]
 
 
@@ -576,13 +580,7 @@ class CriticFeatures(VectorWrapper):
 
     def __init__(self, env: VectorEnv, core: Any = None, move_privileged: bool = False):
         super().__init__(env)
-        if core is None:
-            unwrapped = env.unwrapped
-            core = getattr(unwrapped, "core", None)
-            core = getattr(unwrapped, "cores", None) if core is None else core
-        if core is None:
-            raise ValueError("core must be given: env.unwrapped has no TrackingCore 'core' (nor a task mix's 'cores')")
-        cores = list(core) if isinstance(core, Sequence) else [core]
+        cores = cores_of(env) if core is None else list(core) if isinstance(core, Sequence) else [core]
         if not cores or sum(c.num_envs for c in cores) != self.num_envs:
             raise ValueError(f"core: the cores' num_envs must sum to the env's {self.num_envs}, got "
                              f"{[c.num_envs for c in cores]}")  # fmt: skip
