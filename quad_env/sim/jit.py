@@ -1,6 +1,7 @@
 """The compiler's settings: every kernel of the simulator is compiled by one of these decorators.
 
-All are numba ``njit`` with the disk cache on and numpy's semantics for division by zero. They differ in two
+All are numba ``njit`` with the disk cache on, numpy's semantics for division by zero, and the GIL released while
+they run (``nogil``: another Python thread can step another env meanwhile). They differ in two
 choices: whether a kernel is IR-inlined where it is called (``inline="always"``: it is then compiled with its
 caller, under the caller's flags), and whether fused multiply-adds are allowed (``fastmath={"contract"}``, for the
 integrator's vectorized loops only). A kernel's results depend on both, so each kernel keeps the decorator it was
@@ -76,13 +77,13 @@ _drop_other_sources_kernels()
 
 
 def _compiler(**options):
-    """An ``njit`` decorator with the cache on, numpy's division semantics and ``options``, that puts
+    """An ``njit`` decorator with the cache on, numpy's division semantics, ``nogil`` and ``options``, that puts
     :data:`SOURCES_TAG` into the kernel's cache name."""
 
     def compile_(fn):
         if not fn.__qualname__.endswith(SOURCES_TAG):
             fn.__qualname__ = f"{fn.__qualname__}_{SOURCES_TAG}"
-        return nb.njit(cache=True, error_model="numpy", **options)(fn)
+        return nb.njit(cache=True, error_model="numpy", nogil=True, **options)(fn)
 
     return compile_
 
@@ -94,7 +95,7 @@ prange = nb.prange
 """The parallel loop of a ``parallel=True`` kernel (a plain ``range`` in the serial builds)."""
 
 kernel = _compiler()
-"""A compiled kernel: cached on disk, numpy semantics for division by zero."""
+"""A compiled kernel: cached on disk, numpy semantics for division by zero, the GIL released."""
 
 inline_kernel = _compiler(inline="always")
 """A small kernel inlined where it is called: a kernel that takes arrays and calls another that the compiler does
