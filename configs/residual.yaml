@@ -10,8 +10,8 @@
 algo:
   name: ppo
   learning_rate: 1.0e-4
-  n_steps: 32               # 0.32 s of each of the 1152 envs per rollout (36864 transitions)
-  batch_size: 12288         # 3 minibatches per epoch
+  n_steps: 16               # 0.16 s of each of the 2295 envs per rollout (36720 transitions)
+  batch_size: 12240         # 3 minibatches per epoch
   n_epochs: 2               # 6 gradient steps per rollout: updates are a third of the time
   gamma: 0.985              # horizon ~ 1 / (1 - gamma) = 67 steps = 0.67 s
   gae_lambda: 0.95
@@ -22,7 +22,9 @@ algo:
   target_kl: 0.03
 env:
   id: QuadSO3Track-v0
-  n_envs: 1152              # 128 per task of suite v2: the per-step Python cost is shared by more envs
+  n_envs: 2295              # 255 per task of suite v2: the per-step Python cost is shared by more envs, and each
+                            # task's block stays under quad_env.sim.jit.PARALLEL_THRESHOLD (serial compiled steps,
+                            # so that the paired reward's twin steps in a second thread, on the second core)
   suite: v2
   stagger: true             # the envs' episodes desynchronized: every rollout sees transients and events
 residual:
@@ -32,18 +34,18 @@ residual:
   inertia_range: 1.5
   history: 2
 policy_kwargs:
-  net_arch: {pi: [64, 64], vf: [128, 128]}
+  net_arch: {pi: [64, 64], vf: [64, 64]}
   activation_fn: tanh
 log_std_init: -2.5             # multipliers' exploration: about +-6% (gain_range 2)
 zero_init_residual: true      # at step 0 the policy is exactly the base
-critic_warmup_steps: 737280   # 20 rollouts: fit the value function before the actor moves
+critic_warmup_steps: 734400   # 20 rollouts: fit the value function before the actor moves
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
 reward: {tracking: relative, effort: residual, paired: true}   # -w (e - e_base) / e_bar
 privileged_critic: true
-n_timesteps: 36864000         # 1000 rollouts
+n_timesteps: 55080000         # 1500 rollouts
 seed: 100000
 torch_threads: 2              # the updates use both cores (the env is idle during them)
 numba_threads: 1
-eval: {freq: 3686400, episodes: 16, seed: 900000}   # every 100 rollouts, 16 episodes per task
-checkpoint_freq: 3686400
+eval: {freq: 3672000, episodes: 16, seed: 900000}   # every 100 rollouts, 16 episodes per task
+checkpoint_freq: 3672000
 output: runs

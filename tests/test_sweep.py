@@ -141,11 +141,11 @@ def test_sweep_file_errors_name_the_key(tmp_path, fields, message):
             r"--set algo\.gamma=0\.95: algo\.gamma is in the sweep's space",
         ),
         ({}, ["seed=100001"], r"--set seed=100001: cannot be swept or set"),
-        ({"seeds": [100000, 101000]}, [], r"seeds\[1\]: 101000 is within 1152 \(env\.n_envs\) of seed 100000"),
+        ({"seeds": [100000, 101000]}, [], r"seeds\[1\]: 101000 is within 2295 \(env\.n_envs\) of seed 100000"),
         (
-            {"scheduler": {"asha": {"grace_period": 36864000}}},
+            {"scheduler": {"asha": {"grace_period": 55080000}}},
             [],
-            r"scheduler\.asha\.grace_period: must be below the trials' n_timesteps \(36864000\)",
+            r"scheduler\.asha\.grace_period: must be below the trials' n_timesteps \(55080000\)",
         ),
     ],
 )
