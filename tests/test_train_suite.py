@@ -209,6 +209,57 @@ def test_a_paired_reward_is_zero_for_the_base_on_every_episode():
     env.close()
 
 
+def _shadow(cfg, overlap):
+    from gymnasium.vector import AutoresetMode
+
+    from train.envs import BaseShadow, TaskMixVectorEnv
+
+    def mix():
+        parts = [common.make_native_env(cfg, 2, AutoresetMode.SAME_STEP, t) for t in cfg.env.suite_tasks()]
+        return TaskMixVectorEnv(parts, info_keys=common.TRAINING_INFO_KEYS)
+
+    twin = mix()
+    return BaseShadow(mix(), twin, common._make_base(cfg, twin), overlap=overlap)
+
+
+def test_the_twin_in_a_second_thread_flies_as_in_one():
+    # The threaded twin does its queued resets at the start of its next step: the same episodes, through the env's
+    # own ends, resets from above with a mask, and a step that raises (then the pairing is off until new episodes).
+    cfg = tiny(Path("runs"), "env.tasks=[rotor_fault, gust, slosh]")
+    threaded, serial = _shadow(cfg, True), _shadow(cfg, None)
+    assert threaded._thread is not None and serial._thread is not None  # 2 envs per block: serial kernels
+    serial._thread.shutdown()
+    serial._thread = None
+    rng = np.random.default_rng(3)
+    for env in (threaded, serial):
+        env.reset(seed=5)
+    ends = 0
+    for k in range(70):
+        act = rng.uniform(-1, 1, (6, 3))
+        a, b = threaded.step(act), serial.step(act)
+        for x, y in zip(a[:4], b[:4], strict=True):
+            np.testing.assert_array_equal(x, y)
+        for key in ("base_error_function", "_base_error_function"):
+            np.testing.assert_array_equal(a[4][key], b[4][key])
+        np.testing.assert_array_equal(threaded.twin_observation, serial.twin_observation)
+        ends += int(np.sum(a[2] | a[3]))
+        if k % 40 == 10:
+            mask = rng.random(6) < 0.5
+            for env in (threaded, serial):
+                env.reset(options={"reset_mask": mask})
+    assert ends >= 6
+    bad = np.zeros((6, 3))
+    bad[4, 1] = np.nan
+    for env in (threaded, serial):
+        with pytest.raises(ValueError, match="env 0, axis 1 is nan"):
+            env.step(bad)
+    assert not threaded.valid.any() and serial.valid.all()  # the threaded twin stepped; the serial one did not
+    info = threaded.step(np.zeros((6, 3)))[4]
+    assert not info["_base_error_function"].any()
+    threaded.close()
+    serial.close()
+
+
 def test_a_paired_reward_needs_a_residual():
     with pytest.raises(ConfigError, match=r"reward\.paired: needs a residual section"):
         tiny(Path("runs"), "residual=null", "reward={effort: none, paired: true}")
