@@ -5,6 +5,7 @@ Everything runs on a suite of one task with 2 episodes of 150 steps, written to 
 """
 
 import copy
+import datetime
 import json
 import threading
 import time
@@ -238,7 +239,12 @@ def test_merge_equals_one_run_of_all_entrants(results, tmp_path, capsys):
     _, outs = results
     merged = tmp_path / "merged"
     capsys.readouterr()
-    assert run("--merge", outs["a"], outs["b"] / "results.json", "--out", merged) == 0
+    # b's pd_paper finished a second after a's (timestamps are to the second: two fast runs can tie, and two equal
+    # records merge without a note)
+    a_done = datetime.datetime.fromisoformat(load(outs["a"] / "results.json")["entrants"]["pd_paper"]["finished"])
+    later = (a_done + datetime.timedelta(seconds=1)).isoformat()
+    b_file = _variant(outs["b"], tmp_path / "b", lambda d: d["entrants"]["pd_paper"].update(finished=later))
+    assert run("--merge", outs["a"], b_file, "--out", merged) == 0
     printed = capsys.readouterr().out
     assert "note: entrant 'pd_paper' is in" in printed  # in both: the record that finished last is kept
     assert "rank" in printed and f"wrote {merged}" in printed  # the short ranking, as a run prints it
@@ -248,14 +254,14 @@ def test_merge_equals_one_run_of_all_entrants(results, tmp_path, capsys):
         assert outcome(doc["entrants"][name]) == outcome(single["entrants"][name]), name
     for key in ("scores", "ranking", "wins", "format", "suite", "settings", "reference", "tasks"):
         assert doc[key] == single[key], key
-    assert [r["merged_from"] for r in doc["runs"]] == [str(outs["a"] / "results.json"), str(outs["b"] / "results.json")]
+    assert [r["merged_from"] for r in doc["runs"]] == [str(outs["a"] / "results.json"), str(b_file)]
     assert doc["entrants"]["pd_paper"]["run"] == 1 and doc["entrants"]["euler_pd"]["run"] == 0
     _consistent(doc)
     assert doc["machine"] == doc["runs"][-1]["machine"]
     assert {"leaderboard.md", "leaderboard.html"} <= set(snapshot(merged))
 
     again = snapshot(merged)["results.json"]
-    assert run("--merge", outs["b"], outs["a"], "--out", merged) == 0  # the same files again: nothing new
+    assert run("--merge", b_file, outs["a"], "--out", merged) == 0  # the same files again: nothing new
     redo = load(merged / "results.json")
     assert len(redo["runs"]) == 2 and redo["entrants"] == json.loads(again)["entrants"]
 
