@@ -20,7 +20,8 @@ Per-env state. Options that keep state (the filter; the integral action and dist
 :meth:`Controller.reset` and :meth:`Controller.reset_envs` reset them with the controller, and
 :attr:`Controller.stateful` tells a caller (a residual wrapper, for one) that the controller must be called exactly
 once per step and told of new episodes. Subclasses that override :meth:`Controller.reset_envs` call
-``super().reset_envs(mask)``.
+``super().reset_envs(mask)``. :meth:`Controller.state_features` gives the integral's and the observer's state over
+their bounds, for a policy beside the controller to observe.
 
 Structured control steps. A controller with :attr:`Controller.supports_structured` (the PD compensator, the
 geometric controller) also runs a step with per-env, per-axis multipliers on its gains and its inertia model,
@@ -191,6 +192,22 @@ class Controller:
             self._state_parts.append(part)
 
     @property
+    def state_dim(self) -> int:
+        """Entries of :meth:`state_features`: 3 for each state object that has features (the integral action's, the
+        disturbance observer's), 0 for a controller without them."""
+        return 3 * sum(callable(getattr(part, "features", None)) for part in self._state_parts)
+
+    def state_features(self) -> np.ndarray:
+        """The law's state that its next step starts from, ``(num_envs, state_dim)`` float32, each entry over its
+        bound (in [-1, 1]): the integral action's ``s / integral_bound``, then the disturbance observer's
+        ``d_hat / observer_bound`` (:mod:`baselines.integral`); zero at an episode's start. Deployable: it is the
+        controller's own memory, what a policy beside it may observe (a residual's ``include_base_state``)."""
+        parts = [part.features() for part in self._state_parts if callable(getattr(part, "features", None))]
+        if not parts:
+            return np.zeros((self.num_envs, 0), np.float32)
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+    @property
     def stateful(self) -> bool:
         """Whether the controller keeps per-env state (an option that keeps state, or a subclass's own
         :meth:`reset_envs`): then call it once per step, on the observations the env returned, and reset it."""
@@ -351,6 +368,23 @@ class ControllerBlocks:
                 for c, sl in zip(self.controllers, self.slices, strict=True)
             ]
         )
+
+    @property
+    def state_dim(self) -> int:
+        """The controllers' :attr:`Controller.state_dim` (ValueError if they differ; 0 without one)."""
+        dims = {int(getattr(c, "state_dim", 0)) for c in self.controllers}
+        if len(dims) != 1:
+            raise ValueError(f"ControllerBlocks: the controllers have state features of different sizes {sorted(dims)}")
+        return dims.pop()
+
+    def state_features(self) -> np.ndarray:
+        """The controllers' :meth:`Controller.state_features`, in row order ``(num_envs, state_dim)``."""
+        dim = self.state_dim
+        if dim == 0:
+            return np.zeros((self.num_envs, 0), np.float32)
+        parts = [np.asarray(c.state_features(), np.float32) for c in self.controllers]
+        return np.concatenate([f if f.shape == (n, dim) else np.zeros((n, dim), np.float32)  # (not yet reset)
+                               for f, n in zip(parts, self.sizes, strict=True)])  # fmt: skip
 
     def reset(self, num_envs: int) -> None:
         """Start every env afresh; ``num_envs`` must be the blocks' total."""

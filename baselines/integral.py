@@ -198,6 +198,10 @@ class IntegralAction:
         """Whether each env's command on this step saturated ``(N,)``: then the next update is skipped."""
         self._prev_saturated = np.asarray(saturated, dtype=bool).copy()
 
+    def features(self) -> np.ndarray:
+        """``s / integral_bound`` ``(N, 3)``, in [-1, 1]: the state the next step starts from, over its clamp."""
+        return self.state / self.bound
+
 
 class DisturbanceObserver:
     """The disturbance observer ``d_hat`` (N m) of the module docstring, one row per env.
@@ -246,6 +250,10 @@ class DisturbanceObserver:
     def record(self, torque: np.ndarray) -> None:
         """The torque ``(N, 3)`` N m applied over this step (the controller's command, clipped)."""
         self._prev_torque = np.asarray(torque, dtype=np.float64).copy()
+
+    def features(self) -> np.ndarray:
+        """``d_hat / observer_bound`` ``(N, 3)``, in [-1, 1]: the estimate the next step starts from, over its bound."""
+        return self.estimate / self.bound
 
 
 def attach(controller: Any, ki: Any, integral_bound: Any, observer_bandwidth: Any, observer_bound: Any) -> None:

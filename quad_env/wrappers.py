@@ -40,9 +40,15 @@ Observation of the wrapped env (float32), the raw observation followed by the op
 | next ``6 H`` | ``history = H``: ``zeta - zeta_d`` (3, rad), ``Omega - Omega_d`` (3,   | differences of the    |
 |              | rad/s) of the observations 1, 2, ..., H steps ago; zero before the     | env's bounds          |
 |              | episode's start                                                        |                       |
+| next ``k``   | ``include_base_state``: the base's own state that its next step starts | [-1, 1]               |
+|              | from, each entry over its bound (``base.state_features()``, ``k =      |                       |
+|              | base.state_dim``: e.g. a disturbance observer's estimate); zero at the |                       |
+|              | episode's start                                                        |                       |
 
 The history is a fixed-length memory (a frame stack of the tracking errors) for feed-forward policies; a recurrent
-policy (RecurrentPPO) needs none. The current error is not repeated: it is in the raw observation.
+policy (RecurrentPPO) needs none. The current error is not repeated: it is in the raw observation. The base's state
+is the memory the base keeps anyway (``baselines.base.Controller.state_features``: its integral action and
+disturbance observer); a final observation's is the finished episode's last.
 
 Autoreset. Both modes of the native vector env are handled; the base action and the history of the next step
 always come from the observation the step returns:
@@ -169,6 +175,8 @@ class ResidualTransform:
     :param gain_range: structured mode: the gain multipliers lie in ``[1 / gain_range, gain_range]`` (> 1).
     :param inertia_range: structured mode: the inertia multipliers lie in ``[1 / inertia_range, inertia_range]``
         (> 1).
+    :param include_base_state: append the base's state (``base.state_features()``, ``base.state_dim`` entries in
+        [-1, 1]; ValueError for a base without any).
 
     In torque mode :attr:`base_action` is the base action for the current observation. In structured mode it is
     that action at unit multipliers when ``include_base_action`` is set, else NaN (not computed: the base runs in
@@ -188,6 +196,7 @@ class ResidualTransform:
         mode: str = "torque",
         gain_range: float = 2.0,
         inertia_range: float = 1.5,
+        include_base_state: bool = False,
     ):
         scale = float(scale)
         if not (np.isfinite(scale) and scale > 0):
@@ -223,6 +232,14 @@ class ResidualTransform:
                     "combine() with the multipliers, and the base action at unit multipliers would be a second call "
                     "on the same step, advancing the state of a stateful base (integral action, observer, filter)"
                 )
+        self.state_dim = 0
+        if include_base_state:
+            self.state_dim = int(getattr(base, "state_dim", 0))
+            if self.state_dim < 1 or not callable(getattr(base, "state_features", None)):
+                raise ValueError(
+                    "include_base_state=True needs a base with state features (state_dim >= 1 and state_features(), "
+                    f"e.g. baselines' controllers with integral action or a disturbance observer), got {base!r}"
+                )
         self._log_gain, self._log_inertia = np.log(self.gain_range), np.log(self.inertia_range)
         self.num_envs = 0
         self.base_action = np.zeros((0, 3))  # (N, 3) base action for the current observation
@@ -240,7 +257,7 @@ class ResidualTransform:
     @property
     def extra_dim(self) -> int:
         """Number of entries appended to the raw observation."""
-        return 3 * self.include_base_action + _ERR * self.history
+        return 3 * self.include_base_action + _ERR * self.history + self.state_dim
 
     def observation_space(self, raw: spaces.Box) -> spaces.Box:
         """The single observation space of the extended observation, given the raw one."""
@@ -254,6 +271,9 @@ class ResidualTransform:
             err_high = np.concatenate([raw.high[z] - raw.low[zd], raw.high[w] - raw.low[wd]])
             low.append(np.tile(err_low, self.history).astype(np.float32))
             high.append(np.tile(err_high, self.history).astype(np.float32))
+        if self.state_dim:
+            low.append(-np.ones(self.state_dim, np.float32))
+            high.append(np.ones(self.state_dim, np.float32))
         return spaces.Box(np.concatenate(low), np.concatenate(high), dtype=np.float32)
 
     # -- episode bookkeeping -------------------------------------------------------------------------------------
@@ -360,6 +380,11 @@ class ResidualTransform:
             parts.append(base_action.astype(np.float32))
         if self.history:
             parts.append(hist.reshape(hist.shape[0], -1))
+        if self.state_dim:
+            state = np.asarray(self.base.state_features(), dtype=np.float32)  # type: ignore[union-attr]
+            if state.shape != (obs.shape[0], self.state_dim):  # (a base not yet reset for this batch: no state)
+                state = np.zeros((obs.shape[0], self.state_dim), np.float32)
+            parts.append(state)
         return np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0].copy()
 
 
@@ -404,6 +429,7 @@ class ResidualActionWrapper(VectorWrapper):
     :param stateful: see :class:`ResidualTransform`.
     :param mode: ``"torque"`` (default) or ``"structured"``; ``gain_range``, ``inertia_range``: structured mode's
         multiplier ranges (> 1); see :class:`ResidualTransform` and the module docstring.
+    :param include_base_state: append the base's state (:class:`ResidualTransform`).
 
     The action space is ``Box(-1, 1, (3,))`` (the residual; ``(9,)`` in structured mode). ``last_action`` holds the
     env action applied on the last step and ``transform.base_action`` the base action for the current observation
@@ -423,6 +449,7 @@ class ResidualActionWrapper(VectorWrapper):
         mode: str = "torque",
         gain_range: float = 2.0,
         inertia_range: float = 1.5,
+        include_base_state: bool = False,
     ):
         super().__init__(env)
         autoreset = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
@@ -441,6 +468,7 @@ class ResidualActionWrapper(VectorWrapper):
             mode=mode,
             gain_range=gain_range,
             inertia_range=inertia_range,
+            include_base_state=include_base_state,
         )
         self.single_observation_space = self.transform.observation_space(env.single_observation_space)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -499,6 +527,7 @@ class ResidualWrapper(gym.Wrapper):
     :param history: number of past ``(zeta - zeta_d, Omega - Omega_d)`` vectors appended (0: none).
     :param mode: ``"torque"`` (default) or ``"structured"``; ``gain_range``, ``inertia_range``: structured mode's
         multiplier ranges (> 1); see :class:`ResidualTransform` and the module docstring.
+    :param include_base_state: append the base's state (:class:`ResidualTransform`).
 
     Episodes start at :meth:`reset` (the history is cleared and a stateful base re-initialized). The action space
     is ``Box(-1, 1, (3,))`` (the residual; ``(9,)`` in structured mode); ``last_action`` holds the env action
@@ -518,6 +547,7 @@ class ResidualWrapper(gym.Wrapper):
         mode: str = "torque",
         gain_range: float = 2.0,
         inertia_range: float = 1.5,
+        include_base_state: bool = False,
     ):
         super().__init__(env)
         if not isinstance(env.observation_space, spaces.Box) or len(env.observation_space.shape) != 1:
@@ -533,6 +563,7 @@ class ResidualWrapper(gym.Wrapper):
             mode=mode,
             gain_range=gain_range,
             inertia_range=inertia_range,
+            include_base_state=include_base_state,
         )
         self.observation_space = self.transform.observation_space(env.observation_space)
         self.action_space = spaces.Box(-1.0, 1.0, (self.transform.action_dim,), np.float32)

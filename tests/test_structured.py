@@ -419,3 +419,63 @@ def test_single_env_wrapper_structured_mode():
         np.testing.assert_array_equal(ow, ob)
         assert rw == rb
         done = term or trunc
+
+
+# -- the base's state in the observation --------------------------------------------------------------------------
+
+
+def test_state_features_are_the_integral_and_the_observer_over_their_bounds():
+    env = vector_env(3)
+    plain = PDCompensator.from_env(env)
+    both = PDCompensator.from_env(env, ki=4.0, integral_bound=0.05, observer_bandwidth=6.0, observer_bound=0.02)
+    assert plain.state_dim == 0 and plain.state_features().shape == (0, 0)
+    assert both.state_dim == 6
+    obs, _ = env.reset(seed=2)
+    for _ in range(12):
+        obs, *_ = env.step(both(obs))
+        f = both.state_features()
+        assert f.dtype == np.float32 and f.shape == (3, 6)
+        np.testing.assert_allclose(f[:, :3], both.integral.state / 0.05, rtol=1e-6)
+        np.testing.assert_allclose(f[:, 3:], both.observer.estimate / 0.02, rtol=1e-6)
+    assert np.all(np.abs(f) <= 1.0) and np.any(f != 0.0)
+    both.reset_envs(np.array([False, True, False]))
+    np.testing.assert_array_equal(both.state_features()[1], 0.0)
+
+
+def test_include_base_state_appends_the_state_the_next_step_starts_from():
+    """Entries after the history are base.state_features() before the step the policy acts on: zero on the
+    episode's first observation, the finished episode's last state in its final observation."""
+    n = 4
+    env = vector_env(n, steps=20)
+    base = PDCompensator.from_env(env, observer_bandwidth=4.0, observer_bound=0.05)
+    w = ResidualActionWrapper(env, base, reset_envs=base_reset_hook(base), history=1, mode="structured",
+                              include_base_state=True)  # fmt: skip
+    assert w.transform.extra_dim == 6 + 3 and w.single_observation_space.shape == (15 + 9,)
+    np.testing.assert_array_equal(w.single_observation_space.low[-3:], -1.0)
+    np.testing.assert_array_equal(w.single_observation_space.high[-3:], 1.0)
+    twin = PDCompensator.from_env(env, observer_bandwidth=4.0, observer_bound=0.05)  # fed the same multipliers
+    obs, _ = w.reset(seed=1)
+    np.testing.assert_array_equal(obs[:, -3:], 0.0)
+    rng = np.random.default_rng(4)
+    ends = 0
+    for _ in range(30):
+        r = rng.uniform(-1, 1, (n, 9)).astype(np.float32)
+        twin.structured(obs[:, :15], *w.transform.multipliers(r))
+        obs, _, term, trunc, info = w.step(r)
+        done = term | trunc
+        expected = (twin.observer.estimate / 0.05).astype(np.float32)
+        np.testing.assert_array_equal(obs[~done, -3:], expected[~done])
+        np.testing.assert_array_equal(obs[done, -3:], 0.0)
+        for i in np.flatnonzero(done):
+            np.testing.assert_array_equal(info["final_obs"][i][-3:], expected[i])  # the finished episode's last
+        twin.reset_envs(done)
+        ends += int(done.sum())
+    assert ends == n and np.any(expected != 0.0)
+
+
+def test_include_base_state_needs_a_base_with_state():
+    env = vector_env(2)
+    with pytest.raises(ValueError, match="include_base_state=True needs a base with state features"):
+        ResidualTransform(PDCompensator.from_env(env), mode="structured", include_base_state=True)
+    with pytest.raises(ValueError, match="include_base_state=True needs a base with state features"):
+        ResidualTransform(None, include_base_state=True)

@@ -187,6 +187,7 @@ def _residual_args(config: Config, env: Any) -> dict[str, Any]:
         "mode": res.mode,
         "gain_range": res.gain_range,
         "inertia_range": res.inertia_range,
+        "include_base_state": res.include_base_state,
     }
 
 

@@ -562,6 +562,7 @@ class ResidualConfig(StrictModel):
     scale: UnitFloat = 0.5
     include_base_action: bool = False  # append the base action to the observation
     history: Annotated[int, _range(0, 100)] = 0  # append the last `history` (zeta - zeta_d, Omega - Omega_d) vectors
+    include_base_state: bool = False  # append the base's own state (its observer's estimate, its integral's state)
     # "torque": the policy adds scale * r (3) to the base's normalized torque; "structured": it outputs 9 numbers,
     # per-axis multipliers of the base's Kp and Kd (in [1/gain_range, gain_range]) and of its inertia estimate's
     # axes (in [1/inertia_range, inertia_range]); see quad_env.wrappers (the base must support it)
