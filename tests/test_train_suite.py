@@ -130,6 +130,26 @@ def test_the_training_env_is_the_task_mix_with_the_critics_entries():
         env.close()
 
 
+def test_the_base_state_reaches_the_actor_before_the_critics_entries():
+    cfg = tiny(Path("runs"), "privileged_critic=true", "residual.include_base_state=true")
+    env = common.make_training_env(cfg)
+    try:
+        top = env.venv.venv.venv  # the gymnasium vector stack under SB3VecEnv
+        base = top.env.env.transform.base  # TrainingReward(CriticFeatures(ResidualActionWrapper(...)))
+        assert base.state_dim == 3  # pd_observer_tuned: the disturbance observer's estimate
+        assert top.observation_space.shape[1] == 15 + 3 + common.critic_dim(cfg)
+        obs, _ = top.reset(seed=3)
+        np.testing.assert_array_equal(obs[:, 15:18], 0.0)
+        rng = np.random.default_rng(1)
+        for _ in range(25):
+            obs, _, terminated, truncated, _ = top.step(rng.uniform(-1, 1, (4, 9)).astype(np.float32))
+            state = base.state_features()
+            np.testing.assert_array_equal(obs[:, 15:18], state)
+        assert np.any(state != 0.0)
+    finally:
+        env.close()
+
+
 def _per_task_stacks(cfg):
     """The training env built the long way, for comparison: each task's own native env and wrappers (its own
     controller, critic features and reward level), joined by the task mix; no staggering."""
