@@ -5,8 +5,9 @@
 # The policy outputs per-axis multipliers of the base's Kp, Kd (in [1/2, 2]) and of its inertia estimate (in
 # [1/1.5, 1.5]): zero output is the base, and the gain part acts on the tracking error only. The critic also sees
 # privileged entries (true J and dJ/dt, rotor state, events, elapsed time); the actor, which ships, does not. The
-# reward is paired: a twin of every env flies the same episode with the base alone, and the tracking term is the
-# policy's error less the base's, over the task's running mean error.
+# reward is paired: a twin of every env flies the same episode with the base alone, and the tracking term is
+# -w e0 [log(1 + e / e0) - log(1 + e_base / e0)] (e0 = 1e-3): the policy's error against the base's, a log-ratio
+# where the errors are large, as the score's per-episode log-ratios of IAE.
 algo:
   name: ppo
   learning_rate: 1.0e-4
@@ -40,7 +41,7 @@ log_std_init: -2.5             # multipliers' exploration: about +-6% (gain_rang
 zero_init_residual: true      # at step 0 the policy is exactly the base
 critic_warmup_steps: 734400   # 20 rollouts: fit the value function before the actor moves
 normalize: {obs: true, reward: true, clip_obs: 10.0, clip_reward: 10.0}
-reward: {tracking: relative, effort: residual, paired: true}   # -w (e - e_base) / e_bar
+reward: {tracking: log, effort: residual, paired: true}   # -w e0 [log(1 + e / e0) - log(1 + e_base / e0)]
 privileged_critic: true
 n_timesteps: 55080000         # 1500 rollouts
 seed: 100000
