@@ -2,7 +2,8 @@
 
 A *policy* is anything with ``predict(obs, state, episode_start, deterministic) -> (action, state)`` (a
 ``baselines`` controller or a stable-baselines3 model) or a plain callable ``obs (N, d) -> action (N, 3)``; all
-are run through :func:`rollout`, one vector env batch per task.
+are run through :func:`rollout`, one vector env batch per task, or through :func:`rollouts`, several tasks' batches
+in lockstep with one policy over all their rows.
 
 Metrics of an episode (:func:`episode_metrics`), from the error function ``e`` of eq 69 sampled at every control
 step: ``iae`` (eq 70, :func:`quad_env.metrics.iae`: the rectangle rule ``sum |e| dt``) over the whole episode,
@@ -23,7 +24,7 @@ compared to within 1 ns.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,6 +37,7 @@ from quad_env.vector_env import QuadSO3TrackVectorEnv
 __all__ = [
     "Rollout",
     "rollout",
+    "rollouts",
     "as_callable",
     "transient_steps",
     "episode_metrics",
@@ -119,49 +121,91 @@ def rollout(
     """Run one episode in each of the env's ``num_envs`` slots (reset with ``seed``) for ``num_steps`` steps
     (default: the env's ``max_episode_steps``). Envs that terminate early stop being recorded. The episodes'
     in-episode event times (:data:`EVENTS`) are taken from the reset info."""
-    core = env.core
-    steps = num_steps if num_steps is not None else core.max_episode_steps
+    return rollouts([env], policy, [seed], num_steps)[0]
+
+
+def rollouts(
+    envs: Sequence[QuadSO3TrackVectorEnv],
+    policy: Any,
+    seeds: Sequence[int | list[int] | None],
+    num_steps: int | None = None,
+) -> list[Rollout]:
+    """:func:`rollout` of several envs (each reset with its seed) in lockstep, one :class:`Rollout` per env: at
+    every step ``policy`` acts once on all the envs' observations, concatenated in the order of ``envs`` (row ``i``
+    of env ``k`` is row ``offset_k + i``), and each env steps with its rows of the action. For a policy that acts
+    on each row alone (the controllers, a trained model), env ``k``'s rollout is what ``rollout(envs[k], ...)``
+    gives with the policy built for that env alone, up to the round-off of batched matrix products: one call per
+    step instead of one per env, which is most of an evaluation's time on small batches. The envs must have one
+    episode length (``max_episode_steps``) unless ``num_steps`` is given."""
+    envs = list(envs)
+    if len(seeds) != len(envs):
+        raise ValueError(f"seeds must have one entry per env ({len(envs)}), got {len(seeds)}")
+    cores = [env.core for env in envs]
+    lengths = {core.max_episode_steps for core in cores}
+    steps = num_steps if num_steps is not None else (lengths.pop() if len(lengths) == 1 else None)
     if steps is None:
-        raise ValueError("num_steps must be given for an env without max_episode_steps")
+        raise ValueError(
+            "num_steps must be given for envs without max_episode_steps, or with different ones "
+            f"({sorted(lengths, key=str)})"
+        )
     act = as_callable(policy)
-    obs, info = env.reset(seed=seed)
-    events = {k: np.array(info[k], dtype=np.float64) for k in EVENTS if k in info}
-    n = env.num_envs
+    sizes = [env.num_envs for env in envs]
+    bounds = np.cumsum([0, *sizes])
+    slices = [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)]
+    resets = [env.reset(seed=seed) for env, seed in zip(envs, seeds, strict=True)]
+    events = [{k: np.array(info[k], dtype=np.float64) for k in EVENTS if k in info} for _, info in resets]
+    obs = [o for o, _ in resets]
+    n = int(bounds[-1])
     alive = np.ones(n, dtype=bool)
     terminated = np.zeros(n, dtype=bool)
     start = np.ones(n, dtype=bool)
     keys = ("time", "error_function", "geodesic_angle", "rate_error", "torque", "actuator_saturated")
-    rec: dict[str, list[np.ndarray]] = {k: [] for k in (*keys, "action", "reward", "alive")}
+    rec: list[dict[str, list[np.ndarray]]] = [{k: [] for k in (*keys, "reward")} for _ in envs]
+    actions: list[np.ndarray] = []
+    alives: list[np.ndarray] = []
     observations = [obs]
-    saved = core.max_episode_steps
-    core.max_episode_steps = None  # no truncation inside the rollout; we stop after `steps`
+    saved = [core.max_episode_steps for core in cores]
+    for core in cores:
+        core.max_episode_steps = None  # no truncation inside the rollout; we stop after `steps`
     try:
         for _ in range(steps):
-            action = act(obs, start)
+            action = np.asarray(act(np.concatenate(obs) if len(obs) > 1 else obs[0], start), dtype=np.float64)
             start = np.zeros(n, dtype=bool)
-            obs, reward, term, _, info = core.step(action)
-            for k in keys:
-                rec[k].append(info[k])
-            rec["action"].append(np.asarray(action, dtype=np.float64))
-            rec["reward"].append(reward)
-            rec["alive"].append(alive.copy())
+            obs, term = [], []
+            for core, sl, r in zip(cores, slices, rec, strict=True):
+                o, reward, t, _, info = core.step(action[sl])
+                for k in keys:
+                    r[k].append(info[k])
+                r["reward"].append(reward)
+                obs.append(o)
+                term.append(t)
+            actions.append(action)
+            alives.append(alive.copy())
             observations.append(obs)
+            term = np.concatenate(term)
             terminated |= term & alive
             alive &= ~term
     finally:
-        core.max_episode_steps = saved
-    stack = {k: np.array(v) for k, v in rec.items()}
-    return Rollout(
-        time=stack["time"][:, 0],
-        observations=np.array(observations),
-        terminated=terminated,
-        dt=core.control_dt,
-        events=events,
-        **{k: stack[k] for k in keys if k != "time"},
-        action=stack["action"],
-        reward=stack["reward"],
-        alive=stack["alive"],
-    )
+        for core, length in zip(cores, saved, strict=True):
+            core.max_episode_steps = length
+    action_all, alive_all = np.array(actions), np.array(alives)
+    out = []
+    for k, (core, sl, r) in enumerate(zip(cores, slices, rec, strict=True)):
+        stack = {key: np.array(v) for key, v in r.items()}
+        out.append(
+            Rollout(
+                time=stack["time"][:, 0],
+                observations=np.array([o[k] for o in observations]),
+                terminated=terminated[sl],
+                dt=core.control_dt,
+                events=events[k],
+                **{key: stack[key] for key in keys if key != "time"},
+                action=action_all[:, sl],
+                reward=stack["reward"],
+                alive=alive_all[:, sl],
+            )
+        )
+    return out
 
 
 def _hold_last(x: np.ndarray, alive: np.ndarray) -> np.ndarray:

@@ -6,9 +6,19 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from baselines.base import ControllerBlocks
 from baselines.pd_compensator import PDCompensator
 from quad_env import metrics, so3
-from quad_env.evaluation import CVAR_ALPHA, EVENTS, Rollout, aggregate, episode_metrics, rollout, transient_steps
+from quad_env.evaluation import (
+    CVAR_ALPHA,
+    EVENTS,
+    Rollout,
+    aggregate,
+    episode_metrics,
+    rollout,
+    rollouts,
+    transient_steps,
+)
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 
@@ -23,6 +33,28 @@ def test_rollout_is_deterministic(pd_rollout):
     again = rollout(env, PDCompensator.from_env(env), seed=100)
     np.testing.assert_array_equal(first.error_function, again.error_function)
     np.testing.assert_array_equal(first.torque, again.torque)
+
+
+def test_rollouts_in_lockstep_equal_one_rollout_per_env():
+    """Two tasks' batches under one policy over all their rows: each env's rollout is its own rollout's."""
+    envs = [QuadSO3TrackVectorEnv(num_envs=3, task="realistic", max_episode_steps=200),
+            QuadSO3TrackVectorEnv(num_envs=2, task="liquid", max_episode_steps=200)]  # fmt: skip
+    alone = [rollout(env, PDCompensator.from_env(env), seed=seed) for env, seed in zip(envs, (7, 70), strict=True)]
+    policy = ControllerBlocks([PDCompensator.from_env(env) for env in envs], [3, 2])
+    together = rollouts(envs, policy, seeds=[7, 70])
+    for a, b in zip(alone, together, strict=True):
+        for name in ("time", "error_function", "torque", "action", "reward", "alive", "terminated", "observations"):
+            np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+        assert b.dt == a.dt and b.events.keys() == a.events.keys()
+        for name in a.events:
+            np.testing.assert_array_equal(b.events[name], a.events[name])
+    assert together[1].events["slosh_time"].shape == (2,)
+    with pytest.raises(ValueError, match=r"seeds must have one entry per env \(2\), got 1"):
+        rollouts(envs, policy, seeds=[7])
+    envs[1].core.max_episode_steps = 100
+    with pytest.raises(ValueError, match="num_steps must be given .* different ones"):
+        rollouts(envs, policy, seeds=[7, 70])
+    assert rollouts(envs, policy, seeds=[7, 70], num_steps=5)[1].error_function.shape == (5, 2)
 
 
 def test_metrics_follow_their_definitions(pd_rollout):

@@ -10,6 +10,7 @@ import pytest
 from scipy import stats
 
 from baselines import tune
+from baselines.base import ControllerBlocks
 from baselines.pd_compensator import PDCompensator
 from quad_env import benchmark
 from quad_env.benchmark import objective as O
@@ -114,6 +115,22 @@ def test_run_prepared_equals_run(objective, faster):
         assert results[t]["seed"] == faster[t]["seed"]
         assert results[t]["episodes"] == faster[t]["episodes"]
         assert results[t]["mean_error"] == faster[t]["mean_error"]
+    assert objective.score(results) == objective.score(faster)
+
+
+def test_run_together_equals_run(objective, faster):
+    """One policy over both tasks' rows in lockstep gives each task's results of its own batch."""
+    before = objective.evaluations
+
+    def blocks(envs):
+        return ControllerBlocks([PDCompensator.from_env(e, **FASTER) for e in envs], [e.num_envs for e in envs])
+
+    results = objective.run_together(blocks)
+    assert objective.evaluations == before + len(TASKS) and list(results) == list(TASKS)
+    for t in TASKS:
+        assert {k: v for k, v in results[t].items() if k != "wall_time_s"} == {
+            k: v for k, v in faster[t].items() if k != "wall_time_s"
+        }
     assert objective.score(results) == objective.score(faster)
 
 

@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
-from quad_env.benchmark import SuiteObjective, load_suite  # noqa: E402
+from quad_env.benchmark import Entrant, Prepared, SuiteObjective, load_suite  # noqa: E402
 from quad_env.evaluation import rollout  # noqa: E402
 from quad_env.schema import ConfigError  # noqa: E402
 from quad_env.tasks import get_task  # noqa: E402
@@ -320,6 +320,18 @@ def test_a_suite_run_records_scores_and_its_base(suite_run):
     assert evals["selected"] == ("model" if best < first["base_score"] else "base")
 
 
+def test_the_validation_in_lockstep_scores_as_the_per_task_batches(suite_run):
+    """A run's validation runs every task's episodes in lockstep (one policy call per step); the leaderboard's
+    per-task batches give the last evaluation's scores for the final model."""
+    objective = common.validation_objective(load_config(suite_run / "config.yaml"))
+    prepared = Prepared(Entrant(name="final", policy=common.POLICY_LOADER), {},
+                        lambda env: common.load_policy(suite_run / "model.zip", env))  # fmt: skip
+    overall, tasks = objective.score(objective.run_prepared(prepared))
+    last = json.loads((suite_run / "evaluations.json").read_text())["evaluations"][-1]
+    assert last["score"] == pytest.approx(overall, rel=1e-6)  # (batched matrix products: round-off at most)
+    assert last["tasks"] == pytest.approx(tasks, rel=1e-6)
+
+
 def test_a_suite_run_loads_as_the_leaderboard_would(suite_run):
     env = QuadSO3TrackVectorEnv(3, task="nominal", max_episode_steps=30)
     policy = common.load_policy(suite_run / "best_model.zip", env)  # the model itself, whatever was selected
@@ -351,12 +363,16 @@ def test_train_bench_times_a_config(capsys):
     assert bench.main(argv) == 0
     header, row = capsys.readouterr().out.strip().splitlines()
     assert header.split()[:3] == ["config", "algo", "envs"]
-    name, algo, envs, rollout, learn, eval_s, end_to_end = row.split()
+    name, algo, envs, rollout, learn, eval_s, first, end_to_end = row.split()
     assert (name, algo, envs, rollout) == ("residual", "ppo", "4", "128")
-    learn, eval_s, end_to_end = (float(x.replace(",", "")) for x in (learn, eval_s, end_to_end))
-    assert learn > 0 and eval_s > 0
-    # evaluations every 1000 env steps, amortized: 1 / (1 / learn + eval_s / 1000)
-    assert end_to_end == pytest.approx(1 / (1 / learn + eval_s / 1000), rel=0.05)  # (eval_s printed to 0.1 s)
+    learn, eval_s, first, end_to_end = (float(x.replace(",", "")) for x in (learn, eval_s, first, end_to_end))
+    assert learn > 0 and eval_s > 0 and first > 0 and end_to_end > 0
+    # an evaluation every eval.freq env steps, and what the first one takes beyond it once in n_timesteps
+    config = bench.load_config(path, algo="ppo", overrides=[*TINY, "eval.freq=1000"])
+    t = bench.measure(config, rollouts=1)
+    per_step = 1 / t["learn"] + t["eval_s"] / 1000 + max(t["first_eval_s"] - t["eval_s"], 0) / config.n_timesteps
+    assert t["end_to_end"] == pytest.approx(1 / per_step, rel=1e-12)
+    assert t["first_eval_s"] > t["eval_s"]  # (the base's and the reference's episodes, once)
     assert bench.main([str(path), "--rollouts", "0"]) == 2
 
 

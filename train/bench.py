@@ -3,9 +3,11 @@
 For each config (default: every ``configs/*.yaml`` of the checkout) it builds the training env and the model as
 ``python -m train.<algo>`` does (threads included), runs one rollout and its update as a warm-up (numba
 compilation, torch's first calls), then times ``K`` more rollouts with their updates: env steps per second of
-SB3's ``learn`` (collection and gradient steps). It also times one validation evaluation and prints the rate with
-evaluations amortized at the config's ``eval.freq``: what a run of that config gets end to end. Nothing is
-written (no run directory, no TensorBoard logs).
+SB3's ``learn`` (collection and gradient steps). It also times two validation evaluations and prints the rate
+with evaluations amortized as a run of that config does them: what a run gets end to end. The second evaluation
+is a run's every ``eval.freq`` steps; what the first takes beyond it is done once per run (the base's and the
+reference's validation episodes, with a suite, and the learning curve's first plot), amortized over
+``n_timesteps``. Nothing is written (no run directory, no TensorBoard logs).
 
 A rollout is ``n_steps * n_envs`` env steps for PPO and RecurrentPPO (:func:`train.common.rollout_size`); for
 SAC, at least 4096 env steps after ``learning_starts``.
@@ -30,8 +32,9 @@ CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
 
 class Throughput(dict):
-    """``{"learn": env steps/s of learn, "eval_s": one evaluation (s), "end_to_end": env steps/s with evaluations
-    every eval.freq steps, "rollout": env steps per rollout}``."""
+    """``{"learn": env steps/s of learn, "eval_s": an evaluation (s), "first_eval_s": the first one, with a run's
+    one-time work (s), "end_to_end": env steps/s with an evaluation every eval.freq steps and the one-time work
+    once in n_timesteps, "rollout": env steps per rollout}``."""
 
 
 def _algo_of(path: Path) -> str:
@@ -46,7 +49,7 @@ def _algo_of(path: Path) -> str:
 
 
 def measure(config: Config, rollouts: int = 3) -> Throughput:
-    """Time ``rollouts`` rollouts (after one warm-up rollout) and one evaluation of ``config``.
+    """Time ``rollouts`` rollouts (after one warm-up rollout) and two evaluations of ``config``.
 
     For SAC a "rollout" here is at least 4096 env steps (whole ``train_freq * n_envs`` collections), and the
     warm-up also covers ``learning_starts``, so that the timed steps include the gradient steps."""
@@ -69,16 +72,20 @@ def measure(config: Config, rollouts: int = 3) -> Throughput:
             model.learn(total_timesteps=rollouts * size, reset_num_timesteps=False)
             learn = time.perf_counter() - start
             monitor.init_callback(model)
-            start = time.perf_counter()
-            monitor.evaluate()
-            evaluation = time.perf_counter() - start
+            evaluations = []
+            for _ in range(2):
+                start = time.perf_counter()
+                monitor.evaluate()
+                evaluations.append(time.perf_counter() - start)
         finally:
             env.close()
             if monitor.eval_env is not None:
                 monitor.eval_env.close()
     steps = rollouts * size
-    per_step = learn / steps + evaluation / config.eval.freq
-    return Throughput(learn=steps / learn, eval_s=evaluation, end_to_end=1.0 / per_step, rollout=size)
+    first, evaluation = evaluations
+    per_step = learn / steps + evaluation / config.eval.freq + max(first - evaluation, 0.0) / config.n_timesteps
+    return Throughput(learn=steps / learn, eval_s=evaluation, first_eval_s=first, end_to_end=1.0 / per_step,
+                      rollout=size)  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -97,11 +104,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"{'config':<28} {'algo':<14} {'envs':>5} {'rollout':>8} {'learn steps/s':>14} {'eval s':>7} "
-          f"{'end-to-end steps/s':>19}")  # fmt: skip
+          f"{'first eval s':>13} {'end-to-end steps/s':>19}")  # fmt: skip
     for path, config in zip(paths, configs, strict=True):
         t: Any = measure(config, args.rollouts)
         print(f"{path.stem:<28} {config.algo.name:<14} {config.env.n_envs:>5} {t['rollout']:>8} "
-              f"{t['learn']:>14,.0f} {t['eval_s']:>7.1f} {t['end_to_end']:>19,.0f}", flush=True)  # fmt: skip
+              f"{t['learn']:>14,.0f} {t['eval_s']:>7.1f} {t['first_eval_s']:>13.1f} {t['end_to_end']:>19,.0f}",
+              flush=True)  # fmt: skip
     return 0
 
 

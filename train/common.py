@@ -550,9 +550,11 @@ class TrainingMonitor(BaseCallback):
     def evaluate(self) -> dict[str, Any]:
         """Evaluate the current policy on the validation episodes; record, log, save the best model.
 
-        With a suite (``env.suite``), the policy runs on every training task with validation seeds and is scored by
-        the leaderboard's score (:class:`quad_env.benchmark.SuiteObjective`), and so is the residual's base once;
-        the best model is the lowest score. Without one, the lowest IQM of the IAE on the training task."""
+        With a suite (``env.suite``), the policy runs on every training task with validation seeds, all tasks in
+        lockstep (:meth:`quad_env.benchmark.SuiteObjective.run_together`, one policy over a
+        :class:`train.envs.TaskMixVectorEnv` of the tasks' envs), and is scored by the leaderboard's score
+        (:class:`quad_env.benchmark.SuiteObjective`), and so is the residual's base once; the best model is the
+        lowest score. Without one, the lowest IQM of the IAE on the training task."""
         record = self._evaluate_suite() if self.objective is not None else self._evaluate_task()
         record["wall_time"] = time.time() - self.wall_start
         self.records.append(record)
@@ -588,11 +590,10 @@ class TrainingMonitor(BaseCallback):
         }
 
     def _evaluate_suite(self) -> dict[str, Any]:
-        from quad_env.benchmark import Entrant, Prepared
+        from train.envs import TaskMixVectorEnv
 
         objective = self.objective
-        agent = Prepared(Entrant(name="agent", policy=POLICY_LOADER), {}, self._policy_for)
-        results = {"agent": objective.run_prepared(agent)}
+        results = {"agent": objective.run_together(lambda envs: self._policy_for(TaskMixVectorEnv(envs)))}
         res = self.config.residual
         if res is not None:
             if self._base_results is None:

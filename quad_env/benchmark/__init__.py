@@ -8,7 +8,8 @@
   directories (:func:`model_entrant`), kwargs with their ``kwargs_file`` (:func:`effective_kwargs`), building
   policies (:func:`prepare`);
 - :mod:`~quad_env.benchmark.runner`: the evaluation of entrant x task pairs (:func:`evaluate_pair`,
-  :func:`evaluate`) into a results document;
+  :func:`evaluate`) into a results document, and of one policy on several tasks in lockstep
+  (:func:`evaluate_together`, for a training run's validation);
 - :mod:`~quad_env.benchmark.backends`: where the pairs run: in this process, in order (:class:`LocalBackend`, the
   default), or as Ray tasks in parallel (:class:`RayBackend`, the ``scale`` extra); :func:`make_backend`,
   :func:`evaluate_pairs`;
@@ -58,6 +59,7 @@ from quad_env.benchmark.runner import (
     cold_cache_note,
     evaluate,
     evaluate_pair,
+    evaluate_together,
     machine_info,
     read_results,
     results_header,
@@ -124,6 +126,7 @@ __all__ = [
     "evaluate",
     "evaluate_pair",
     "evaluate_pairs",
+    "evaluate_together",
     "evaluate_rebuilt",
     "load_suite",
     "locked",

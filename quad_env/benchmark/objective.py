@@ -23,12 +23,12 @@ reference))``, overall their geometric mean.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 from quad_env.benchmark.backends import Backend, LocalBackend, evaluate_pairs
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
-from quad_env.benchmark.runner import evaluate_pair
+from quad_env.benchmark.runner import evaluate_pair, evaluate_together
 from quad_env.benchmark.schema import HELDOUT_MIN, SEED_STRIDE, Entrant, LeaderboardError, Suite, TaskSpec
 from quad_env.benchmark.scores import compute_scores
 
@@ -159,6 +159,21 @@ class SuiteObjective:
         policy for each task's vector env (``prepared.entrant.privileged`` selects the privileged observation).
         Always in this process, one task after the other: ``make`` may be anything (a model being trained)."""
         return self._run(prepared, LocalBackend())
+
+    def run_together(self, make: Callable[[list[Any]], Any], privileged: bool = False) -> dict[str, Any]:
+        """``{task: evaluate_pair result}`` of one policy over every task's rows at once
+        (:func:`~quad_env.benchmark.evaluate_together`): ``make(envs)`` builds it for the tasks' vector envs, in
+        the order of :attr:`tasks` (with the privileged observation if ``privileged``). For a policy that acts on
+        each row alone, :meth:`run_prepared`'s results up to round-off, in a fraction of the time: one policy call
+        per step instead of one per task and step. In this process."""
+        out = evaluate_together(self._run_suite, self.tasks, make, self.episodes, privileged)
+        for t in self.tasks:
+            if out[t.name]["seed"] != self.seeds[t.name][0]:  # (the suite copy fixes it; never differs)
+                raise AssertionError(
+                    f"task {t.name!r} ran with seed {out[t.name]['seed']}, not {self.seeds[t.name][0]}"
+                )
+        self.evaluations += len(self.tasks)
+        return out
 
     def run(self, policy: str, kwargs: Mapping[str, Any], name: str = "candidate") -> dict[str, Any]:
         """``{task: evaluate_pair result}`` of the entrant ``policy`` (``"module:attr"``, as in a suite file) built

@@ -36,7 +36,7 @@ from quad_env.benchmark.store import (
     read_results,
     write_outputs,
 )
-from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
+from quad_env.evaluation import METRICS, Rollout, aggregate, episode_metrics, rollout, rollouts
 from quad_env.sim.step import cache_is_warm
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
@@ -51,6 +51,7 @@ __all__ = [
     "cold_cache_note",
     "evaluate",
     "evaluate_pair",
+    "evaluate_together",
     "machine_info",
     "read_results",
     "results_header",
@@ -77,12 +78,12 @@ class EvaluationInterrupted(KeyboardInterrupt):
         self.doc, self.errors = doc, errors
 
 
-def _make_env(suite: Suite, task: TaskSpec, entrant: Entrant, episodes: int) -> QuadSO3TrackVectorEnv:
+def _make_env(suite: Suite, task: TaskSpec, privileged: bool, episodes: int) -> QuadSO3TrackVectorEnv:
     return QuadSO3TrackVectorEnv(
         num_envs=episodes,
         task=task.task,
         max_episode_steps=suite.episode_steps,
-        privileged=entrant.privileged,
+        privileged=privileged,
         **task.env,
     )
 
@@ -130,13 +131,40 @@ def _jsonable(x: Any) -> Any:
 def evaluate_pair(suite: Suite, task: TaskSpec, prepared: Prepared, episodes: int) -> dict[str, Any]:
     """Run one entrant on one task: aggregates, per-episode metrics, the mean error function over time."""
     start = time.perf_counter()
-    env = _make_env(suite, task, prepared.entrant, episodes)
+    env = _make_env(suite, task, prepared.entrant.privileged, episodes)
     try:
         policy = prepared.make(env)
         seed = suite.task_seed(task)
         r = rollout(env, policy, seed=seed)
     finally:
         env.close()
+    return _pair_result(suite, r, seed, time.perf_counter() - start)
+
+
+def evaluate_together(
+    suite: Suite, tasks: Sequence[TaskSpec], make: Callable[[list[QuadSO3TrackVectorEnv]], Any], episodes: int,
+    privileged: bool = False,
+) -> dict[str, dict[str, Any]]:  # fmt: skip
+    """:func:`evaluate_pair` of one entrant on several tasks at once, ``{task name: result}``: the tasks' envs (as
+    :func:`evaluate_pair` builds them, with the privileged observation if ``privileged``) run in lockstep
+    (:func:`~quad_env.evaluation.rollouts`) under one policy, ``make(envs)``, that acts on all their rows. For a
+    policy that acts on each row alone, the results are :func:`evaluate_pair`'s up to the round-off of batched
+    matrix products, in a fraction of the time on small batches. Each result's ``wall_time_s`` is its share of the
+    whole (the time over the number of tasks)."""
+    start = time.perf_counter()
+    envs = [_make_env(suite, task, privileged, episodes) for task in tasks]
+    try:
+        seeds = [suite.task_seed(task) for task in tasks]
+        runs = rollouts(envs, make(envs), seeds)
+    finally:
+        for env in envs:
+            env.close()
+    share = (time.perf_counter() - start) / max(len(tasks), 1)
+    return {task.name: _pair_result(suite, r, seed, share) for task, r, seed in zip(tasks, runs, seeds, strict=True)}
+
+
+def _pair_result(suite: Suite, r: Rollout, seed: int, wall_time: float) -> dict[str, Any]:
+    """A pair's result from its rollout: aggregates, per-episode metrics, the mean error function over time."""
     metrics = episode_metrics(r, transient=suite.transient)
     # The curve uses episode_metrics' convention: e = 2 (its maximum) after an episode has failed.
     e = np.where(r.alive, r.error_function, 2.0)
@@ -147,7 +175,7 @@ def evaluate_pair(suite: Suite, task: TaskSpec, prepared: Prepared, episodes: in
         "aggregate": aggregate(metrics),
         "episodes": {name: metrics[name].tolist() for name in METRICS},
         "mean_error": curve,
-        "wall_time_s": round(time.perf_counter() - start, 3),
+        "wall_time_s": round(wall_time, 3),
     }
 
 
@@ -401,7 +429,7 @@ def evaluate(
         prepared.append(prepare(entrant, kwargs))
     # Build every policy once before any rollout, so a bad kwarg or model fails in seconds, not after an hour.
     for p in prepared:
-        env = _make_env(suite, tasks[0], p.entrant, 1)
+        env = _make_env(suite, tasks[0], p.entrant.privileged, 1)
         try:
             p.make(env)
         except Exception as err:  # the entrant's own code
