@@ -267,6 +267,7 @@ class TrackingCore:
             actuator_on=bool(self._actuator_on),
             disturbance_on=bool(self._disturbance_on),
             payload_change_on=task.payload.change != "none",
+            payload_release=task.payload.change == "drop",
             impulse_duration=float(self._impulse_duration),
             noise_on=bool(self._noise_on),
             privileged=self.privileged,

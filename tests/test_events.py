@@ -7,41 +7,98 @@ from quad_env import dynamics, inertia, tasks
 from quad_env.env import QuadSO3TrackEnv
 
 
-def _env(change: str, at: float = 0.5) -> QuadSO3TrackEnv:
+def _env(change: str, at: float = 0.5, payload: dict | None = None) -> QuadSO3TrackEnv:
     """Zero control torque: the plant is a free rigid body, and the payload change is internal to it."""
+    payload = payload or {"kind": "scenario", "scenario": "scenario3_printed"}
     task = tasks.Task(
-        payload={"kind": "scenario", "scenario": "scenario3_printed", "change": change, "change_time": (at, at)},
+        payload={**payload, "change": change, "change_time": (at, at)},
         initial={"rate": (2.0, 2.0), "at_rest": True},
     )
     return QuadSO3TrackEnv(task=task, max_error_angle=None)
 
 
+# A 0.5 kg box x, y in [-0.1, 0.1] m, z in [0.3, 0.5] m, symmetric about the body's z axis: by eqs 24-29 with
+# <x> = <y> = 0, <z> = 0.4 m, <x^2> = <y^2> = 0.01 / 3 m^2 and <z^2> = 0.49 / 3 m^2, DeltaJ = diag(1/12, 1/12, 1/300)
+# kg m^2. Spinning at 2 rad/s about the body's x axis, a principal axis before and after: Omega stays constant.
+_SYMMETRIC_BOX = {"kind": "box", "box": ((-0.1, 0.1), (-0.1, 0.1), (0.3, 0.5), 0.5)}
+_J_BOX = np.diag([0.082 + 1 / 12, 0.0845 + 1 / 12, 0.1377 + 1 / 300])  # kg m^2, J0 + DeltaJ
+_J_BARE = inertia.J0
+
+
+def _spin_about_x(change: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rates, energies and inertial angular momenta before each of 100 zero-torque control steps (1 s) and after
+    the last, the change at the start of step 50 (t = 0.5 s), from Omega = (2, 0, 0) rad/s."""
+    env = _env(change, payload=_SYMMETRIC_BOX)
+    env.reset(seed=0)
+    core = env.core
+    np.testing.assert_allclose(core.J_static[0], _J_BARE if change == "pickup" else _J_BOX, rtol=0, atol=1e-15)
+    core.Omega[0] = (2.0, 0.0, 0.0)
+    rates, energy, momentum = [], [], []
+    for k in range(101):
+        rates.append(core.Omega[0].copy())
+        energy.append(dynamics.kinetic_energy(core.J_static, core.Omega)[0])
+        momentum.append(dynamics.angular_momentum(core.R, core.J_static, core.Omega)[0])
+        if k < 100:
+            env.step(np.zeros(3))
+    return np.array(rates), np.array(energy), np.array(momentum)
+
+
+def test_a_release_keeps_the_rates_and_the_body_loses_the_box_s_energy():
+    """By hand: before, E = (0.082 + 1/12) 4 / 2 = 0.330667 J; the release applies no impulse, so Omega stays
+    (2, 0, 0) rad/s and E = 0.082 4 / 2 = 0.164 J (the box leaves with 1/6 kg m^2/s of the angular momentum)."""
+    rates, energy, momentum = _spin_about_x("drop")
+    np.testing.assert_allclose(rates, np.broadcast_to([2.0, 0.0, 0.0], rates.shape), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(energy[:51], 0.5 * (0.082 + 1 / 12) * 4, rtol=1e-12)
+    np.testing.assert_allclose(energy[51:], 0.5 * 0.082 * 4, rtol=1e-12)
+    assert energy[51] / energy[49] == pytest.approx(0.082 / (0.082 + 1 / 12), rel=1e-12)  # 0.49597
+    np.testing.assert_allclose(momentum[51] - momentum[49], [-2 / 12, 0.0, 0.0], rtol=0, atol=1e-12)
+
+
+def test_a_grasp_keeps_the_angular_momentum_and_loses_energy():
+    """By hand: H = 0.082 2 = 0.164 kg m^2/s about x is kept, so Omega jumps to 0.164 / (0.082 + 1/12) = 0.991935
+    rad/s and E falls from 0.164 J to 0.164^2 / (2 (0.082 + 1/12)) = 0.081339 J."""
+    rates, energy, momentum = _spin_about_x("pickup")
+    np.testing.assert_allclose(momentum, np.broadcast_to([0.164, 0.0, 0.0], momentum.shape), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rates[:51, 0], 2.0, rtol=1e-12)
+    np.testing.assert_allclose(rates[51:, 0], 0.164 / (0.082 + 1 / 12), rtol=1e-12)
+    assert rates[51, 0] == pytest.approx(0.9919354838709677, rel=1e-12)
+    np.testing.assert_allclose(energy[:51], 0.164, rtol=1e-12)
+    np.testing.assert_allclose(energy[51:], 0.164**2 / (2 * (0.082 + 1 / 12)), rtol=1e-12)
+
+
 @pytest.mark.parametrize("change", ["pickup", "drop"])
-def test_angular_momentum_is_conserved_across_the_change_and_the_rates_jump(change):
-    env = _env(change)
-    _, info = env.reset(seed=2)
-    assert info["payload_time"] == 0.5
+def test_the_energy_and_momentum_over_an_episode_of_a_tumble_with_a_change(change):
+    """A whole episode (10 s) of a tumbling free body with the change at 4 s: the kinetic energy and the inertial
+    angular momentum are constant on either side of it, and across it follow the rule from the state just before
+    it (Omega-, R-): a grasp keeps H = J_before Omega-, so E+ = H . J_after^-1 H / 2, and keeps R J Omega; a release
+    keeps Omega-, so E+ = Omega- . J_after Omega- / 2, and the body's R J Omega loses the box's share
+    R- (J_before - J_after) Omega-."""
+    env = _env(change, at=3.995)  # (the first control step from then on starts at 4 s)
+    env.reset(seed=2)
     core = env.core
     J_before, J_after = core.J_static[0].copy(), core.J_after[0].copy()
-    assert not np.allclose(J_before, J_after)
-    momentum = [dynamics.angular_momentum(core.R, core.J_static, core.Omega)[0]]
-    energy, rates = [], []
-    for _ in range(100):  # 1 s: the change at the start of step 50 (t = 0.5 s)
+    energy, momentum = [], []
+    for k in range(1000):
+        if k == 400:  # t = 4 s: the state the change starts from
+            R_minus, W_minus = core.R[0].copy(), core.Omega[0].copy()
         energy.append(dynamics.kinetic_energy(core.J_static, core.Omega)[0])
-        rates.append(core.Omega[0].copy())
-        env.step(np.zeros(3))
         momentum.append(dynamics.angular_momentum(core.R, core.J_static, core.Omega)[0])
-    momentum = np.array(momentum)
-    np.testing.assert_allclose(momentum, np.broadcast_to(momentum[0], momentum.shape), rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(core.J_static[0], J_after)
-    assert core.payload_time[0] == np.inf  # done
-    # the step from 0.5 s starts from Omega+ = J_after^-1 J_before Omega-; the energy follows (1/2) L J^-1 L
-    L = J_before @ rates[50]
-    assert energy[49] == pytest.approx(0.5 * rates[49] @ J_before @ rates[49], rel=1e-15)
-    after = 0.5 * L @ np.linalg.solve(J_after, L)
-    assert energy[51] == pytest.approx(after, rel=1e-9)
-    if change == "pickup":  # more inertia for the same momentum: an inelastic grasp loses energy
-        assert after < 0.5 * L @ np.linalg.solve(J_before, L)
+        env.step(np.zeros(3))
+    energy, momentum = np.array(energy), np.array(momentum)
+    before, after = slice(0, 401), slice(401, None)  # recorded before steps 0 ... 400, and after step 400
+    np.testing.assert_allclose(energy[before], energy[0], rtol=1e-10)
+    np.testing.assert_allclose(energy[after], energy[401], rtol=1e-10)
+    np.testing.assert_allclose(momentum[before], np.broadcast_to(momentum[0], (401, 3)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(momentum[after], np.broadcast_to(momentum[401], (599, 3)), rtol=0, atol=1e-12)
+    if change == "pickup":
+        H = J_before @ W_minus
+        assert energy[401] == pytest.approx(0.5 * H @ np.linalg.solve(J_after, H), rel=1e-12)
+        np.testing.assert_allclose(momentum[401], momentum[400], rtol=0, atol=1e-12)
+    else:
+        assert energy[401] == pytest.approx(0.5 * W_minus @ J_after @ W_minus, rel=1e-12)
+        share = R_minus @ (J_before - J_after) @ W_minus
+        np.testing.assert_allclose(momentum[401], momentum[400] - share, rtol=0, atol=1e-12)
+    assert energy[401] < energy[400]  # either way the body's energy falls
 
 
 def test_the_motion_on_either_side_is_the_rigid_body_of_that_inertia():

@@ -347,20 +347,26 @@ def _give_back(rotor_speed, queue, lo, head, speeds, slots) -> None:
 
 
 @kernel
-def _change_payload(i, W, J_static, J_after, payload_time) -> None:
-    """Body i grasps or lets go of its payload, in an instant (at a control step's start): the angular momentum
-    ``J Omega`` is conserved, so ``Omega <- J_after^-1 J_static Omega``; then ``J_static <- J_after``, and the
-    change is done (``payload_time <- inf``). (Payload changes are for box payloads: J_static is the whole J.)"""
-    L0 = J_static[i, 0, 0] * W[i, 0] + J_static[i, 0, 1] * W[i, 1] + J_static[i, 0, 2] * W[i, 2]
-    L1 = J_static[i, 1, 0] * W[i, 0] + J_static[i, 1, 1] * W[i, 1] + J_static[i, 1, 2] * W[i, 2]
-    L2 = J_static[i, 2, 0] * W[i, 0] + J_static[i, 2, 1] * W[i, 1] + J_static[i, 2, 2] * W[i, 2]
-    A = J_after[i]
-    v = inv3(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
-    W[i, 0], W[i, 1], W[i, 2] = (
-        v[0] * L0 + v[1] * L1 + v[2] * L2,
-        v[3] * L0 + v[4] * L1 + v[5] * L2,
-        (v[6] * L0 + v[7] * L1 + v[8] * L2),
-    )
+def _change_payload(i, W, J_static, J_after, payload_time, release) -> None:
+    """Body i grasps or lets go of its payload, in an instant (at a control step's start); then ``J_static <-
+    J_after``, and the change is done (``payload_time <- inf``). (Payload changes are for box payloads: J_static is
+    the whole J.)
+
+    A grasp (``release`` False) is an inelastic collision with a payload at rest, internal to the vehicle and the
+    box: the total angular momentum ``J Omega`` is conserved, so ``Omega <- J_after^-1 J_static Omega`` (the energy
+    falls). A release applies no impulse to the body: ``Omega`` is continuous, and the box leaves with its own share
+    ``(J_static - J_after) Omega`` of the angular momentum (the body's energy falls by the box's)."""
+    if not release:
+        L0 = J_static[i, 0, 0] * W[i, 0] + J_static[i, 0, 1] * W[i, 1] + J_static[i, 0, 2] * W[i, 2]
+        L1 = J_static[i, 1, 0] * W[i, 0] + J_static[i, 1, 1] * W[i, 1] + J_static[i, 1, 2] * W[i, 2]
+        L2 = J_static[i, 2, 0] * W[i, 0] + J_static[i, 2, 1] * W[i, 1] + J_static[i, 2, 2] * W[i, 2]
+        A = J_after[i]
+        v = inv3(A[0, 0], A[0, 1], A[0, 2], A[1, 0], A[1, 1], A[1, 2], A[2, 0], A[2, 1], A[2, 2])
+        W[i, 0], W[i, 1], W[i, 2] = (
+            v[0] * L0 + v[1] * L1 + v[2] * L2,
+            v[3] * L0 + v[4] * L1 + v[5] * L2,
+            (v[6] * L0 + v[7] * L1 + v[8] * L2),
+        )
     for a in range(3):
         for b in range(3):
             J_static[i, a, b] = J_after[i, a, b]
@@ -451,7 +457,7 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
     for j in range(B):
         i = lo + j
         if _ALL_MODELS and config.payload_change_on and t[j] >= payload_time[i]:
-            _change_payload(i, W, J_static, J_after, payload_time)
+            _change_payload(i, W, J_static, J_after, payload_time, config.payload_release)
         _put(R[i], ws, _at(_WS.R.start, j))
         for k in range(3):
             ws[(_WS.Omega.start + k) * BLOCK + j] = W[i, k]

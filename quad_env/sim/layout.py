@@ -211,6 +211,7 @@ class StepConfig(NamedTuple):
     actuator_on: bool  # the rotor model (PARAMS.actuator) is between the command and the plant
     disturbance_on: bool  # the external torque (STATE.disturbance) acts
     payload_change_on: bool  # the payload changes within the episode (STATE.payload_time, STATE.J_after)
+    payload_release: bool  # the change lets the payload go (Omega continuous), else grasps it (J Omega conserved)
     impulse_duration: float  # s, of each disturbance pulse
     noise_on: bool  # the observation is measured with noise and bias (STATE.noise, STATE.sensor_bias)
     privileged: bool  # the observation has the true inertia (OBS.J, OBS.J_dot)
@@ -220,5 +221,6 @@ class StepConfig(NamedTuple):
     @classmethod
     def plant_only(cls, n_sub: int, h: float) -> StepConfig:
         """The settings of a bare plant: ``n_sub`` steps of ``h`` s, no optional model, no termination bounds."""
-        off = dict(actuator_on=False, disturbance_on=False, payload_change_on=False, noise_on=False, privileged=False)
+        off = dict(actuator_on=False, disturbance_on=False, payload_change_on=False, payload_release=False, noise_on=False,
+                   privileged=False)
         return cls(n_sub=n_sub, h=h, impulse_duration=0.02, max_rate=np.inf, max_error_angle=np.inf, **off)
