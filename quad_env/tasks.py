@@ -167,10 +167,11 @@ class PayloadDist:
 
     ``change``: an event within the episode, for the box kinds (``scenario``, ``box``, ``random_box``):
     ``"pickup"`` (the episode starts without the box and grasps it) or ``"drop"`` (it starts with the box and lets
-    it go), at a time uniform in ``change_time`` (s), at the first control step that starts at or after it. The grasp
-    or release is instantaneous and internal to the vehicle: the angular momentum ``J Omega`` is conserved, so the
-    rates jump to ``J_after^-1 J_before Omega`` (and the kinetic energy changes; a grasp loses some, as an
-    inelastic collision does).
+    it go), at a time uniform in ``change_time`` (s), at the first control step that starts at or after it. Both are
+    instantaneous. The grasp is an inelastic collision with a box at rest: the angular momentum ``J Omega`` is
+    conserved, so the rates jump to ``J_after^-1 J_before Omega`` and the kinetic energy falls. The release applies
+    no impulse: the rates are continuous, the box leaves with its share of the angular momentum, and the body's
+    kinetic energy falls by the box's.
 
     ``slosh_start`` (s, a range; default 0: from the start): another event, for the liquid kinds: the liquid rests
     with its CoG on the body's z axis until a time uniform in this range (at the first control step that starts at
@@ -512,9 +513,10 @@ class Disturbance:
     external torque steps by a torque of this magnitude in a random direction, and keeps it to the episode's end
     (it takes effect from the first physics step that starts at or after that time).
 
-    ``axis_scale``: every torque above is multiplied by it per body axis after it is drawn (a quadrotor's yaw
-    authority is small, and so are the yaw moments of the air around it: ``(1, 1, 0.1)`` keeps a disturbance within
-    what the rotor model can answer about z).
+    ``axis_scale``: the constant, the sines and the pulses are multiplied by it per body axis after they are drawn
+    (a quadrotor's yaw authority is small, and so are the yaw moments of the air around it: ``(1, 1, 0.1)`` keeps a
+    disturbance within what the rotor model can answer about z). The gust's direction is scaled so and made a unit
+    vector again: its magnitude is the one drawn, whatever its direction.
     """
 
     __repr__ = _compact_repr
@@ -537,6 +539,8 @@ class Disturbance:
         if len(scale) != 3:
             raise ValueError(f"disturbance.axis_scale must be three factors in [0, 1], got {self.axis_scale!r}")
         object.__setattr__(self, "axis_scale", scale)
+        if max(scale) == 0 and real("disturbance.gust_magnitude[1]", self.gust_magnitude[1]) > 0:
+            raise ValueError("disturbance.gust_magnitude needs an axis_scale with a factor above 0, got (0, 0, 0)")
         object.__setattr__(self, "gust_time", _range("disturbance.gust_time", self.gust_time, 0.0, 1e4, "s"))
         for name in ("constant", "sine_amplitude", "impulse_magnitude", "gust_magnitude"):
             object.__setattr__(self, name, _range(f"disturbance.{name}", getattr(self, name), 0.0, 10.0, "N m"))
@@ -562,7 +566,8 @@ class Disturbance:
 
         A generator draws, in this order: the constant's magnitude and direction, the sines' amplitudes, signs,
         frequencies and phases, then (impulses only) the gaps between impulses, their magnitudes and directions,
-        then (gusts only) the gust's time, magnitude and direction. The torques are then scaled by ``axis_scale``.
+        then (gusts only) the gust's time, magnitude and direction. The torques are then scaled by ``axis_scale``
+        (the gust's direction before its magnitude).
         """
         n, m = len(rngs), MAX_IMPULSES
         magnitude, amplitude, sines = np.empty((n, 1)), np.empty((n, 3)), np.empty((n, 6))
@@ -593,10 +598,11 @@ class Disturbance:
         gust_start, gust_torque = np.full((n, 1), np.inf), np.zeros((n, 3))
         if gusts:
             gust_start = _within(self.gust_time, gust[:, :1])
+            gust_direction = gust_direction * np.array(self.axis_scale)
             gust_torque = _within(self.gust_magnitude, gust[:, 1:]) * _units(gust_direction)
         if self.axis_scale != (1.0, 1.0, 1.0):
             scale = np.array(self.axis_scale)
-            const, amplitude, gust_torque = const * scale, amplitude * scale, gust_torque * scale
+            const, amplitude = const * scale, amplitude * scale
             pulses = (pulses.reshape(n, m, 3) * scale).reshape(n, m * 3)
         return np.hstack((const, amplitude, omega, phase, starts, pulses, gust_start, gust_torque))
 
@@ -708,6 +714,21 @@ class Task:
     def nominal_inertia(self) -> np.ndarray:
         """The inertia controllers are told, ``nominal_factor * J0`` (kg m^2)."""
         return self.nominal_factor * inertia.J0
+
+    @property
+    def event_windows(self) -> dict[str, tuple[float, float]]:
+        """The ranges (s) of the in-episode events this task has, by the field that sets each:
+        ``payload.change_time``, ``payload.slosh_start``, ``actuator.fault_time``, ``disturbance.gust_time``."""
+        windows = {}
+        if self.payload.change != "none":
+            windows["payload.change_time"] = self.payload.change_time
+        if self.payload.slosh_start[1] > 0:
+            windows["payload.slosh_start"] = self.payload.slosh_start
+        if self.actuator.faults:
+            windows["actuator.fault_time"] = self.actuator.fault_time
+        if self.disturbance.gust_magnitude[1] > 0:
+            windows["disturbance.gust_time"] = self.disturbance.gust_time
+        return windows
 
     def replace(self, overrides: Mapping[str, Any]) -> Task:
         """A copy with (nested) fields overridden, e.g. ``{"payload": {"kind": "liquid"}}``."""

@@ -190,6 +190,22 @@ def test_relative_kwargs_file_starts_at_the_suite_directory(tmp_path, monkeypatc
         ({"tasks": []}, r"tasks: List should have at least 1 item"),
         ({"tasks": [{"name": "a", "task": ["nominal"]}]}, r"tasks\[0\]\.task: must be a preset name"),
         ({"suite": None}, r"suite: Input should be a valid string"),
+        (
+            {"tasks": [{"name": "a", "task": {"payload": {"kind": "box", "change": "drop", "change_time": [20, 30]}}}]},
+            r"tasks: task 'a': payload.change_time \[20, 30\] s must lie within the episode, \[0, 1.5\) s",
+        ),
+        (
+            {"tasks": [{"name": "a", "task": {"disturbance": {"gust_magnitude": [0.1, 0.2], "gust_time": [1, 1.5]}}}]},
+            r"tasks: task 'a': disturbance.gust_time \[1, 1.5\] s must lie within the episode",
+        ),
+        (
+            {"tasks": [{"name": "a", "task": {"preset": "real", "actuator": {"fault_loss": [0.2, 0.3]}}}]},
+            r"tasks: task 'a': actuator.fault_time \[1, 9\] s must lie within the episode",
+        ),
+        (
+            {"tasks": [{"name": "a", "task": {"payload": {"kind": "liquid", "slosh_start": [1, 60]}}}]},
+            r"tasks: task 'a': payload.slosh_start \[1, 60\] s must lie within the episode",
+        ),
     ],
 )
 def test_suite_errors_name_the_problem(tmp_path, change, message):

@@ -222,6 +222,25 @@ def test_a_gust_steps_the_external_torque_at_its_time():
     assert QuadSO3TrackEnv(task="full").reset(seed=0)[1]["gust_time"] == np.inf
 
 
+def test_a_gust_has_the_magnitude_drawn_whatever_the_axis_scale():
+    """With yaw scaled by 0.1, the gust's direction leans away from yaw but its magnitude is the one drawn: over
+    2000 draws every |torque| is in [0.05, 0.2] N m and the extremes come within 1e-3 N m of its ends. By hand for
+    one generator: the torque is ``(0.05 + 0.15 u) n_s / |n_s|`` with ``u`` the gust's second uniform and ``n_s``
+    its three normals times (1, 1, 0.1)."""
+    dist = tasks.Disturbance(gust_magnitude=(0.05, 0.2), axis_scale=(1.0, 1.0, 0.1))
+    params = dist.sample([np.random.default_rng(s) for s in range(2000)])
+    gust = params[:, layout.DISTURBANCE.gust_torque.start : layout.DISTURBANCE.gust_torque.stop]
+    norms = np.linalg.norm(gust, axis=1)
+    assert norms.min() >= 0.05 - 1e-15 and norms.max() <= 0.2 + 1e-15
+    assert norms.min() < 0.05 + 1e-3 and norms.max() > 0.2 - 1e-3
+    rng = np.random.default_rng(7)  # the draws of Disturbance.sample, in its order, up to the gust's
+    rng.random(1), rng.standard_normal(3), rng.random(3), rng.integers(0, 2, size=3), rng.random(6)
+    u, n = rng.random(2), rng.standard_normal(3) * (1.0, 1.0, 0.1)
+    np.testing.assert_allclose(gust[7], (0.05 + 0.15 * u[1]) * n / np.linalg.norm(n), rtol=1e-14)
+    with pytest.raises(ValueError, match="disturbance.gust_magnitude needs an axis_scale"):
+        tasks.Disturbance(gust_magnitude=(0.05, 0.2), axis_scale=(0.0, 0.0, 0.0))
+
+
 def test_a_gust_does_work_on_the_plant_and_vector_resets_report_it():
     """Zero control torque, a gust from a random time: the change of kinetic energy equals the work of the
     disturbance, int Omega . tau_d (as for the other disturbances)."""

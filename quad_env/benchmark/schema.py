@@ -331,10 +331,19 @@ class Suite(StrictModel):
 
     @pydantic.field_validator("tasks")
     @classmethod
-    def _number_tasks(cls, tasks: list[TaskSpec]) -> list[TaskSpec]:
+    def _number_tasks(cls, tasks: list[TaskSpec], info: pydantic.ValidationInfo) -> list[TaskSpec]:
         _unique([t.name for t in tasks], "task")
         for k, t in enumerate(tasks):
             t._index = k
+        if "episode_steps" in info.data:
+            for t in tasks:
+                length = info.data["episode_steps"] * t.control_dt
+                for key, (low, high) in get_task(t.task).event_windows.items():
+                    if not high < length:
+                        raise _problem(
+                            f"task {t.name!r}: {key} [{low:g}, {high:g}] s must lie within the episode, "
+                            f"[0, {length:g}) s (episode_steps x control_dt)"
+                        )
         return tasks
 
     @pydantic.field_validator("transient")
