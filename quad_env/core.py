@@ -252,6 +252,7 @@ class TrackingCore:
             "drag_ratio": act.drag_ratio,
             "speed_sq_low": act.speed_range[0] ** 2,
             "speed_sq_high": act.speed_range[1] ** 2,
+            "yaw_decay": np.exp(-2 * np.pi * act.yaw_cutoff * self.physics_dt) if act.yaw_cutoff > 0 else 0.0,
         }
         params = {
             "max_torque": self.max_torque,
@@ -334,6 +335,7 @@ class TrackingCore:
             self.noise_rngs[i] = None if seed is None else np.random.default_rng(seed)
         self.noise_pos[sel] = NOISE_CHUNK  # the chunk is drawn on first use
         self.rotor_speed[sel] = self.task.actuator.hover_speed
+        self.yaw_torque[sel] = 0.0
         self.fault_time[sel], self.rotor_efficiency[sel] = episodes.fault_time, episodes.rotor_efficiency
         self.payload_time[sel], self.J_after[sel] = episodes.payload_time, episodes.J_after
         self.command_queue[:, sel] = 0.0

@@ -396,10 +396,21 @@ class InitialDist:
 class ActuatorModel:
     """Rotors between the commanded torque and the plant (off unless ``enabled``).
 
-    The commanded body torque and the hover thrust ``mass * 9.81`` N are mapped to squared rotor speeds by
-    inverting the paper's mixing (eq 11), ``tau = [d b (v1^2 - v3^2), d b (v2^2 - v4^2), k (v1^2 + v3^2 - v2^2 -
-    v4^2)]``, total thrust ``b sum v_i^2``; speeds are clipped to ``speed_range`` and follow a first-order lag of
-    ``time_constant``; the applied torque is the mixing of the actual speeds. Defaults: the paper's vehicle (Lee,
+    The allocator is a flight controller's (PX4's sequential desaturation with its yaw torque low-pass): it works in
+    thrust per rotor (``b v_i^2``), inverting the paper's mixing (eq 11), ``tau = [d b (v1^2 - v3^2), d b (v2^2 -
+    v4^2), k (v1^2 + v3^2 - v2^2 - v4^2)]`` at the hover thrust ``mass * 9.81`` N (``b sum v_i^2``):
+
+    1. the yaw torque command is low-passed first, a first-order filter of cutoff ``yaw_cutoff`` (Hz; PX4's
+       ``MC_YAW_TQ_CUTOFF``, 2 Hz by default; 0: none), as flight controllers do because yaw is the axis through
+       which sensor noise reaches the motors: at this vehicle's yaw authority a yaw torque of 0.034 N m already
+       takes two rotors from hover to their limits;
+    2. roll and pitch come first: their thrusts are set at the hover thrust (within the speed limits up to about
+       6.4 N m per axis, beyond every torque limit of the suite);
+    3. yaw has the lowest priority: it is scaled down until no rotor leaves ``speed_range`` (0.034 N m about hover);
+    4. each rotor's thrust is clipped to the speed limits.
+
+    The speeds then follow a first-order lag of ``time_constant`` (the motors' dynamics act on their speed), and the
+    applied torque is the mixing of the actual speeds. Defaults: the paper's vehicle (Lee,
     Leok & McClamroch 2010: arm d = 0.315 m, k/b = 8.004e-4 m, 4.34 kg), with b chosen so that hover is at
     515 rad/s and the top speed gives twice the hover thrust. Its yaw authority is small (about 0.034 N m at
     hover): a realistic limit. ``time_constant`` may be a range ``(low, high)``: each episode then draws its own
@@ -422,9 +433,11 @@ class ActuatorModel:
     time_constant: float | tuple[float, float] = 0.02  # s, motor lag (a range: drawn per episode)
     fault_loss: tuple[float, float] = (0.0, 0.0)  # fraction of one rotor's efficiency lost at the fault
     fault_time: tuple[float, float] = (1.0, 9.0)  # s
+    yaw_cutoff: float = 2.0  # Hz, the yaw torque command's low-pass (0: none)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "enabled", flag("actuator.enabled", self.enabled))
+        object.__setattr__(self, "yaw_cutoff", real("actuator.yaw_cutoff", self.yaw_cutoff, 0.0, 100.0, "Hz"))
         object.__setattr__(self, "fault_loss", _range("actuator.fault_loss", self.fault_loss, 0.0, 0.9, ""))
         object.__setattr__(self, "fault_time", _range("actuator.fault_time", self.fault_time, 0.0, 1e4, "s"))
         if self.faults and not self.enabled:

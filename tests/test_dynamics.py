@@ -203,7 +203,7 @@ def _advance_args(n, n_sub, h, rates, latency=0, actuator_on=False):
     params = np.zeros(layout.size(layout.PARAMS))
     P = layout.PARAMS
     params[P.max_torque.start : P.max_torque.stop] = 2.0
-    actuator = [4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2]  # layout.ACTUATOR
+    actuator = [4.34 * 9.81, 4.0e-5, 0.315, 8.004e-4, 100.0**2, 730.0**2, 0.0]  # layout.ACTUATOR (no yaw low-pass)
     params[P.actuator.start : P.actuator.stop] = actuator
     config = layout.StepConfig.plant_only(n_sub, h)._replace(actuator_on=actuator_on)
     torques, flags = np.empty((3, n, 3)), np.zeros((4, n), dtype=bool)

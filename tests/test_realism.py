@@ -90,6 +90,45 @@ def test_motor_lag_step_response_has_the_documented_time_constant():
     np.testing.assert_allclose(env.core.rotor_speed[0, [1, 3]], hover, rtol=1e-12)
 
 
+def test_the_yaw_command_is_low_passed_at_the_cutoff():
+    """One physics step per control step and a yaw command of 0.01 N m (within the authority): the mixer's yaw
+    command after k steps is 0.01 (1 - d^k), d = exp(-2 pi 2 Hz 1 ms) (PX4's MC_YAW_TQ_CUTOFF); roll and pitch
+    pass unfiltered. With the lag at 0.1 ms the applied torque follows the rotors' commands within 1e-4 N m."""
+    act = tasks.ActuatorModel(enabled=True, time_constant=1e-4)
+    env = QuadSO3TrackEnv(task=_task(actuator=act, initial={"angle": (0, 0), "rate": (0, 0)}), control_dt=1e-3)
+    env.reset(seed=0)
+    assert env.core.yaw_torque[0] == 0.0
+    d = np.exp(-2 * np.pi * 2.0 * 1e-3)
+    for k in range(1, 301):
+        _, _, _, _, info = env.step(np.array([0.2, -0.1, 0.01]) / 2.0)
+        assert env.core.yaw_torque[0] == pytest.approx(0.01 * (1 - d**k), rel=1e-12)
+        np.testing.assert_allclose(info["torque"], [0.2, -0.1, 0.01 * (1 - d**k)], rtol=0, atol=1e-4)
+    unfiltered = QuadSO3TrackEnv(task=_task(actuator={**act.__dict__, "yaw_cutoff": 0.0}), control_dt=1e-3)
+    unfiltered.reset(seed=0)
+    assert unfiltered.step(np.array([0.2, -0.1, 0.01]) / 2.0)[4]["torque"][2] == pytest.approx(0.01, abs=1e-4)
+    with pytest.raises(ValueError, match=r"actuator.yaw_cutoff must lie in \[0, 100\] Hz"):
+        tasks.ActuatorModel(yaw_cutoff=-1.0)
+
+
+@pytest.mark.parametrize(("cutoff", "low", "high"), [(0.0, 1.15, 1.22), (2.0, 0.9, 0.94)])
+def test_yaw_noise_raises_the_roll_torque_through_the_lag_unless_low_passed(cutoff, low, high):
+    """Open loop, lag 20 ms: a roll command of 0.9 N m with white yaw command noise of 0.09 N m per control step,
+    far above the 0.034 N m of yaw authority. Unfiltered, the yaw swings two rotors over their whole range every
+    step; the speeds lag and thrust goes as their square, so the mean roll torque rises (about 1.18 N m). The
+    2 Hz low-pass keeps it within 4% of the command. Mean over 16 envs x 200 steps."""
+    act = tasks.ActuatorModel(enabled=True, time_constant=0.02, yaw_cutoff=cutoff)
+    env = QuadSO3TrackVectorEnv(num_envs=16, task=tasks.Task(actuator=act), max_error_angle=None, max_rate=1e3)
+    env.reset(seed=0)
+    rng, roll = np.random.default_rng(0), []
+    for k in range(300):
+        action = np.zeros((16, 3))
+        action[:, 0], action[:, 2] = 0.45, rng.normal(0.0, 0.045, 16)  # N m / max_torque (2 N m)
+        info = env.step(action)[4]
+        if k >= 100:
+            roll.append(info["torque"][:, 0])
+    assert low < np.mean(roll) < high
+
+
 def test_noise_changes_only_observations():
     zero = np.zeros((40, 3))
     clean_obs, _, clean_states = _run(QuadSO3TrackEnv(task=_task()), zero)

@@ -318,16 +318,17 @@ def step_batch(R, W, torque, J, J_dot, h):
 
 
 @kernel
-def _keep(rotor_speed, queue, lo, head, speeds, slots) -> None:
+def _keep(rotor_speed, yaw_torque, queue, lo, head, speeds, slots) -> None:
     """Copy what :func:`_advance_block` changes in place, so that it can give a block back unchanged: the rotor
-    speeds of bodies ``lo, lo + 1, ...`` into ``speeds`` (``(B, 4)``, or ``(0, 4)`` without the rotor model) and
-    their entries of the queue's slots ``head, head + 1, ...`` (mod its length) into ``slots`` (``(count, B, 3)``,
-    the slots a control step uses). Element by element: a slice assignment would compile numba's shape-error
-    formatting, seconds of a cold start. A kernel of its own: inlined, these loops cost about half a second of
-    one."""
+    speeds and the low-passed yaw command of bodies ``lo, lo + 1, ...`` into ``speeds`` (``(B, 5)``, or ``(0, 5)``
+    without the rotor model) and their entries of the queue's slots ``head, head + 1, ...`` (mod its length) into
+    ``slots`` (``(count, B, 3)``, the slots a control step uses). Element by element: a slice assignment would
+    compile numba's shape-error formatting, seconds of a cold start. A kernel of its own: inlined, these loops cost
+    about half a second of one."""
     for j in range(speeds.shape[0]):
         for r in range(4):
             speeds[j, r] = rotor_speed[lo + j, r]
+        speeds[j, 4] = yaw_torque[lo + j]
     for s in range(slots.shape[0]):
         for j in range(slots.shape[1]):
             for k in range(3):
@@ -335,11 +336,12 @@ def _keep(rotor_speed, queue, lo, head, speeds, slots) -> None:
 
 
 @kernel
-def _give_back(rotor_speed, queue, lo, head, speeds, slots) -> None:
+def _give_back(rotor_speed, yaw_torque, queue, lo, head, speeds, slots) -> None:
     """Undo what :func:`_keep` copied."""
     for j in range(speeds.shape[0]):
         for r in range(4):
             rotor_speed[lo + j, r] = speeds[j, r]
+        yaw_torque[lo + j] = speeds[j, 4]
     for s in range(slots.shape[0]):
         for j in range(slots.shape[1]):
             for k in range(3):
@@ -413,7 +415,8 @@ def _plant_views(state, n):
     S = STATE
     return (view(state, n, S.R), view(state, n, S.Omega), view(state, n, S.time), view(state, n, S.J_static),
             view(state, n, S.liquid), view(state, n, S.disturbance), view(state, n, S.rotor_speed),
-            view(state, n, S.lag_decay), view(state, n, S.fault_time), view(state, n, S.rotor_efficiency),
+            view(state, n, S.yaw_torque), view(state, n, S.lag_decay), view(state, n, S.fault_time),
+            view(state, n, S.rotor_efficiency),
             view(state, n, S.payload_time), view(state, n, S.J_after), view(state, n, S.latency))  # fmt: skip
 
 
@@ -432,6 +435,7 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
         liquid,
         disturbance,
         rotor_speed,
+        yaw_torque,
         lag_decay,
         fault_time,
         efficiency,
@@ -446,8 +450,8 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
     lo = block * BLOCK
     B = min(n, lo + BLOCK) - lo
     if _ALL_MODELS:  # what the models change in place, kept to give the block back unchanged
-        speeds, slots = np.empty((B if config.actuator_on else 0, 4)), np.empty((min(n_sub, slots_in_queue), B, 3))
-        _keep(rotor_speed, queue, lo, head, speeds, slots)
+        speeds, slots = np.empty((B if config.actuator_on else 0, 5)), np.empty((min(n_sub, slots_in_queue), B, 3))
+        _keep(rotor_speed, yaw_torque, queue, lo, head, speeds, slots)
     ws, tau = np.empty(_WS_ROWS * BLOCK), np.empty((3, B))  # the workspace; the torque of a substep
     J, J_dot, J_inv = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     speed_sq, yaw, dist = np.empty(4), np.empty(4), np.zeros(3)
@@ -506,9 +510,10 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
             else:
                 for k in range(3):
                     tau[k, j] = command[i, k]
-            if _ALL_MODELS and config.actuator_on:
+            if _ALL_MODELS and config.actuator_on:  # the yaw command low-passed (as a flight controller does)
+                yaw_torque[i] = tau[2, j] + (yaw_torque[i] - tau[2, j]) * actuator[A.yaw_decay]
                 saturated[i] |= allocate_into(
-                    tau[0, j], tau[1, j], tau[2, j], actuator[A.thrust], actuator[A.thrust_coeff], actuator[A.arm],
+                    tau[0, j], tau[1, j], yaw_torque[i], actuator[A.thrust], actuator[A.thrust_coeff], actuator[A.arm],
                     actuator[A.drag_ratio], actuator[A.speed_sq_low], actuator[A.speed_sq_high], speed_sq, yaw,
                 )  # fmt: skip
                 for r in range(4):
@@ -535,7 +540,7 @@ def _advance_block(block, plant, params, has_liquid, queue, head, config, torque
                 _stage_inertias(lq, ws, has_liquid, lo, B, stage)
         if _rkmk4_plain(ws, B, h) and not _redo(ws, B, h):
             if _ALL_MODELS:
-                _give_back(rotor_speed, queue, lo, head, speeds, slots)
+                _give_back(rotor_speed, yaw_torque, queue, lo, head, speeds, slots)
             return False
         for j in range(B):
             t[j] += h

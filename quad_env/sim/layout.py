@@ -99,9 +99,11 @@ MAX_IMPULSES = 8
 LIQUID = rows("Liquid", ["mass", "r_max", "tau", "omega", "phase", "height", "radius", "start"])
 """A liquid payload's parameters (kg, m, s, rad/s, rad, m, m, s; see ``quad_env.inertia.liquid_inertia``)."""
 
-ACTUATOR = rows("Actuator", ["thrust", "thrust_coeff", "arm", "drag_ratio", "speed_sq_low", "speed_sq_high"])
-"""The rotor model's constants: hover thrust (N), b, d, k / b (eq 11) and squared speed limits ((rad/s)^2). The
-lag is an episode's (``STATE.lag_decay``)."""
+ACTUATOR = rows(
+    "Actuator", ["thrust", "thrust_coeff", "arm", "drag_ratio", "speed_sq_low", "speed_sq_high", "yaw_decay"]
+)
+"""The rotor model's constants: hover thrust (N), b, d, k / b (eq 11), squared speed limits ((rad/s)^2) and the
+yaw torque low-pass's decay per physics step (0: no filter). The lag is an episode's (``STATE.lag_decay``)."""
 
 DISTURBANCE = fields(
     "Disturbance",
@@ -130,6 +132,7 @@ STATE = fields(
         ("liquid", (len(LIQUID),)),  # LIQUID
         ("disturbance", (size(DISTURBANCE),)),  # DISTURBANCE
         ("rotor_speed", (4,)),  # rad/s, actuator model state
+        ("yaw_torque", ()),  # N m, the low-passed yaw torque command the mixer allocates (ACTUATOR.yaw_decay)
         ("lag_decay", ()),  # the rotors' first-order lag: decay per physics step, exp(-h / time_constant)
         ("latency", ()),  # physics steps between a command and its effect (a whole number; < the queue's length)
         ("fault_time", ()),  # s, from when the rotors have rotor_efficiency (inf: never)
