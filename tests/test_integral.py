@@ -123,6 +123,30 @@ def test_observer_is_bounded():
     assert np.any(np.isclose(np.abs(ctrl.observer.estimate), 0.03))
 
 
+@pytest.mark.parametrize("bandwidth", [SUGGESTED_OBSERVER_BANDWIDTH, 20.0])
+def test_observer_step_response_has_time_constant_one_over_bandwidth(bandwidth):
+    """A body at rest, no torque applied, a step of the external torque d about its y axis (a principal axis of J0:
+    no gyroscopic torque) from step 0 on: Omega_k = k dt d / J_yy, so each step's momentum balance is exactly d, and
+    the estimate, 0 on the episode's first step, is the low-pass's step response d (1 - (1 - a)^k) with
+    1 - a = exp(-bandwidth dt): d (1 - exp(-t / tau)) at t = k dt, tau = 1 / bandwidth."""
+    dt, d = 0.01, np.array([0.0, 0.02, 0.0])
+    ctrl = PDCompensator(inertia.J0, dt=dt, observer_bandwidth=bandwidth, observer_bound=1.0)
+    observer = ctrl.observer
+    assert observer.a == pytest.approx(1.0 - np.exp(-bandwidth * dt), rel=1e-13)
+    observer.reset(1)
+    estimates = []
+    for k in range(60):
+        estimates.append(observer.update(inertia.J0, (k * dt * d / np.diag(inertia.J0))[None])[0].copy())
+        observer.record(np.zeros((1, 3)))
+    t = dt * np.arange(60)
+    np.testing.assert_allclose(np.array(estimates)[:, 1], d[1] * (1.0 - np.exp(-bandwidth * t)), rtol=1e-9, atol=0)
+    assert not np.any(np.array(estimates)[:, [0, 2]])
+    # the time constant from the decay of the remaining error d - d_hat, step to step
+    remaining = d[1] - np.array(estimates)[:, 1]
+    tau = -dt / np.log(remaining[1:] / remaining[:-1])
+    np.testing.assert_allclose(tau, 1.0 / bandwidth, rtol=1e-6)
+
+
 # -- no cost without a disturbance ----------------------------------------------------------------------------------
 
 

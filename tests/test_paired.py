@@ -27,6 +27,27 @@ def test_a_constant_ratio_is_its_own_ci():
     assert both.verdict == 1
 
 
+def test_an_entrant_compared_with_itself_is_a_tie():
+    """Identical IAEs (zeros, floored, among them): every log-ratio is 0, so the ratio and both ends of its CI are
+    exactly 1, on each task and overall, and the verdict is 0, neither a win nor a loss."""
+    b = np.array([1e-3, 5e-2, 0.0, 7e-3, 2e-4, 1.0])
+    r = task_ratio(b, b)
+    assert (r.ratio, r.low, r.high) == (1.0, 1.0, 1.0)
+    assert r.verdict == 0
+    both = overall_ratio({"t1": (b, b), "t2": (b[::-1], b[::-1])})
+    assert (both.ratio, both.low, both.high) == (1.0, 1.0, 1.0)
+    assert both.verdict == 0
+
+
+@pytest.mark.parametrize(
+    ("low", "high", "verdict"),
+    [(0.8, 0.999, -1), (0.8, 1.0, 0), (1.0, 1.0, 0), (1.0, 1.2, 0), (1.001, 1.2, 1), (0.9, 1.1, 0)],
+)
+def test_the_win_rule_excludes_a_ci_that_touches_1(low, high, verdict):
+    """A win needs the whole CI below 1 and a loss the whole CI above 1: a CI ending at exactly 1 is undecided."""
+    assert paired.PairedRatio(np.sqrt(low * high), low, high).verdict == verdict
+
+
 def test_the_task_ratio_is_the_iqm_of_the_log_ratios():
     logs = np.array([0.0, 0.1, 0.2, 0.3, 5.0, -3.0, 0.15, 0.05])
     b = np.full(8, 1e-2)

@@ -193,3 +193,42 @@ def test_the_paper_controller_holds_a_reference_at_the_bound(monkeypatch):
     near_two_pi = _hold(5.78, (0.0, 0.3))
     assert np.all(_final_errors(near_two_pi, GeometricLee) < 1e-9)
     assert np.sum(_final_errors(near_two_pi, PDCompensator) > 1e-3) >= 2
+
+
+def _event_times(task: tasks.Task, n: int = 2000) -> dict[str, np.ndarray]:
+    """Each event's time (s) in ``n`` episodes of ``task`` (seeds 0, ..., n - 1)."""
+    from quad_env.sim import layout
+
+    batch = task.sample_many([np.random.default_rng(seed) for seed in range(n)])
+    return {
+        "payload.change_time": batch.payload_time,
+        "actuator.fault_time": batch.fault_time,
+        "disturbance.gust_time": batch.disturbance[:, layout.DISTURBANCE.gust_start.start],
+        "payload.slosh_start": batch.liquid[:, layout.LIQUID.start],
+    }
+
+
+@pytest.mark.parametrize("change", ["pickup", "drop"])
+def test_drawn_event_times_cover_their_ranges(change):
+    """Each event's time is uniform in its own range: over 2000 episodes all lie in it, and the earliest and the
+    latest lie within 1% of the range of its ends (each misses by more with probability 0.99^2000, about 2e-9)."""
+    ranges = {
+        "payload.change_time": (2.0, 7.0),
+        "actuator.fault_time": (1.5, 8.0),
+        "disturbance.gust_time": (3.0, 6.5),
+        "payload.slosh_start": (0.5, 4.0),
+    }
+    box = tasks.PRESETS["payload"].replace(
+        {
+            "payload": {"change": change, "change_time": ranges["payload.change_time"]},
+            "actuator": {"enabled": True, "fault_loss": (0.2, 0.4), "fault_time": ranges["actuator.fault_time"]},
+            "disturbance": {"gust_magnitude": (0.01, 0.02), "gust_time": ranges["disturbance.gust_time"]},
+        }
+    )
+    liquid = tasks.PRESETS["liquid"].replace({"payload": {"slosh_start": ranges["payload.slosh_start"]}})
+    times = {**_event_times(box), "payload.slosh_start": _event_times(liquid)["payload.slosh_start"]}
+    for name, (lo, hi) in ranges.items():
+        t = times[name]
+        assert t.shape == (2000,), name
+        assert np.all((lo <= t) & (t <= hi)), name
+        assert t.min() - lo < 0.01 * (hi - lo) and hi - t.max() < 0.01 * (hi - lo), (name, t.min(), t.max())

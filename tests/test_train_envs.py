@@ -525,6 +525,43 @@ def test_base_shadow_refuses_a_twin_built_otherwise():
         shadow.step(np.zeros((2, 3), np.float32))
 
 
+@pytest.mark.parametrize("overlap", [False, True])
+def test_base_shadow_flies_its_twin_with_the_base_not_the_policy(overlap):
+    """The twin's error is that of a third env built alike, reset with the same seed and flown by the base alone
+    (a stateful one: with its observer, reset on the twin's new episodes), step for step across an episode's end,
+    while the env itself flies the policy's (quite different) actions."""
+    from baselines import PDCompensator
+    from quad_env.wrappers import base_reset_hook
+    from train.envs import BaseShadow
+
+    n, seed = 3, 4321
+    env, twin, alone = (suite_env("gust", n, steps=25) for _ in range(3))
+    flown = suite_env("gust", n, steps=25)  # the policy's actions alone, for the env's own errors
+    shadow = BaseShadow(env, twin, PDCompensator.from_env(twin, observer_bandwidth=4.0), overlap=overlap)
+    base = PDCompensator.from_env(alone, observer_bandwidth=4.0)
+    reset_base = base_reset_hook(base)
+    assert base.stateful and reset_base is not None
+    shadow.reset(seed=seed)
+    obs, _ = alone.reset(seed=seed)
+    flown.reset(seed=seed)
+    reset_base(np.ones(n, dtype=bool))
+    policy = actions(40, n, seed=5, high=0.8)
+    differs = np.zeros(n, dtype=bool)
+    for k in range(40):
+        _, _, terminated, truncated, info = shadow.step(policy[k])
+        obs, _, alone_terminated, alone_truncated, alone_info = alone.step(base(obs))
+        flown_info = flown.step(policy[k])[4]
+        done = alone_terminated | alone_truncated
+        if done.any():
+            reset_base(done)
+        np.testing.assert_array_equal(info["base_error_function"], alone_info["error_function"], err_msg=f"step {k}")
+        assert info["_base_error_function"].all()
+        np.testing.assert_array_equal(info["error_function"], flown_info["error_function"])
+        np.testing.assert_array_equal(terminated | truncated, done)
+        differs |= info["error_function"] != info["base_error_function"]
+    assert differs.all()  # (the policy's actions are not the base's)
+
+
 def test_nominal_parameters_of_a_task_mix_are_per_row():
     from baselines.base import nominal_parameters
 

@@ -355,9 +355,11 @@ def test_a_run_whose_model_selection_kept_the_base_ships_the_base(suite_run, tmp
     assert "the run's policy is the base" in common.summary(tmp_path / "run")
 
 
-def test_train_bench_times_a_config(capsys):
+def test_train_bench_times_a_config(capsys, monkeypatch):
     from train import bench
 
+    timings, throughput = [], bench.throughput  # (measure's timings and counts, as throughput() gets them)
+    monkeypatch.setattr(bench, "throughput", lambda *args: timings.append(args) or throughput(*args))
     path = REPO / "configs" / "residual.yaml"
     argv = [str(path), "--rollouts", "1", *[f"--set={item}" for item in TINY], "--set=eval.freq=1000"]
     assert bench.main(argv) == 0
@@ -367,13 +369,34 @@ def test_train_bench_times_a_config(capsys):
     assert (name, algo, envs, rollout) == ("residual", "ppo", "4", "128")
     learn, eval_s, first, end_to_end = (float(x.replace(",", "")) for x in (learn, eval_s, first, end_to_end))
     assert learn > 0 and eval_s > 0 and first > 0 and end_to_end > 0
-    # an evaluation every eval.freq env steps, and what the first one takes beyond it once in n_timesteps
-    config = bench.load_config(path, algo="ppo", overrides=[*TINY, "eval.freq=1000"])
-    t = bench.measure(config, rollouts=1)
-    per_step = 1 / t["learn"] + t["eval_s"] / 1000 + max(t["first_eval_s"] - t["eval_s"], 0) / config.n_timesteps
-    assert t["end_to_end"] == pytest.approx(1 / per_step, rel=1e-12)
-    assert t["first_eval_s"] > t["eval_s"]  # (the base's and the reference's episodes, once)
+    # one timed rollout of 128 env steps, an evaluation every 1000 steps of a 256-step run
+    ((steps, learn_s, first_s, eval_s, eval_freq, n_timesteps, size),) = timings
+    assert (steps, eval_freq, n_timesteps, size) == (128, 1000, 256, 128)
+    assert learn_s > 0 and first_s > 0 and eval_s > 0
     assert bench.main([str(path), "--rollouts", "0"]) == 2
+
+
+def test_train_bench_throughput_from_timings():
+    """The figures of made-up timings, by hand: 4096 steps of learn in 2.048 s are 2000 steps/s, 0.5 ms a step; an
+    evaluation of 10 s every 100,000 steps adds 0.1 ms a step, and the first one's extra 50 s once in 10^6 steps
+    0.05 ms: 0.65 ms a step end to end."""
+    from train.bench import Throughput, throughput
+
+    t = throughput(4096, 2.048, 60.0, 10.0, 100_000, 1_000_000, 512)
+    assert isinstance(t, Throughput)
+    assert set(t) == {"learn", "eval_s", "first_eval_s", "end_to_end", "rollout"}
+    assert t["learn"] == pytest.approx(2000.0, rel=1e-12)
+    assert (t["eval_s"], t["first_eval_s"], t["rollout"]) == (10.0, 60.0, 512)
+    assert t["end_to_end"] == pytest.approx(1 / 0.65e-3, rel=1e-12)
+    # without a first-evaluation overhead (none, or a first evaluation faster than the next): 0.6 ms a step
+    for first in (10.0, 4.0):
+        assert throughput(4096, 2.048, first, 10.0, 100_000, 1_000_000, 512)["end_to_end"] == pytest.approx(
+            1 / 0.6e-3, rel=1e-12
+        )
+    # the overhead amortized over a run 10 times shorter: 0.5 ms an extra step, 1.1 ms in all
+    assert throughput(4096, 2.048, 60.0, 10.0, 100_000, 100_000, 512)["end_to_end"] == pytest.approx(
+        1 / 1.1e-3, rel=1e-12
+    )
 
 
 def test_a_suite_run_resumes_with_its_base_score_and_critic(suite_run, tmp_path):

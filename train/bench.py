@@ -26,7 +26,7 @@ from typing import Any
 from train.common import TrainingMonitor, build_model, make_training_env, rollout_size, set_threads
 from train.config import ALGORITHMS, Config, load_config
 
-__all__ = ["Throughput", "main", "measure"]
+__all__ = ["Throughput", "main", "measure", "throughput"]
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
@@ -81,11 +81,22 @@ def measure(config: Config, rollouts: int = 3) -> Throughput:
             env.close()
             if monitor.eval_env is not None:
                 monitor.eval_env.close()
-    steps = rollouts * size
     first, evaluation = evaluations
-    per_step = learn / steps + evaluation / config.eval.freq + max(first - evaluation, 0.0) / config.n_timesteps
-    return Throughput(learn=steps / learn, eval_s=evaluation, first_eval_s=first, end_to_end=1.0 / per_step,
-                      rollout=size)  # fmt: skip
+    return throughput(rollouts * size, learn, first, evaluation, config.eval.freq, config.n_timesteps, size)
+
+
+def throughput(
+    steps: int, learn_s: float, first_eval_s: float, eval_s: float, eval_freq: int, n_timesteps: int, rollout: int
+) -> Throughput:
+    """The :class:`Throughput` of timings: ``steps`` env steps of ``learn`` in ``learn_s`` s, the first evaluation
+    in ``first_eval_s`` s and the next one in ``eval_s`` s, for a run of ``n_timesteps`` env steps with an
+    evaluation every ``eval_freq`` of them (``rollout``: env steps per rollout, reported as is).
+
+    A run spends per env step ``learn_s / steps + eval_s / eval_freq + max(first_eval_s - eval_s, 0) /
+    n_timesteps``: ``end_to_end`` is its inverse."""
+    per_step = learn_s / steps + eval_s / eval_freq + max(first_eval_s - eval_s, 0.0) / n_timesteps
+    return Throughput(learn=steps / learn_s, eval_s=eval_s, first_eval_s=first_eval_s, end_to_end=1.0 / per_step,
+                      rollout=rollout)  # fmt: skip
 
 
 def main(argv: Sequence[str] | None = None) -> int:
