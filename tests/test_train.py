@@ -34,6 +34,7 @@ from quad_env.schema import ConfigError, parse_yaml  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base, resolve_name  # noqa: E402
 from train import common  # noqa: E402
+from train.artifacts import Normalizer  # noqa: E402
 from train.config import SEED_RANGES, apply_overrides, dump_config, load_config, parse_config  # noqa: E402
 from train.sb3_vec import SB3VecEnv  # noqa: E402
 
@@ -95,9 +96,9 @@ RUN_FILES = (
     "config.yaml",
     "policy.json",
     "model.zip",
-    "vecnormalize.pkl",
+    "vecnormalize.npz",
     "best_model.zip",
-    "best_vecnormalize.pkl",
+    "best_vecnormalize.npz",
     "evaluations.json",
     "learning_curve.png",
     "checkpoints/latest.json",
@@ -664,7 +665,7 @@ def _check_run(run_dir: Path, algo: str, checkpoints: list[int]):
         assert meta["residual"]["base"] == "baselines.pd_compensator:PDCompensator"
     for steps in checkpoints:
         assert (run_dir / f"checkpoints/model_{steps}.zip").is_file()
-        assert (run_dir / f"checkpoints/vecnormalize_{steps}.pkl").is_file()
+        assert (run_dir / f"checkpoints/vecnormalize_{steps}.npz").is_file()
     assert not list(run_dir.rglob(".*.tmp"))  # no leftovers of atomic writes
     evals = json.loads((run_dir / "evaluations.json").read_text())
     assert evals["evaluations"][0]["steps"] == 0 and evals["best"]["iae_iqm"] > 0
@@ -723,7 +724,7 @@ def test_other_smoke_runs(name, algo, tiny, runs):
     run_dir = common.train(tiny_config(name, tiny, runs), runs / name, progress_bar=False)
     _check_run(run_dir, algo, [500, 1000] if algo == "sac" else [512, 1024])
     if algo == "sac":
-        assert (run_dir / "checkpoints/replay_buffer.pkl").is_file()
+        assert (run_dir / "checkpoints/replay_buffer.npz").is_file()
     skipped = _evaluate_run(run_dir)
     if skipped:
         pytest.skip(skipped)
@@ -731,9 +732,9 @@ def test_other_smoke_runs(name, algo, tiny, runs):
 
 def test_load_policy_loads_the_model_it_is_given(ppo_run):
     assert (ppo_run / "best_model.zip").is_file()  # what the run directory loads
-    assert common._model_files(ppo_run)[1:] == (ppo_run / "best_model.zip", ppo_run / "best_vecnormalize.pkl")
+    assert common._model_files(ppo_run)[1:] == (ppo_run / "best_model.zip", ppo_run / "best_vecnormalize.npz")
     checkpoint = ppo_run / "checkpoints" / "model_512.zip"
-    assert common._model_files(checkpoint) == (ppo_run, checkpoint, ppo_run / "checkpoints" / "vecnormalize_512.pkl")
+    assert common._model_files(checkpoint) == (ppo_run, checkpoint, ppo_run / "checkpoints" / "vecnormalize_512.npz")
     env = QuadSO3TrackVectorEnv(2, task="realistic")
     for path in (ppo_run / "model.zip", checkpoint):
         loaded = common.load_policy(path, env).model.policy.state_dict()
@@ -809,7 +810,7 @@ def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):
     actions the training env stack applied for the model's actions -- across episode boundaries (SAME_STEP)."""
     run = tmp_path / "run"
     run.mkdir()
-    for name in ("policy.json", "vecnormalize.pkl"):
+    for name in ("policy.json", "vecnormalize.npz"):
         shutil.copy(ppo_run / name, run / name)
     cfg = load_config(ppo_run / "config.yaml").replace(**{"residual.scale": 1.0})  # so that clipping happens
     (run / "config.yaml").write_text(dump_config(cfg))
@@ -817,8 +818,8 @@ def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):
     with torch.no_grad():
         model.policy.action_net.weight.normal_(0.0, 0.5)
     model.save(run / "model.zip")
-    stats = common._load_vecnormalize(run / "vecnormalize.pkl")
-    stats.set_venv(common.make_training_env(cfg).venv)
+    stats = common.make_training_env(cfg)
+    Normalizer.load(run / "vecnormalize.npz").apply_to(stats)
     stats.training = False
     wrapper = stats.venv.venv.venv
     assert isinstance(wrapper, ResidualActionWrapper)
@@ -849,8 +850,8 @@ def test_same_seed_same_training(ppo_run, runs):
     a2, _ = second.predict(obs, deterministic=True)
     np.testing.assert_array_equal(a1, a2)
     assert np.abs(a1).max() > 0  # trained away from the zero initialization
-    s1, s2 = (common._load_vecnormalize(d / "vecnormalize.pkl") for d in (ppo_run, again))
-    np.testing.assert_array_equal(s1.obs_rms.mean, s2.obs_rms.mean)
+    s1, s2 = (Normalizer.load(d / "vecnormalize.npz") for d in (ppo_run, again))
+    np.testing.assert_array_equal(s1.obs_mean, s2.obs_mean)
     e1, e2 = (json.loads((d / "evaluations.json").read_text())["evaluations"] for d in (ppo_run, again))
     assert [e["iae_iqm"] for e in e1] == [e["iae_iqm"] for e in e2]
 
@@ -887,11 +888,12 @@ def test_resume_continues_from_the_checkpoint_but_not_bit_for_bit(ppo_run, runs,
     adam = checkpoint.policy.optimizer.state_dict()["state"]
     assert adam and all(float(s["step"]) > 0 for s in adam.values())  # a trained optimizer, not a fresh one
     torch.testing.assert_close(seen["optimizer"]["state"], adam, rtol=0, atol=0)
-    stats = common._load_vecnormalize(run_dir / "checkpoints/vecnormalize_1024.pkl")
-    for restored, saved in zip(seen["stats"], (stats.obs_rms, stats.ret_rms), strict=True):
-        np.testing.assert_array_equal(restored.mean, saved.mean)
-        np.testing.assert_array_equal(restored.var, saved.var)
-        assert restored.count == saved.count
+    stats = Normalizer.load(run_dir / "checkpoints/vecnormalize_1024.npz")
+    saved = ((stats.obs_mean, stats.obs_var, stats.obs_count), (stats.ret_mean, stats.ret_var, stats.ret_count))
+    for restored, (mean, var, count) in zip(seen["stats"], saved, strict=True):
+        np.testing.assert_array_equal(restored.mean, mean)
+        np.testing.assert_array_equal(restored.var, var)
+        assert restored.count == count
     assert seen["steps"] == 1024
     resumed, uninterrupted = PPO.load(run_dir / "model.zip"), PPO.load(ppo_run / "model.zip")
     assert resumed.num_timesteps == uninterrupted.num_timesteps == cfg.n_timesteps

@@ -343,7 +343,7 @@ def test_a_suite_run_loads_as_the_leaderboard_would(suite_run):
 def test_a_run_whose_model_selection_kept_the_base_ships_the_base(suite_run, tmp_path):
     evals = json.loads((suite_run / "evaluations.json").read_text())
     (tmp_path / "run").mkdir()
-    for name in ("config.yaml", "best_model.zip", "best_vecnormalize.pkl"):
+    for name in ("config.yaml", "best_model.zip", "best_vecnormalize.npz"):
         (tmp_path / "run" / name).write_bytes((suite_run / name).read_bytes())
     (tmp_path / "run" / "evaluations.json").write_text(json.dumps({**evals, "selected": "base"}))
     gust = next(t for t in SUITE.tasks if t.name == "gust")

@@ -30,12 +30,13 @@ Run directory (``runs/<name>-<algo>-seed<seed>-<YYYYmmdd-HHMMSS>/`` or ``--out``
 
     config.yaml              resolved config (every field)
     policy.json              {"loader": "train.common:load_policy", "algo": ..., "residual": ..., ...}
-    model.zip                final model          vecnormalize.pkl       its VecNormalize statistics
-    best_model.zip           best evaluation      best_vecnormalize.pkl  its statistics
+    model.zip                final model          vecnormalize.npz       its VecNormalize statistics
+    best_model.zip           best evaluation      best_vecnormalize.npz  its statistics
     evaluations.json         learning curve: steps, IQM IAE, mean IAE, mean reward, failure rate, wall time
     learning_curve.png
-    checkpoints/             model_<steps>.zip, vecnormalize_<steps>.pkl every checkpoint_freq steps and at the
-                             end, the latest replay buffer (SAC), a copy of the best model so far, latest.json
+    checkpoints/             model_<steps>.zip, vecnormalize_<steps>.npz every checkpoint_freq steps and at the
+                             end, the latest replay buffer (SAC, replay_buffer.npz), a copy of the best model so
+                             far, latest.json
                              (what --resume starts from)
     tb/                      TensorBoard logs (SB3's, plus eval/*)
 
@@ -59,7 +60,6 @@ import argparse
 import io
 import json
 import os
-import pickle
 import shutil
 import sys
 import tempfile
@@ -69,12 +69,24 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pydantic
 import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 
 from quad_env.files import write_atomic, write_atomic_many
 from quad_env.sim.jit import set_num_threads
+from train.artifacts import (
+    NORMALIZER_SUFFIX,
+    Normalizer,
+    UntrustedFileError,
+    inside,
+    load_model,
+    load_replay_buffer,
+    read_json,
+    save_replay_buffer,
+    stored_shape,
+)
 from train.config import (
     ALGORITHMS,
     SEED_RANGES,
@@ -88,7 +100,9 @@ from train.config import (
 
 __all__ = [
     "POLICY_LOADER",
+    "BaseOnlyPolicy",
     "ResidualPolicy",
+    "UntrustedFileError",
     "TrainingMonitor",
     "atomic_write",
     "load_policy",
@@ -111,6 +125,7 @@ __all__ = [
 
 POLICY_LOADER = "train.common:load_policy"
 _CKPT = "checkpoints"
+_BEST_STATS = f"best_vecnormalize{NORMALIZER_SUFFIX}"
 
 
 # -- atomic files -----------------------------------------------------------------------------------------------
@@ -125,19 +140,13 @@ def _save_model(model: Any, path: Path) -> None:
     atomic_write(path, buf.getvalue())
 
 
-def _save_pickle(obj: Any, path: Path) -> None:
-    atomic_write(path, pickle.dumps(obj))
+def _save_normalizer(vecnorm: Any, path: Path) -> None:
+    """A VecNormalize's statistics as ``.npz`` (:class:`train.artifacts.Normalizer`; no pickle)."""
+    Normalizer.of(vecnorm).save(path)
 
 
 def _write_json(path: Path, data: Any) -> None:
     atomic_write(path, json.dumps(data, indent=2) + "\n")
-
-
-def _load_vecnormalize(path: Path) -> Any:
-    with open(path, "rb") as f:
-        vecnorm = pickle.load(f)  # noqa: S301 (our own run directory, as VecNormalize.load does)
-    vecnorm.training = False
-    return vecnorm
 
 
 # -- envs -------------------------------------------------------------------------------------------------------
@@ -370,6 +379,34 @@ def _is_recurrent(model: Any) -> bool:
 # -- the policy on raw observations -----------------------------------------------------------------------------
 
 
+def _observations(observation: Any, dim: int | None) -> tuple[np.ndarray, bool]:
+    """``(obs (N, d) float32, single)`` of a policy's input: one observation ``(d,)`` or a batch ``(N, d)``; a
+    ValueError naming the shape (or the non-finite rows) otherwise."""
+    try:
+        obs = np.asarray(observation, dtype=np.float32)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"predict: observation is not an array of numbers ({err})") from None
+    shape = f"({dim},) or (N, {dim})" if dim is not None else "(d,) or (N, d)"
+    if obs.ndim not in (1, 2) or (dim is not None and obs.shape[-1] != dim) or obs.size == 0:
+        raise ValueError(f"predict: observation must have shape {shape}, got {obs.shape}")
+    single = obs.ndim == 1
+    if single:
+        obs = obs[None]
+    finite = np.isfinite(obs).all(axis=1)
+    if not finite.all():
+        raise ValueError(f"predict: observation rows {np.flatnonzero(~finite)[:10].tolist()} are not finite")
+    return obs, single
+
+
+def _episode_starts(episode_start: Any, n: int) -> np.ndarray:
+    if episode_start is None:
+        return np.zeros(n, dtype=bool)
+    starts = np.asarray(episode_start, dtype=bool)
+    if starts.size != n:
+        raise ValueError(f"predict: episode_start must have one entry per observation ({n}), got {starts.shape}")
+    return starts.reshape(n)
+
+
 class ResidualPolicy:
     """A trained model acting on the raw env: what the training env stack did, as one ``predict``.
 
@@ -380,14 +417,16 @@ class ResidualPolicy:
     critic's inputs (``critic_dim`` entries after the actor's) are zeros, which the actor never reads. Episode
     starts reset the history, the
     recurrent state and any base state; the first call and a new batch size start every env afresh.
-    ``episode_start`` None means no env starts a new episode.
+    ``episode_start`` None means no env starts a new episode. ``policy(obs)`` is ``predict(obs)[0]``.
+    Observations of another width than ``obs_dim`` (the env's), or with NaN or inf, are a ValueError.
     """
 
-    def __init__(self, model: Any, normalizer: Any, transform: Any, critic_dim: int = 0):
+    def __init__(self, model: Any, normalizer: Any, transform: Any, critic_dim: int = 0, obs_dim: int | None = None):
         self.model = model
         self.normalizer = normalizer
         self.transform = transform
         self.critic_dim = int(critic_dim)  # critic-only entries the model takes after the actor's (zeros here)
+        self.obs_dim = obs_dim  # the raw observation's width (None: not checked)
 
     def predict(
         self,
@@ -396,16 +435,13 @@ class ResidualPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation, dtype=np.float32)
-        single = obs.ndim == 1
-        if single:
-            obs = obs[None]
+        obs, single = _observations(observation, self.obs_dim)
         n = obs.shape[0]
         if self.transform.num_envs != n:
             ext = self.transform.start(obs)
             starts, state = np.ones(n, dtype=bool), None
         else:
-            starts = np.zeros(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
+            starts = _episode_starts(episode_start, n)
             ext, _ = self.transform.advance(obs, starts)
         if self.critic_dim:  # (the actor masks them out: any value gives the same action)
             ext = np.concatenate([ext, np.zeros((n, self.critic_dim), ext.dtype)], axis=1)
@@ -415,25 +451,77 @@ class ResidualPolicy:
         action = self.transform.combine(residual)
         return (action[0] if single else action), state
 
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return self.predict(observation)[0]
 
-def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
+
+class BaseOnlyPolicy:
+    """The policy of a run whose model selection kept its base controller (:func:`selected`): the base itself,
+    with :class:`ResidualPolicy`'s interface (``predict`` and ``policy(obs)``, single observations or batches, the
+    same checks). ``base`` is the controller."""
+
+    model = normalizer = None
+    critic_dim = 0
+
+    def __init__(self, base: Any, obs_dim: int | None = None):
+        self.base = base
+        self.obs_dim = obs_dim
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs, single = _observations(observation, self.obs_dim)
+        starts = None if episode_start is None else _episode_starts(episode_start, obs.shape[0])
+        action, state = self.base.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
+        action = np.asarray(action)
+        return (action[0] if single else action), state
+
+    def __call__(self, observation: np.ndarray) -> np.ndarray:
+        return self.predict(observation)[0]
+
+
+def _check_env(env: Any, path: Any) -> Any:
+    """The env's single observation space (a 1-d Box); a ValueError if ``env`` is not an env."""
+    from gymnasium import spaces
+
+    space = getattr(env, "single_observation_space", None) or getattr(env, "observation_space", None)
+    if not isinstance(space, spaces.Box) or len(space.shape) != 1:
+        raise ValueError(
+            f"load_policy({str(path)!r}, env): env must be a quad_env env (gymnasium.make or make_vec of a "
+            f"QuadSO3Track id), got {type(env).__name__}"
+        )
+    return space
+
+
+def load_policy(path: str | Path, env: Any, *, trust_pickle: bool = False) -> ResidualPolicy | BaseOnlyPolicy:
     """The trained agent of a run as a policy on ``env``'s raw observations (also ``train.load_policy``; the
     leaderboard's loader, named in policy.json).
 
-    ``path`` is a run directory, which loads ``best_model.zip`` with ``best_vecnormalize.pkl`` if present, else
-    ``model.zip`` with ``vecnormalize.pkl`` -- or the base controller itself if the run's model selection kept it
-    (:func:`selected`); or one of the run's models, with its statistics: ``model.zip``,
-    ``best_model.zip`` or ``checkpoints/model_<steps>.zip`` (``vecnormalize_<steps>.pkl``). The statistics are
-    for observation normalization only, never updated. ``env`` is a single env (``gymnasium.make(id)``, possibly
-    wrapped: ``predict`` takes one observation ``(d,)``) or a vector env (``gymnasium.make_vec(id, num_envs=N)``,
-    :class:`quad_env.vector_env.QuadSO3TrackVectorEnv`: observations ``(N, d)``), giving the raw observations the
-    model was trained on (not wrapped in a residual wrapper: the policy adds the base action and history itself).
-    The residual base is built from the saved config for ``env`` (``Base.from_env(env, **base_kwargs)``: the
-    nominal inertia of that env's task), so build one policy per env.
+    ``path`` is a run directory, which loads ``best_model.zip`` with ``best_vecnormalize.npz`` if present, else
+    ``model.zip`` with ``vecnormalize.npz`` -- or the base controller itself if the run's model selection kept it
+    (:func:`selected`; a :class:`BaseOnlyPolicy`, with the same interface); or one of the run's models, with its
+    statistics: ``model.zip``, ``best_model.zip`` or ``checkpoints/model_<steps>.zip``
+    (``vecnormalize_<steps>.npz``). The statistics are for observation normalization only, never updated. ``env``
+    is a single env (``gymnasium.make(id)``, possibly wrapped: ``predict`` takes one observation ``(d,)``) or a
+    vector env (``gymnasium.make_vec(id, num_envs=N)``, :class:`quad_env.vector_env.QuadSO3TrackVectorEnv`:
+    observations ``(N, d)``); either way the policy takes single observations and batches. The env gives the raw
+    observations the model was trained on (not wrapped in a residual wrapper: the policy adds the base action and
+    history itself). The residual base is built from the saved config for ``env`` (``Base.from_env(env,
+    **base_kwargs)``: the nominal inertia of that env's task), so build one policy per env.
+
+    Nothing in the run directory is unpickled (:mod:`train.artifacts`): the model's pickled entries are rebuilt
+    from ``config.yaml``. ``trust_pickle=True`` is needed for what only unpickling can read -- an older run's
+    ``.pkl`` statistics, a model whose pickled entries the config cannot rebuild -- and runs any code those files
+    hold: only for files from someone you trust. Errors are ValueErrors or FileNotFoundErrors naming the file.
 
     Side effect: lowers ``torch.get_num_threads()`` to the run's ``torch_threads`` (default 1): these networks are
     tiny, so intra-op threads cost more in synchronization than they save, and they compete with the env's.
     """
+    space = _check_env(env, path)
     run_dir, model_path, stats_path = _model_files(path)
     config = load_config(run_dir / "config.yaml")
     if torch.get_num_threads() > config.torch_threads:
@@ -441,44 +529,106 @@ def load_policy(path: str | Path, env: Any) -> ResidualPolicy:
     if Path(path).suffix != ".zip" and selected(run_dir) == "base":
         from quad_env.wrappers import make_base
 
-        return make_base(config.residual.base, env, config.residual.base_kwargs)
+        return BaseOnlyPolicy(make_base(config.residual.base, env, config.residual.base_kwargs), space.shape[0])
     if not model_path.exists():
         raise FileNotFoundError(f"{model_path}: no such model (training not finished?)")
-    model = algorithm_class(config.algo.name).load(model_path, device="cpu")
-    normalizer = _load_vecnormalize(stats_path) if stats_path.exists() else None
+    transform = make_residual_transform(config, env)
+    raw_dim, extra = space.shape[0], critic_dim(config)
+    obs_space, action_space = _model_spaces(transform, space, extra)
+
+    def check_inputs(shape: tuple[int, ...] | None) -> None:
+        if shape is not None and (raw_dim + transform.extra_dim + extra,) != shape:
+            raise ValueError(
+                f"{run_dir}: the model takes {shape[0]} inputs, the env gives {raw_dim} (+ {transform.extra_dim} "
+                f"from the residual options, + {extra} critic-only); was it trained with other env options "
+                "(privileged), or is the env already wrapped in a residual wrapper?"
+            )
+
+    check_inputs(stored_shape(model_path, "observation_space"))  # (before loading: the clearer message)
+    model = _load_run_model(config, model_path, obs_space, action_space, trust_pickle=trust_pickle, device="cpu")
+    check_inputs(tuple(model.observation_space.shape))
+    normalizer = Normalizer.load(stats_path, trust_pickle) if stats_path.exists() else None
     if normalizer is None and (config.normalize.obs or config.normalize.reward):
         raise FileNotFoundError(f"{run_dir}: {stats_path.name} is missing")
-    transform = make_residual_transform(config, env)
-    space = getattr(env, "single_observation_space", None) or env.observation_space  # vector env or single env
-    raw_dim, extra = space.shape[0], critic_dim(config)
-    if raw_dim + transform.extra_dim + extra != model.observation_space.shape[0]:
-        raise ValueError(
-            f"{run_dir}: the model takes {model.observation_space.shape[0]} inputs, the env gives {raw_dim} "
-            f"(+ {transform.extra_dim} from the residual options, + {extra} critic-only); was it trained with other "
-            "env options (privileged), or is the env already wrapped in a residual wrapper?"
-        )
-    return ResidualPolicy(model, normalizer, transform, extra)
+    return ResidualPolicy(model, normalizer, transform, extra, raw_dim)
+
+
+def _model_spaces(transform: Any, raw_space: Any, extra: int) -> tuple[Any, Any]:
+    """The observation and action spaces the model of a run was trained on, for a raw env of ``raw_space``: the
+    residual transform's (the critic-only entries unbounded: the actor never reads them)."""
+    from gymnasium import spaces
+
+    obs = transform.observation_space(raw_space)
+    if extra:
+        low = np.concatenate([obs.low, np.full(extra, -np.inf, np.float32)])
+        high = np.concatenate([obs.high, np.full(extra, np.inf, np.float32)])
+        obs = spaces.Box(low, high, dtype=np.float32)
+    return obs, spaces.Box(-1.0, 1.0, (transform.action_dim,), np.float32)
+
+
+def _load_run_model(
+    config: Config, path: Path, obs_space: Any, action_space: Any, *, trust_pickle: bool, **kwargs: Any
+) -> Any:
+    """The run's SB3 model in ``path``, its pickled entries rebuilt from ``config`` (:func:`train.artifacts.
+    load_model`)."""
+    cls = algorithm_class(config.algo.name)
+    policy_kwargs = sb3_policy_kwargs(config)
+    if config.privileged_critic:
+        from train.policies import AsymmetricActorCriticPolicy
+
+        policy_class: Any = AsymmetricActorCriticPolicy
+        policy_kwargs["actor_dim"] = obs_space.shape[0] - critic_dim(config)
+    else:
+        policy_class = cls.policy_aliases.get(config.algo.policy, None)
+        if policy_class is None:
+            raise ValueError(f"{path}: algo.policy {config.algo.policy!r} is not a policy of {cls.__name__}")
+    algo_kwargs = sb3_algo_kwargs(config)
+    if config.algo.name == "sac":  # (SB3's off-policy constructor adds it)
+        policy_kwargs["use_sde"] = bool(algo_kwargs.get("use_sde", False))
+    return load_model(cls, path, policy_class=policy_class, policy_kwargs=policy_kwargs, algo_kwargs=algo_kwargs,
+                      observation_space=obs_space, action_space=action_space, trust_pickle=trust_pickle,
+                      **kwargs)  # fmt: skip
 
 
 def selected(run_dir: str | Path) -> str:
     """What a run ships: ``"model"`` (its best model) or ``"base"`` (no evaluation of a residual run beat its base
     controller on the validation seeds, so the run's policy is the base itself); from evaluations.json."""
+    path = Path(run_dir) / "evaluations.json"
     try:
-        evaluations = json.loads((Path(run_dir) / "evaluations.json").read_text())
+        evaluations = read_json(path)
     except FileNotFoundError:
         return "model"
-    return str(evaluations.get("selected", "model"))
+    choice = evaluations.get("selected", "model") if isinstance(evaluations, dict) else None
+    if choice not in ("model", "base"):
+        raise ValueError(f"{path}: 'selected' must be 'model' or 'base', got {choice!r}")
+    return choice
+
+
+def _stats_for(model: Path) -> Path:
+    """The normalization statistics of a model file: ``.npz``, or an older run's ``.pkl`` if only that exists."""
+    stem = model.stem.replace("model", "vecnormalize", 1)
+    npz = model.with_name(stem + NORMALIZER_SUFFIX)
+    pkl = model.with_name(stem + ".pkl")
+    return pkl if not npz.exists() and pkl.exists() else npz
 
 
 def _model_files(path: str | Path) -> tuple[Path, Path, Path]:
-    """``(run directory, model, its VecNormalize statistics)`` that :func:`load_policy` loads for ``path``."""
-    path = Path(path)
+    """``(run directory, model, its normalization statistics)`` that :func:`load_policy` loads for ``path``."""
+    given = path = Path(path)
     if path.suffix != ".zip":  # a run directory: its best model if it has one, else its final model
+        if not path.is_dir():
+            what = "no such file or directory" if not path.exists() else "neither a run directory nor a model .zip"
+            raise FileNotFoundError(
+                f"{given}: {what}; load_policy takes a run directory or its model.zip, best_model.zip or "
+                "checkpoints/model_<steps>.zip"
+            )
         path = path / "best_model.zip" if (path / "best_model.zip").exists() else path / "model.zip"
     if "model" not in path.stem:
         raise ValueError(f"{path}: a run's models are model.zip, best_model.zip and checkpoints/model_<steps>.zip")
     run_dir = path.parent.parent if path.parent.name == "checkpoints" else path.parent
-    return run_dir, path, path.with_name(path.stem.replace("model", "vecnormalize", 1) + ".pkl")
+    if not (run_dir / "config.yaml").is_file():
+        raise FileNotFoundError(f"{given}: not in a run directory ({run_dir / 'config.yaml'} not found)")
+    return run_dir, path, _stats_for(path)
 
 
 # -- evaluation, checkpoints, warm-up ---------------------------------------------------------------------------
@@ -566,7 +716,7 @@ class TrainingMonitor(BaseCallback):
         if self.best is None or record[key] < self.best[key]:
             self.best = {"steps": record["steps"], key: record[key]}
             _save_model(self.model, self.run_dir / "best_model.zip")
-            _save_pickle(self.model.get_vec_normalize_env(), self.run_dir / "best_vecnormalize.pkl")
+            _save_normalizer(self.model.get_vec_normalize_env(), self.run_dir / _BEST_STATS)
         self.write_curve()
         if self.on_evaluation is not None:
             self.on_evaluation(record, self.best)
@@ -637,9 +787,9 @@ class TrainingMonitor(BaseCallback):
     def checkpoint(self) -> None:
         steps = int(self.num_timesteps)
         ckpt = self.run_dir / _CKPT
-        model, stats = f"model_{steps}.zip", f"vecnormalize_{steps}.pkl"
+        model, stats = f"model_{steps}.zip", f"vecnormalize_{steps}{NORMALIZER_SUFFIX}"
         _save_model(self.model, ckpt / model)
-        _save_pickle(self.model.get_vec_normalize_env(), ckpt / stats)
+        _save_normalizer(self.model.get_vec_normalize_env(), ckpt / stats)
         latest: dict[str, Any] = {
             "steps": steps,
             "model": model,
@@ -652,12 +802,10 @@ class TrainingMonitor(BaseCallback):
             "wall_time": time.time() - self.wall_start,
         }
         if getattr(self.model, "replay_buffer", None) is not None:
-            buf = io.BytesIO()
-            self.model.save_replay_buffer(buf)
-            latest["replay_buffer"] = "replay_buffer.pkl"
-            atomic_write(ckpt / "replay_buffer.pkl", buf.getvalue())
+            latest["replay_buffer"] = "replay_buffer.npz"
+            save_replay_buffer(self.model.replay_buffer, ckpt / "replay_buffer.npz")
         if self.best is not None:
-            for name in ("best_model.zip", "best_vecnormalize.pkl"):
+            for name in ("best_model.zip", _BEST_STATS):
                 atomic_write(ckpt / name, (self.run_dir / name).read_bytes())
         self.last_checkpoint = steps
         _write_json(ckpt / "latest.json", latest)
@@ -791,7 +939,7 @@ def _policy_json(config: Config) -> dict[str, Any]:
     }
 
 
-_BEFORE_CHECKPOINT = ("evaluations.json", "learning_curve.png", "best_model.zip", "best_vecnormalize.pkl")
+_BEFORE_CHECKPOINT = ("evaluations.json", "learning_curve.png", "best_model.zip", _BEST_STATS, "best_vecnormalize.pkl")
 """What a run writes before its first checkpoint (besides config.yaml, policy.json and tb/)."""
 
 
@@ -873,7 +1021,7 @@ def _finish(model: Any, config: Config, run_dir: Path, monitor: TrainingMonitor)
     step count that ran in config.yaml if it differs from ``n_timesteps`` (a SAC ``train_freq`` in episodes, a
     resumed run already past a lowered target)."""
     _save_model(model, run_dir / "model.zip")
-    _save_pickle(model.get_vec_normalize_env(), run_dir / "vecnormalize.pkl")
+    _save_normalizer(model.get_vec_normalize_env(), run_dir / f"vecnormalize{NORMALIZER_SUFFIX}")
     if monitor.last_checkpoint != model.num_timesteps or not (run_dir / _CKPT / "latest.json").exists():
         monitor.checkpoint()
     if model.num_timesteps != config.n_timesteps:
@@ -924,6 +1072,37 @@ def _train_and_close(
             monitor.eval_env.close()
 
 
+class _Latest(pydantic.BaseModel):
+    """``checkpoints/latest.json``: what ``--resume`` starts from (the trainer's other keys are kept as they are)."""
+
+    model_config = pydantic.ConfigDict(extra="allow")
+
+    steps: pydantic.NonNegativeInt
+    model: str
+    vecnormalize: str
+    replay_buffer: str | None = None
+    records: list[dict[str, Any]]
+    best: dict[str, Any] | None
+    base: dict[str, Any] | None = None
+    last_eval: int
+    wall_time: float = 0.0
+
+
+def _read_latest(ckpt: Path) -> _Latest:
+    path = ckpt / "latest.json"
+    try:
+        latest = _Latest.model_validate(read_json(path))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{ckpt.parent}: no checkpoint to resume from ({path})") from None
+    except pydantic.ValidationError as err:
+        problems = "; ".join(f"{'.'.join(map(str, e['loc'])) or 'document'}: {e['msg']}" for e in err.errors())
+        raise ValueError(f"{path}: {problems}") from None
+    for name in ("model", "vecnormalize", "replay_buffer"):
+        if getattr(latest, name) is not None:
+            inside(ckpt, getattr(latest, name), f"{path}: {name}")
+    return latest
+
+
 def resume(
     run_dir: str | Path,
     *,
@@ -933,6 +1112,7 @@ def resume(
     callbacks: Sequence[Any] = (),
     note: Callable[[str], None] = _note,
     on_evaluation: Callable[[dict[str, Any], dict[str, Any] | None], None] | None = None,
+    trust_pickle: bool = False,
 ) -> Path:
     """Continue the run in ``run_dir`` from its latest checkpoint up to its ``n_timesteps`` (or the given one,
     rounded up to whole rollouts).
@@ -941,7 +1121,8 @@ def resume(
     and the evaluations so far come from the checkpoint; the episodes after it are fresh (SB3 saves neither the
     env state nor the random streams), so the result is not bit-identical to an uninterrupted run's. A run that
     stopped before its first checkpoint is trained again from step 0 in the same directory. ``callbacks``,
-    ``note`` and ``on_evaluation`` as for :func:`train`.
+    ``note`` and ``on_evaluation`` as for :func:`train`. The files named in ``latest.json`` must lie inside the
+    run; nothing is unpickled unless ``trust_pickle`` (an older run's ``.pkl`` files; see :func:`load_policy`).
     """
     check_device(device)
     run_dir = Path(run_dir)
@@ -952,44 +1133,42 @@ def resume(
     if not _resumable(run_dir):
         return train(config, run_dir, device=device, progress_bar=progress_bar, callbacks=callbacks, note=note,
                      on_evaluation=on_evaluation)  # fmt: skip
+    latest = _read_latest(ckpt)
     config, rounded = whole_rollouts(config)
     if rounded:
         note(rounded)
     set_threads(config)
-    try:
-        latest = json.loads((ckpt / "latest.json").read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{run_dir}: no checkpoint to resume from ({ckpt / 'latest.json'})") from None
-    atomic_write(run_dir / "config.yaml", dump_config(config))
-    steps = int(latest["steps"])
-    env = _load_vecnormalize(ckpt / latest["vecnormalize"])  # the statistics, wrapped around a fresh env
-    env.set_venv(make_training_env(config).venv)
+    steps = latest.steps
+    stats = Normalizer.load(ckpt / latest.vecnormalize, trust_pickle)
+    env = make_training_env(config)  # the statistics, in a fresh env
+    stats.apply_to(env, ckpt / latest.vecnormalize)
     env.training = True
-    model = algorithm_class(config.algo.name).load(
-        ckpt / latest["model"], env=env, device=device, tensorboard_log=str(run_dir / "tb")
-    )
-    if latest.get("replay_buffer"):
-        model.load_replay_buffer(ckpt / latest["replay_buffer"])
+    model_path = ckpt / latest.model
+    model = _load_run_model(config, model_path, env.observation_space, env.action_space, trust_pickle=trust_pickle,
+                            env=env, device=device, tensorboard_log=str(run_dir / "tb"))  # fmt: skip
+    if latest.replay_buffer:
+        load_replay_buffer(model, ckpt / latest.replay_buffer, trust_pickle)
     if model.num_timesteps != steps:
-        raise RuntimeError(f"{ckpt / latest['model']}: num_timesteps {model.num_timesteps} != checkpoint {steps}")
+        raise ValueError(f"{model_path}: num_timesteps {model.num_timesteps} != checkpoint {steps}")
+    atomic_write(run_dir / "config.yaml", dump_config(config))
     # Fresh episodes after the checkpoint (SB3 does not save the env state); seeded, in the training range.
     set_random_seed(config.seed + steps)
     env.seed(config.seed)
     model._last_obs = None
     model._last_episode_starts = np.ones(config.env.n_envs, dtype=bool)
     # Back to the checkpoint's best model (a later one came from the lost part of the run).
-    for name in ("best_model.zip", "best_vecnormalize.pkl"):
+    for name in ("best_model.zip", _BEST_STATS, "best_vecnormalize.pkl"):
         if (ckpt / name).exists():
             atomic_write(run_dir / name, (ckpt / name).read_bytes())
-        elif latest.get("best") is None:
+        elif latest.best is None or name != "best_model.zip":
             (run_dir / name).unlink(missing_ok=True)
     state = {
-        "records": [r for r in latest["records"] if r["steps"] <= steps],
-        "best": latest["best"],
-        "base": latest.get("base"),
-        "last_eval": latest["last_eval"],
+        "records": [r for r in latest.records if r.get("steps", 0) <= steps],
+        "best": latest.best,
+        "base": latest.base,
+        "last_eval": latest.last_eval,
         "last_checkpoint": steps,
-        "wall_time": latest.get("wall_time", 0.0),
+        "wall_time": latest.wall_time,
     }
     monitor = TrainingMonitor(config, run_dir, state, on_evaluation)
     monitor.write_curve()
@@ -1013,30 +1192,40 @@ def build_parser(algo: str) -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="RUN_DIR", help="continue RUN_DIR from its latest checkpoint")
     p.add_argument("--device", default="cpu", help="torch device: cpu (default), cuda, cuda:N, mps, auto")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="with --resume: also load an older run's pickled files (.pkl), which runs any code they hold; only for "
+        "runs from someone you trust",
+    )
     return p
 
 
 def main(algo: str, argv: Sequence[str] | None = None) -> int:
-    """The CLI of ``train.<algo>``."""
+    """The CLI of ``train.<algo>``: 0 on success; 2 and one ``error:`` line on bad input; 130 and one line saying
+    how to resume after Ctrl-C."""
     args = build_parser(algo).parse_args(argv)
+    run_dir: Path | None = None
     try:
         check_device(args.device)
         if args.resume:
             if args.seed is not None or args.set or args.out:
                 raise ValueError("--resume continues a run as configured; --seed, --set and --out do not apply")
-            saved = load_config(Path(args.resume) / "config.yaml", algo=algo)
+            run_dir = Path(args.resume)
+            saved = load_config(run_dir / "config.yaml", algo=algo)
             if args.config:
                 given = load_config(args.config, algo=algo).to_dict()
                 diff = [k for k, v in saved.to_dict().items() if k != "n_timesteps" and given.get(k) != v]
                 if diff:
                     raise ValueError(f"CONFIG differs from the run's config.yaml in: {', '.join(diff)}")
             set_threads(saved)
-            run_dir = resume(
-                args.resume, n_timesteps=args.timesteps, device=args.device, progress_bar=not args.no_progress_bar
-            )
+            resume(run_dir, n_timesteps=args.timesteps, device=args.device, progress_bar=not args.no_progress_bar,
+                   trust_pickle=args.trust_pickle)  # fmt: skip
         else:
             if not args.config:
                 raise ValueError("CONFIG is required (or --resume RUN_DIR)")
+            if args.trust_pickle:
+                raise ValueError("--trust-pickle applies to --resume only (a new run writes no pickle)")
             overrides = list(args.set)
             if args.seed is not None:
                 overrides.append(f"seed={args.seed}")
@@ -1044,17 +1233,31 @@ def main(algo: str, argv: Sequence[str] | None = None) -> int:
                 overrides.append(f"n_timesteps={args.timesteps}")
             config = load_config(args.config, algo=algo, overrides=overrides)
             set_threads(config)
-            run_dir = train(config, args.out, device=args.device, progress_bar=not args.no_progress_bar)
+            run_dir = Path(args.out) if args.out else _run_dir(config)
+            train(config, run_dir, device=args.device, progress_bar=not args.no_progress_bar)
     except (ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(summary(run_dir))
+    except KeyboardInterrupt:
+        if run_dir is not None and (run_dir / "config.yaml").is_file():
+            resume_cmd = f"python -m train.{algo} --resume {run_dir}"
+            print(f"interrupted: {resume_cmd} continues the run from its latest checkpoint", file=sys.stderr)
+        else:
+            print("interrupted before the run directory was created: nothing to resume", file=sys.stderr)
+        return 130
+    try:
+        print(summary(run_dir))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
 def summary(run_dir: Path) -> str:
     """The run's outcome in one or two lines: its best evaluation, and what model selection ships."""
-    evaluations = json.loads((run_dir / "evaluations.json").read_text())
+    evaluations = read_json(run_dir / "evaluations.json")
+    if not isinstance(evaluations, dict):
+        raise ValueError(f"{run_dir / 'evaluations.json'}: not an evaluations document")
     best = evaluations.get("best") or {}
     if "score" not in best:
         return f"run: {run_dir}  best IQM IAE {best.get('iae_iqm', float('nan')):.4f} at {best.get('steps')} steps"
