@@ -403,3 +403,67 @@ def test_evaluate_with_existing_still_merges(results, run_docs):
     assert len(doc["runs"]) == 2 and doc["entrants"]["zero_torque"]["run"] == 1
     assert doc["entrants"]["euler_pd"] == existing["entrants"]["euler_pd"]
     assert outcome(doc["entrants"]["zero_torque"]) == outcome(run_docs["zero_torque"]["entrants"]["zero_torque"])
+
+
+def _first_episode(doc: dict, key: str) -> dict:
+    """The per-episode metrics of the first task of entrant ``key``."""
+    return next(iter(doc["entrants"][key]["tasks"].values()))["episodes"]
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [
+        (-1.0, "iae[0]: Input should be greater than or equal to 0 (got -1.0)"),
+        (float("nan"), "iae[0]: Input should be a finite number (got nan)"),
+        (float("inf"), "iae[0]: Input should be a finite number (got inf)"),
+        ("big", "iae[0]: Input should be a valid number (got 'big')"),
+        (None, "iae[0]: Input should be a valid number (got None)"),
+        (True, "iae[0]: Input should be a valid number (got True)"),
+    ],
+)
+def test_merge_refuses_iaes_that_are_not_numbers_at_least_zero(results, tmp_path, capsys, value, message):
+    _, outs = results
+    b = _variant(outs["b"], tmp_path / "b", lambda d: _first_episode(d, "zero_torque").update(iae=[value, 1.0]))
+    with pytest.raises(SystemExit) as exc:
+        run("--merge", outs["a"], b, "--out", tmp_path / "merged")
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{b}: entrants.zero_torque.tasks.nominal.episodes.{message}" in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "merged").exists()
+
+
+def test_merge_refuses_an_iae_that_is_not_its_transient_plus_its_tracking(results, tmp_path, capsys):
+    _, outs = results
+
+    def inflate(doc):
+        episodes = _first_episode(doc, "pd_paper")
+        episodes["iae"][1] *= 1.5
+
+    b = _variant(outs["b"], tmp_path / "b", inflate)
+    with pytest.raises(SystemExit) as exc:
+        run("--merge", outs["a"], b, "--out", tmp_path / "merged")
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{b}: entrants.pd_paper.tasks.nominal.episodes: iae[1] = " in err
+    assert "is not iae_transient[1] + iae_tracking[1] = " in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "merged").exists()
+
+    def shorten(doc):
+        _first_episode(doc, "pd_paper")["iae_tracking"].pop()
+
+    c = _variant(outs["b"], tmp_path / "c", shorten)
+    with pytest.raises(SystemExit):
+        run("--merge", c, "--out", tmp_path / "merged")
+    assert "must have one value per episode, got 2, 2 and 1" in capsys.readouterr().err
+
+
+def test_merge_accepts_the_round_off_of_the_iae_parts(results, tmp_path):
+    _, outs = results
+
+    def round_off(doc):
+        episodes = _first_episode(doc, "zero_torque")
+        episodes["iae"][0] = (episodes["iae_transient"][0] + episodes["iae_tracking"][0]) * (1 + 1e-12)
+
+    b = _variant(outs["b"], tmp_path / "b", round_off)
+    assert run("--merge", outs["a"], b, "--out", tmp_path / "merged") == 0

@@ -8,6 +8,10 @@ that finish together therefore both keep their entrants: the second commit merge
 :func:`merge_files` combines results.json files of several machines or directories the same way (the CLI's
 ``--merge``; :func:`combine` is its merge without files).
 
+A results file to merge is checked per episode first (:func:`read_results_file`): each IAE a finite number >= 0,
+and ``iae`` the sum of ``iae_transient`` and ``iae_tracking`` (to :data:`IAE_SUM_RTOL`); a file that fails is
+refused, naming it and the field.
+
 Merge rules, in both cases: documents merge only with equal results format, suite name, version, task digest and
 run settings; an entrant in one document only is kept as it is; an entrant in both is a row of the *same origin*
 (suite entrant, ad-hoc policy or model, :func:`origin`) or is replaced only when the caller allows it (``--replace``).
@@ -25,8 +29,9 @@ import json
 import os
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
+import pydantic
 from filelock import FileLock, Timeout
 
 from quad_env.benchmark.html import render_html
@@ -37,6 +42,7 @@ from quad_env.files import write_atomic_many
 
 __all__ = [
     "HTML_FILE",
+    "IAE_SUM_RTOL",
     "LOCK_FILE",
     "LOCK_TIMEOUT",
     "MARKDOWN_FILE",
@@ -76,6 +82,76 @@ holder keeps it only while it merges and renders the pages; waiting longer means
 
 _DERIVED = ("machine", "runs", "entrants", "scores", "ranking", "wins", "written")
 """The keys of a results document that a merge builds; the others (the header) are taken over as they are."""
+
+
+IAE_SUM_RTOL = 1e-9
+"""Relative tolerance of ``iae == iae_transient + iae_tracking`` per episode in a results file to merge (the two
+parts are sums over complementary steps: they add up to round-off)."""
+
+_IAE = Annotated[float, pydantic.Field(strict=True, ge=0.0, allow_inf_nan=False)]
+"""An episode's IAE: a finite number >= 0 (not a string, bool or null)."""
+
+
+class _Episodes(pydantic.BaseModel):
+    """A task result's per-episode IAEs (its other metrics are not checked here)."""
+
+    model_config = pydantic.ConfigDict(extra="allow")
+
+    iae: list[_IAE]
+    iae_transient: list[_IAE]
+    iae_tracking: list[_IAE]
+
+    @pydantic.model_validator(mode="after")
+    def _parts_add_up(self) -> _Episodes:
+        n = len(self.iae)
+        if len(self.iae_transient) != n or len(self.iae_tracking) != n:
+            raise ValueError(
+                f"iae, iae_transient and iae_tracking must have one value per episode, got {n}, "
+                f"{len(self.iae_transient)} and {len(self.iae_tracking)}"
+            )
+        parts = zip(self.iae, self.iae_transient, self.iae_tracking, strict=True)
+        for i, (total, transient, tracking) in enumerate(parts):
+            if abs(total - (transient + tracking)) > IAE_SUM_RTOL * max(total, transient + tracking):
+                raise ValueError(
+                    f"iae[{i}] = {total!r} is not iae_transient[{i}] + iae_tracking[{i}] = {transient!r} + "
+                    f"{tracking!r} (to a relative {IAE_SUM_RTOL:g})"
+                )
+        return self
+
+
+class _TaskResult(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="allow")
+
+    episodes: _Episodes
+
+
+class _EntrantResult(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="allow")
+
+    tasks: dict[str, _TaskResult] = {}
+
+
+class _Results(pydantic.BaseModel):
+    model_config = pydantic.ConfigDict(extra="allow")
+
+    entrants: dict[str, _EntrantResult]
+
+
+def _check_episodes(doc: Mapping[str, Any], path: Path) -> None:
+    """Refuse (LeaderboardError) a results document whose per-episode IAEs are not numbers >= 0 that add up
+    (:class:`_Episodes`); the message names ``path`` and the first bad fields."""
+    try:
+        _Results.model_validate(doc)
+    except pydantic.ValidationError as err:
+        errors = err.errors(include_url=False)
+        shown = []
+        for e in errors[:3]:
+            where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in e["loc"]).lstrip(".")
+            got = f" (got {e['input']!r})" if e["type"] != "value_error" else ""
+            shown.append(f"{where}: {e['msg'].removeprefix('Value error, ')}{got}")
+        more = f"; and {len(errors) - 3} more" if len(errors) > 3 else ""
+        hint = "give a results.json a leaderboard run wrote"
+        raise LeaderboardError(f"{path}: {'; '.join(shown)}{more}; {hint}") from None
 
 
 class ResultsLocked(TimeoutError):
@@ -119,8 +195,12 @@ def results_path(path: str | Path) -> Path:
 
 
 def read_results_file(path: str | Path) -> dict[str, Any]:
-    """The results document in the file ``path`` (or in ``path``/results.json); the error names the file."""
-    return _load(results_path(path), "", "give a results.json a leaderboard run wrote")
+    """The results document in the file ``path`` (or in ``path``/results.json), its per-episode IAEs checked (see
+    the module docstring); the error names the file and the field."""
+    path = results_path(path)
+    doc = _load(path, "", "give a results.json a leaderboard run wrote")
+    _check_episodes(doc, path)
+    return doc
 
 
 def check_mergeable(
