@@ -8,6 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from quad_env import so3
 from quad_env.core import RewardWeights, TrackingCore, as_action, step_info
@@ -110,6 +111,7 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
     Drawn from the task: ``R(0) = R_d(0) exp(hat(angle * axis))``, ``Omega(0)`` a random rate error (plus
     ``Omega_d(0)`` unless the task starts at rest, as the paper does). The reset's ``info`` gives the times (s) of
     the episode's in-episode events (``gust_time``, ``rotor_fault_time``, ``payload_time``, ``slosh_time``; inf: none).
+    There is no episode before the first ``reset()``: ``step()`` then raises Gymnasium's ``ResetNeeded``.
 
     ## Episode End
     * Termination: a non-finite state, ``|Omega| > max_rate`` (default 30 rad/s), or a geodesic attitude error above
@@ -146,6 +148,7 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
         self.observation_space = spaces.Box(self.core.obs_low, self.core.obs_high, dtype=np.float32)
         self._last_error = 0.0
+        self._has_episode = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -153,9 +156,12 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
         self.core.rngs[0] = self.np_random
         self.core.reset_envs(np.array([0]))
         self._last_error = 0.0
+        self._has_episode = True
         return self.core.observe()[0], {name: float(times[0]) for name, times in self.core.event_times().items()}
 
     def step(self, action: np.ndarray):
+        if not self._has_episode:
+            raise ResetNeeded("call reset() before step() (the episodes are drawn at reset)")
         action = as_action(action, (3,))  # (the core checks finiteness)
         out, torques, flags = self.core.step_results(action[None])
         values, switches = out.ravel().tolist(), flags.ravel().tolist()  # (one env's: scalars, and (3,) torques)

@@ -691,6 +691,8 @@ class Task:
     latency: int | tuple[int, int] = 0  # physics steps between a command and its effect; a range: drawn per episode
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError(f"task.name must be a non-empty string, got {self.name!r}")
         for name, cls in (
             ("payload", PayloadDist),
             ("reference", ReferenceDist),

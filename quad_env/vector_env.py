@@ -14,7 +14,11 @@ from gymnasium.vector.utils import batch_space
 from quad_env.env import CoreShell, QuadSO3TrackEnv, apply_reset_options, make_core
 from quad_env.tasks import Task
 
-__all__ = ["QuadSO3TrackVectorEnv"]
+__all__ = ["MAX_NUM_ENVS", "QuadSO3TrackVectorEnv"]
+
+MAX_NUM_ENVS = 2**20
+"""The largest ``num_envs`` a vector env accepts (1048576): an env's state and random generator take about 1.6 kB,
+so the cap is about 1.7 GB, and a mistyped count fails at once instead of filling the memory."""
 
 
 class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
@@ -33,8 +37,11 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
       ``info["final_info"]`` hold its last observation and info, masked by ``_final_obs`` / ``_final_info``.
 
     Seeding: ``reset(seed=s)`` seeds env ``i`` with ``s + i`` (a list seeds each env), so the episodes equal those
-    of single envs reset with seeds ``s, s + 1, ...``. ``reset(options={"reset_mask": mask})`` resets only the
-    masked envs; ``options={"task": ...}`` changes the task as in the single env.
+    of single envs reset with seeds ``s, s + 1, ...``; seeds are integers >= 0 (or None in a list: fresh entropy).
+    ``reset(options={"reset_mask": mask})`` resets only the masked envs (a bool array ``(num_envs,)``), except on
+    the first reset, which resets every env whatever the mask: an env never reset has no episode to step.
+    ``options={"task": ...}`` changes the task as in the single env. ``num_envs`` is an integer in
+    ``[1, MAX_NUM_ENVS]`` (a bool is not a count).
     """
 
     def __init__(
@@ -51,7 +58,9 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
         if render_mode is not None:
             raise ValueError("the vector env does not render; render a single QuadSO3TrackEnv instead")
-        self.core = make_core(num_envs, task, max_episode_steps=max_episode_steps, **kwargs)
+        if not (_is_integer(num_envs) and 1 <= num_envs <= MAX_NUM_ENVS):
+            raise ValueError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}] (MAX_NUM_ENVS), got {num_envs!r}")
+        self.core = make_core(int(num_envs), task, max_episode_steps=max_episode_steps, **kwargs)
         self.num_envs = self.core.num_envs
         self.metadata = {"autoreset_mode": mode, "render_modes": []}
         self.autoreset_mode = mode
@@ -68,16 +77,23 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
         mask = np.asarray(options.pop("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        if not self._seeded:  # the first reset: an env never reset has no episode to step
+            mask = np.ones(self.num_envs, dtype=bool)
         apply_reset_options(self.core, options, ("task", "reset_mask"))
         if seed is not None or not self._seeded:
             if seed is None:
                 seeds: list[int | None] = [None] * self.num_envs
-            elif isinstance(seed, int | np.integer):
+            elif _is_seed(seed):
                 seeds = [int(seed) + i for i in range(self.num_envs)]
+            elif isinstance(seed, str) or not isinstance(seed, Sequence | np.ndarray):
+                raise ValueError(f"seed must be an integer >= 0, a list of them (or None) or None, got {seed!r}")
             else:
                 seeds = list(seed)
                 if len(seeds) != self.num_envs:
                     raise ValueError(f"seed list must have {self.num_envs} entries, got {len(seeds)}")
+                bad = next((i for i, s in enumerate(seeds) if s is not None and not _is_seed(s)), None)
+                if bad is not None:
+                    raise ValueError(f"seed[{bad}] must be an integer >= 0 or None, got {seeds[bad]!r}")
             rngs = [np.random.default_rng(s) for s in seeds]
             for i in np.flatnonzero(mask):
                 self.core.rngs[i] = rngs[i]
@@ -118,6 +134,16 @@ class QuadSO3TrackVectorEnv(CoreShell, VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         pass
+
+
+def _is_integer(x: Any) -> bool:
+    """Whether ``x`` is an integer (Python's or numpy's), not a bool."""
+    return isinstance(x, int | np.integer) and not isinstance(x, bool | np.bool_)
+
+
+def _is_seed(seed: Any) -> bool:
+    """Whether ``seed`` is a seed numpy takes: an integer >= 0."""
+    return _is_integer(seed) and seed >= 0
 
 
 def _with_masks(info: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:

@@ -2,6 +2,7 @@
 
 import copy
 import pickle
+import re
 import warnings
 
 import gymnasium as gym
@@ -12,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import quad_env
-from quad_env import dynamics, inertia, so3
+from quad_env import dynamics, inertia, so3, vector_env
 from quad_env.core import OBS_LAYOUT, PRIVILEGED_LAYOUT
 from quad_env.env import QuadSO3TrackEnv
 from quad_env.metrics import error_function, geodesic_angle
@@ -278,6 +279,8 @@ def test_reset_options_override_task_fields():
         ({"reward_weights": {"tracking": -1.0}}, r"reward_weights.tracking must lie in \[0, 1e\+06\]"),
         ({"reward_weights": {"speed": 1.0}}, "unknown reward weight 'speed'"),
         ({"render_mode": "human"}, "render_mode must be one of"),
+        ({"task": {"name": 123}}, "task.name must be a non-empty string, got 123"),
+        ({"task": {"name": " "}}, "task.name must be a non-empty string, got ' '"),
     ],
 )
 def test_bad_input_raises_a_named_error(kwargs, match):
@@ -295,6 +298,60 @@ def test_vector_env_refuses_a_step_before_reset():
     env = QuadSO3TrackVectorEnv(num_envs=2)
     with pytest.raises(ResetNeeded, match="call reset"):
         env.step(np.zeros((2, 3)))
+
+
+def test_a_single_env_refuses_a_step_before_reset():
+    env = QuadSO3TrackEnv()
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        env.step(np.zeros(3))
+    env.reset(seed=0)
+    env.step(np.zeros(3))  # (then it steps)
+
+
+@pytest.mark.parametrize("num_envs", [10**9, vector_env.MAX_NUM_ENVS + 1, 0, -3, True, False, 2.0, "4", None])
+def test_num_envs_is_an_integer_up_to_a_cap(num_envs, monkeypatch):
+    def build(*args, **kwargs):
+        raise AssertionError("the envs were built")  # (instead of filling the memory when the check is gone)
+
+    monkeypatch.setattr(vector_env, "make_core", build)
+    message = rf"^num_envs must be an integer in \[1, 1048576\] \(MAX_NUM_ENVS\), got {re.escape(repr(num_envs))}$"
+    with pytest.raises(ValueError, match=message):
+        gym.make_vec("QuadSO3Track-v0", num_envs=num_envs)
+
+
+def test_num_envs_up_to_the_cap_are_built(monkeypatch):
+    assert vector_env.MAX_NUM_ENVS == 2**20
+    monkeypatch.setattr(vector_env, "MAX_NUM_ENVS", 3)  # (a cap that a test can reach)
+    assert gym.make_vec("QuadSO3Track-v0", num_envs=np.int64(3)).num_envs == 3
+    with pytest.raises(ValueError, match=r"num_envs must be an integer in \[1, 3\]"):
+        gym.make_vec("QuadSO3Track-v0", num_envs=4)
+
+
+def test_a_first_reset_resets_every_env_whatever_its_mask():
+    full, partial = QuadSO3TrackVectorEnv(3, task="nominal"), QuadSO3TrackVectorEnv(3, task="nominal")
+    expected, _ = full.reset(seed=5)
+    obs, info = partial.reset(seed=5, options={"reset_mask": np.array([False, True, False])})
+    np.testing.assert_array_equal(obs, expected)  # no env left at a zero state
+    assert np.abs(obs).min(axis=1).max() > 0 and info["_gust_time"].all()
+    partial.step(np.zeros((3, 3)))
+    partial.reset(options={"reset_mask": np.array([False, True, False])})  # later resets follow the mask
+    assert list(partial.core.steps) == [1, 0, 1]
+
+
+@pytest.mark.parametrize(
+    ("seed", "message"),
+    [
+        ([0, -1], r"seed\[1\] must be an integer >= 0 or None, got -1"),
+        ([0, "1"], r"seed\[1\] must be an integer >= 0 or None, got '1'"),
+        ([True, 1], r"seed\[0\] must be an integer >= 0 or None, got True"),
+        (-3, r"seed must be an integer >= 0, a list of them \(or None\) or None, got -3"),
+        ("7", r"seed must be an integer >= 0, a list of them \(or None\) or None, got '7'"),
+        ([0], r"seed list must have 2 entries, got 1"),
+    ],
+)
+def test_vector_seeds_are_checked_by_name(seed, message):
+    with pytest.raises(ValueError, match=message):
+        QuadSO3TrackVectorEnv(2).reset(seed=seed)
 
 
 def test_complex_actions_are_refused():
