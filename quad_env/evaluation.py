@@ -73,17 +73,18 @@ CVAR_ALPHA = 0.5
 
 
 def as_callable(policy: Any) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
-    """Wrap a policy as ``f(obs (N, d), episode_start (N,)) -> action (N, 3)``."""
+    """Wrap a policy as ``f(obs (N, d), episode_start (N,)) -> action (N, 3)`` (float64); an action of another
+    shape is a ValueError naming the shape expected and the one got."""
     if hasattr(policy, "predict"):
         state: list[Any] = [None]
 
         def act(obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
             action, state[0] = policy.predict(obs, state=state[0], episode_start=episode_start, deterministic=True)
-            return np.asarray(action)
+            return _checked_action(action, len(obs))
 
         return act
     if callable(policy):
-        return lambda obs, episode_start: np.asarray(policy(obs))
+        return lambda obs, episode_start: _checked_action(policy(obs), len(obs))
     raise TypeError(f"policy must have predict() or be callable, got {type(policy).__name__}")
 
 
@@ -169,7 +170,7 @@ def rollouts(
         core.max_episode_steps = None  # no truncation inside the rollout; we stop after `steps`
     try:
         for _ in range(steps):
-            action = np.asarray(act(np.concatenate(obs) if len(obs) > 1 else obs[0], start), dtype=np.float64)
+            action = act(np.concatenate(obs) if len(obs) > 1 else obs[0], start)  # (n, 3): checked before slicing
             start = np.zeros(n, dtype=bool)
             obs, term = [], []
             for core, sl, r in zip(cores, slices, rec, strict=True):
@@ -205,6 +206,21 @@ def rollouts(
                 alive=alive_all[:, sl],
             )
         )
+    return out
+
+
+def _checked_action(action: Any, n: int) -> np.ndarray:
+    """The policy's action for ``n`` envs as float64 ``(n, 3)``, checked before any env takes its rows: a ValueError
+    naming the shape expected and the one got (a policy returning more or fewer rows, or one row, is refused)."""
+    try:
+        out = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        ragged = isinstance(action, list | tuple) and "inhomogeneous" in str(err)
+        got = f"a ragged {type(action).__name__}" if ragged else f"a {type(action).__name__} ({err})"
+        message = f"the policy's action must be numbers of shape ({n}, 3) (one row per env), got {got}"
+        raise ValueError(message) from None
+    if out.shape != (n, 3):
+        raise ValueError(f"the policy's action must have shape ({n}, 3) (one row per env), got {out.shape}")
     return out
 
 

@@ -169,3 +169,41 @@ def test_a_gust_puts_the_second_after_it_into_the_transient():
     plain = episode_metrics(replace(r, events={}), transient=1.0)  # the start only, as before the events counted
     np.testing.assert_allclose(plain["iae_transient"], metrics.iae(e[:100], r.dt, axis=0), rtol=1e-12)
     assert np.all(m["iae_transient"] > plain["iae_transient"])
+
+
+class _Rows:
+    """A policy with ``predict`` that returns what it is given, whatever the batch."""
+
+    def __init__(self, action):
+        self.action = action
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return self.action, state
+
+
+@pytest.mark.parametrize(
+    ("action", "got"),
+    [
+        (np.zeros((7, 3)), r"must have shape \(2, 3\) \(one row per env\), got \(7, 3\)"),  # 5 rows too many
+        (np.zeros((1, 3)), r"must have shape \(2, 3\) \(one row per env\), got \(1, 3\)"),
+        (np.zeros(6), r"must have shape \(2, 3\) \(one row per env\), got \(6,\)"),
+        (np.zeros((3, 2)), r"must have shape \(2, 3\) \(one row per env\), got \(3, 2\)"),
+        (np.zeros((2, 3, 1)), r"must have shape \(2, 3\) \(one row per env\), got \(2, 3, 1\)"),
+        (None, r"must have shape \(2, 3\) \(one row per env\), got \(\)"),
+        ([[0.0, 0.0, 0.0], [0.0, 0.0]], r"must be numbers of shape \(2, 3\) \(one row per env\), got a ragged list"),
+        ("up", r"must be numbers of shape \(2, 3\) \(one row per env\), got a str"),
+    ],
+)
+def test_the_action_shape_is_checked_before_the_envs_take_their_rows(action, got):
+    env = QuadSO3TrackVectorEnv(num_envs=2, task="nominal", max_episode_steps=5)
+    for policy in (lambda obs: action, _Rows(action)):
+        with pytest.raises(ValueError, match=r"^the policy's action " + got):
+            rollout(env, policy, seed=0)
+
+
+def test_lockstep_rollouts_check_the_action_of_all_their_rows():
+    envs = [QuadSO3TrackVectorEnv(num_envs=n, task="nominal", max_episode_steps=5) for n in (2, 3)]
+    with pytest.raises(ValueError, match=r"must have shape \(5, 3\) \(one row per env\), got \(10, 3\)"):
+        rollouts(envs, lambda obs: np.zeros((10, 3)), [0, 100])
+    with pytest.raises(ValueError, match=r"must have shape \(5, 3\) \(one row per env\), got \(2, 3\)"):
+        rollouts(envs, lambda obs: np.zeros((2, 3)), [0, 100])  # (the first env's rows only)
