@@ -280,7 +280,7 @@ def test_the_summary_ranks_points_by_their_mean_over_seeds(tmp_path):
     assert (s.out / "summary.md").read_text() == text
     assert f"Best point: {sweep.point_id(a)} (algo.gamma=0.9), mean best_score 0.700." in text
     assert "1 trial failed (see error.txt in " in text and "unfinished" not in text
-    assert summary["counts"] == {"finished": 4, "stopped": 1, "error": 1, "unfinished": 0}
+    assert summary["counts"] == {"finished": 4, "stopped": 1, "error": 1, "unfinished": 0, "unreadable": 0}
     statuses[(sweep.point_id(c), 200000)] = (c, "PENDING")  # an interrupted sweep
     pending = sweep.summarize(s, statuses)
     assert pending["counts"]["unfinished"] == 1 and not pending["done"]
@@ -289,6 +289,75 @@ def test_the_summary_ranks_points_by_their_mean_over_seeds(tmp_path):
                 metric="score")  # fmt: skip
     means = {p["point"]: p["mean"] for p in sweep.summarize(last, statuses)["points"]}
     assert means[sweep.point_id(a)] == pytest.approx(0.75)  # the last evaluations: 0.9 and 0.6
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ('{"evaluations": [', "not a valid JSON file"),
+        ("\xff\xfe", "not a valid JSON file"),
+        ('{"evaluations": [{"score": 0.5}]}', "not an evaluations document of a training run (KeyError: 'steps')"),
+        ('{"evaluations": [{"steps": 0, "score": "low"}]}', "not an evaluations document of a training run"),
+        ('["not", "a", "mapping"]', "not an evaluations document of a training run (AttributeError"),
+        ('{"evaluations": [{"steps": 0, "score": 0.5}], "selected": "both"}', "'selected' must be 'model' or 'base'"),
+    ],
+)
+def test_the_summary_skips_a_trial_whose_evaluations_cannot_be_read(tmp_path, text, problem):
+    s = load(tmp_path, TINY, seeds=[100000, 200000], space={"algo.gamma": {"grid": [0.9, 0.95]}})
+    a, b = s.points
+    for point in (a, b):
+        for seed in s.seeds:
+            fake_run(sweep.Trial(point, seed).run_dir(s.out), [1.0, 0.5 if point is a else 0.7], base=1.0)
+    bad = sweep.Trial(b, 200000).run_dir(s.out) / "evaluations.json"
+    bad.write_bytes(text.encode("latin-1"))
+    statuses = {(t.point_id, t.seed): (t.point, "TERMINATED") for t in s.trials()}
+    summary = sweep.summarize(s, statuses)  # (a bad trial does not stop the summary)
+    row = next(r for r in summary["trials"] if r["status"] == "unreadable")
+    assert (row["point"], row["seed"], row["value"]) == (sweep.point_id(b), 200000, None)
+    assert row["note"].startswith(f"{bad}: ") and problem in row["note"]
+    assert summary["counts"]["unreadable"] == 1 and summary["counts"]["finished"] == 3 and not summary["done"]
+    assert summary["best"]["point"] == sweep.point_id(a)  # the other points are ranked as ever
+    assert f"1 trial skipped: {bad}: " in sweep.write_summary(s.out, summary)
+
+
+def test_the_cli_notes_a_skipped_trial_and_refuses_a_garbled_sweep_json(tmp_path, monkeypatch, capsys):
+    path = write_sweep(tmp_path, space={"algo.gamma": {"grid": [0.9]}})
+    argv = [str(path), "--out", str(tmp_path / "out"), "--no-leaderboard", *(f"--set={o}" for o in TINY)]
+    s = sweep.load_sweep(path, TINY, out=tmp_path / "out", cwd=tmp_path)
+    (trial,) = s.trials()
+    fake_run(trial.run_dir(s.out), [1.0, 0.5], base=1.0)
+    (trial.run_dir(s.out) / "evaluations.json").write_text("{")
+    monkeypatch.setattr(sweep, "run_sweep", lambda *args: {(trial.point_id, trial.seed): (trial.point, "TERMINATED")})
+    assert sweep.main(argv) == 1
+    err = capsys.readouterr().err
+    assert err == (
+        f"note: skipped trial {trial.point_id} seed 100000: {trial.run_dir(s.out) / 'evaluations.json'}: not a "
+        f"valid JSON file (Expecting property name enclosed in double quotes: line 1 column 2 (char 1))\n"
+    )
+    (s.out / "sweep.json").write_text('{"format": 1, ')
+    assert sweep.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {s.out / 'sweep.json'}: not a valid JSON file (") and err.count("\n") == 1
+    (s.out / "sweep.json").write_text("[1, 2]")
+    assert sweep.main(argv) == 2
+    assert f"error: {s.out / 'sweep.json'}: not a sweep state (a JSON object)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("where", ["run_sweep", "summarize"])
+def test_ctrl_c_in_a_sweep_ends_with_one_line(tmp_path, monkeypatch, capsys, where):
+    path = write_sweep(tmp_path, space={"algo.gamma": {"grid": [0.9]}})
+    argv = [str(path), "--out", str(tmp_path / "out"), "--no-leaderboard"]
+
+    def interrupt(*args):
+        raise KeyboardInterrupt
+
+    if where == "summarize":
+        monkeypatch.setattr(sweep, "run_sweep", lambda *args: {})
+    monkeypatch.setattr(sweep, where, interrupt)
+    assert sweep.main(argv) == 130
+    assert capsys.readouterr().err == (
+        f"interrupted: python -m train.sweep {path} --out {tmp_path / 'out'} --no-leaderboard continues the sweep\n"
+    )
 
 
 def test_points_of_equal_means_rank_by_their_latest_scores(tmp_path):

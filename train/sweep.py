@@ -107,6 +107,7 @@ from pydantic_core import PydanticCustomError
 
 from quad_env.files import write_atomic, write_atomic_many
 from quad_env.schema import ConfigError, StrictModel, load_yaml, validate
+from train.artifacts import read_json
 from train.config import ALGORITHMS, SEED_RANGES, Config, load_config
 
 __all__ = [
@@ -557,7 +558,11 @@ def _metrics(record: Mapping[str, Any], best: Mapping[str, Any] | None) -> dict[
 
 def _replay(run_dir: Path) -> list[dict[str, Any]]:
     """The metrics of a finished run's evaluations, as its training reported them."""
-    records = json.loads((run_dir / "evaluations.json").read_text())["evaluations"]
+    path = run_dir / "evaluations.json"
+    evaluations = read_json(path)
+    records = evaluations.get("evaluations") if isinstance(evaluations, dict) else None
+    if not isinstance(records, list):
+        raise ValueError(f"{path}: not an evaluations document (no list 'evaluations')")
     out, best = [], None
     for record in records:
         key = _key(record)
@@ -701,7 +706,9 @@ def check_state(sweep: Sweep) -> None:
     path = sweep.out / "sweep.json"
     state = sweep.state()
     if path.is_file():
-        old = json.loads(path.read_text())
+        old = read_json(path)
+        if not isinstance(old, dict):
+            raise ValueError(f"{path}: not a sweep state (a JSON object); remove it or give another out / --out")
         diff = [k for k in sorted(set(old) | set(state)) if old.get(k) != state.get(k)]
         if diff:
             inner = [f"{k}.{s}" for k in diff if k in ("sweep", "base_config") for s in _diff(old.get(k), state.get(k))]
@@ -727,36 +734,57 @@ def _finite(x: Any) -> float | None:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
+_STATUSES = ("finished", "stopped", "error", "unfinished", "unreadable")
+"""A trial's status in the summary; ``unreadable``: its evaluations.json cannot be read (the trial is skipped)."""
+
+
 def _outcome(sweep: Sweep, trial: Trial, tune_status: str | None) -> dict[str, Any]:
-    """One trial's row of the summary, from its run directory and its Tune status."""
+    """One trial's row of the summary, from its run directory and its Tune status. A trial whose evaluations.json
+    cannot be read is ``unreadable``, without scores, and its row's ``note`` says why (naming the file)."""
     run_dir = trial.run_dir(sweep.out)
-    row: dict[str, Any] = {"point": trial.point_id, "seed": trial.seed, "run_dir": str(run_dir)}
-    try:
-        evaluations = json.loads((run_dir / "evaluations.json").read_text())
-    except FileNotFoundError:
-        evaluations = {"evaluations": []}
-    records = evaluations.get("evaluations") or []
-    finished = (run_dir / "model.zip").is_file()
     if tune_status == "ERROR":
         status = "error"
-    elif finished:
+    elif (run_dir / "model.zip").is_file():
         status = "finished"
     elif tune_status == "TERMINATED":
         status = "stopped"  # by the scheduler
     else:
         status = "unfinished"
-    row["status"] = status
-    row["steps"] = records[-1]["steps"] if records else None
-    best, base = evaluations.get("best"), evaluations.get("base")
-    if records:
-        key = _key(records[-1])
-        row["best_score"] = _finite(best[key]) if best else None
-        row["score"] = _finite(records[-1][key])
-    else:
-        row["best_score"] = row["score"] = None
-    row["value"] = row[sweep.file.metric]
-    row["base_score"] = _finite(base["score"]) if base else None
-    row["selected"] = evaluations.get("selected", "model" if records else None)
+    row: dict[str, Any] = {"point": trial.point_id, "seed": trial.seed, "run_dir": str(run_dir), "status": status}
+    try:
+        row.update(_scores(run_dir / "evaluations.json", sweep.file.metric))
+    except ValueError as err:
+        row.update(dict.fromkeys(("steps", "best_score", "score", "value", "base_score", "selected")))
+        row.update(status="unreadable", note=str(err))
+    return row
+
+
+def _scores(path: Path, metric: str) -> dict[str, Any]:
+    """A trial's steps, scores and selection from its evaluations.json (none yet if the file does not exist); a
+    ValueError naming the file if it cannot be read or lacks what the summary reads."""
+    try:
+        evaluations = read_json(path)
+    except FileNotFoundError:
+        evaluations = {"evaluations": []}
+    try:
+        records = evaluations.get("evaluations") or []
+        best, base = evaluations.get("best"), evaluations.get("base")
+        row: dict[str, Any] = {"steps": int(records[-1]["steps"]) if records else None}
+        if records:
+            key = _key(records[-1])
+            row["best_score"] = _finite(best[key]) if best else None
+            row["score"] = _finite(records[-1][key])
+        else:
+            row["best_score"] = row["score"] = None
+        row["value"] = row[metric]
+        row["base_score"] = _finite(base["score"]) if base else None
+        row["selected"] = evaluations.get("selected", "model" if records else None)
+    except (AttributeError, KeyError, IndexError, TypeError, ValueError) as err:
+        raise ValueError(
+            f"{path}: not an evaluations document of a training run ({type(err).__name__}: {err})"
+        ) from None
+    if row["selected"] not in ("model", "base", None):
+        raise ValueError(f"{path}: 'selected' must be 'model' or 'base', got {row['selected']!r}")
     return row
 
 
@@ -789,8 +817,8 @@ def summarize(sweep: Sweep, statuses: Mapping[tuple[str, int], Any]) -> dict[str
 
     ranked = sorted(points.values(), key=rank)
     complete = [p for p in ranked if p["complete"] and p["mean"] is not None]
-    counts = {k: sum(r["status"] == k for r in rows) for k in ("finished", "stopped", "error", "unfinished")}
-    done = bool(rows) and counts["error"] == counts["unfinished"] == 0
+    counts = {k: sum(r["status"] == k for r in rows) for k in _STATUSES}
+    done = bool(rows) and counts["error"] == counts["unfinished"] == counts["unreadable"] == 0
     spec = sweep.file
     return {
         "format": FORMAT,
@@ -947,6 +975,9 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
     if counts["unfinished"]:
         lines += [f"The sweep is unfinished ({_trials(counts['unfinished'])} to run): run the same command again to "
                   "continue it.", ""]  # fmt: skip
+    if counts.get("unreadable"):
+        skipped = [r["note"] for r in summary["trials"] if r["status"] == "unreadable"]
+        lines += [f"{_trials(counts['unreadable'])} skipped: {'; '.join(skipped)}.", ""]
     if counts["error"]:
         where = Path(summary["out"]) / "tune"
         lines += [f"{_trials(counts['error'])} failed (see error.txt in {where}/<point>-seed<seed>/); the same "
@@ -1043,7 +1074,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as exc:  # (ConfigError and LeaderboardError are ValueErrors)
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return _interrupted(argv)
+    try:
+        return _summarize_and_evaluate(sweep, statuses, plan, argv)
+    except KeyboardInterrupt:
+        return _interrupted(argv)
+
+
+def _interrupted(argv: Sequence[str]) -> int:
+    """Ctrl-C: one line saying how to continue (the trials' checkpoints and Tune's state are kept); exit 130."""
+    command = shlex.join(["python", "-m", "train.sweep", *argv])
+    print(f"interrupted: {command} continues the sweep", file=sys.stderr)
+    return 130
+
+
+def _summarize_and_evaluate(
+    sweep: Sweep, statuses: Mapping[tuple[str, int], Any], plan: LeaderboardPlan | None, argv: Sequence[str]
+) -> int:
+    """The summary, then (if every trial ran) the leaderboard evaluation; written and printed; the exit status."""
     summary = summarize(sweep, statuses)
+    for row in summary["trials"]:
+        if row["status"] == "unreadable":
+            print(f"note: skipped trial {row['point']} seed {row['seed']}: {row['note']}", file=sys.stderr)
     status = 0 if summary["done"] else 1
     if plan is not None and not summary["counts"]["unfinished"] and summary["best"] is not None:
         command = shlex.join(["python", "-m", "train.sweep", *argv])
