@@ -768,3 +768,18 @@ def test_every_entrant_has_its_own_colour_and_line_style():
     assert len(set(colours[:60])) == 60  # tab10, tab20's light half, tab20b, tab20c
     assert len({(tuple(c), str(ls)) for c, ls in styles.values()}) == 130
     assert styles["e129"][1] == "--" and styles["e0"][1] == "-"
+
+
+@pytest.fixture(autouse=True)
+def _fake_loader_installed(monkeypatch):
+    """``fake_loader`` as an installed package declares a model loader (an entry point of the group
+    ``quad_env.loaders``): policy.json may name no other loaders than those and the project's."""
+    from importlib.metadata import EntryPoint
+
+    from quad_env.benchmark import entrants
+
+    fake = EntryPoint("fake", "tests.test_leaderboard:fake_loader", entrants.LOADER_GROUP)
+    installed = entrants.entry_points
+    monkeypatch.setattr(
+        entrants, "entry_points", lambda group: [fake] if group == entrants.LOADER_GROUP else installed(group=group)
+    )

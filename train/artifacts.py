@@ -94,6 +94,18 @@ def _unpickle(path: Path) -> Any:
         raise ValueError(f"{path}: not a readable pickle ({type(err).__name__}: {err})") from None
 
 
+def _read_npz(path: Path, what: str) -> dict[str, np.ndarray]:
+    """The arrays of the ``.npz`` file ``path``, read without pickle (an object array is refused); errors name the
+    file and say it is not ``what``."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise ValueError(f"{path}: not a readable {what} ({err})") from None
+
+
 # -- normalization statistics ------------------------------------------------------------------------------------
 
 
@@ -159,13 +171,10 @@ class Normalizer:
             if not hasattr(vecnorm, "obs_rms"):
                 raise ValueError(f"{path}: holds a {type(vecnorm).__name__}, not VecNormalize statistics")
             return cls.of(vecnorm)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {name: data[name] for name in cls.__dataclass_fields__}
-        except KeyError as err:
-            raise ValueError(f"{path}: normalization statistics without {err.args[0]!r}") from None
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
-            raise ValueError(f"{path}: not a readable .npz of normalization statistics ({err})") from None
+        arrays = _read_npz(path, ".npz of normalization statistics")
+        missing = [name for name in cls.__dataclass_fields__ if name not in arrays]
+        if missing:
+            raise ValueError(f"{path}: normalization statistics without {', '.join(map(repr, missing))}")
         return cls._checked(arrays, path)
 
     @classmethod
@@ -216,24 +225,25 @@ def load_replay_buffer(model: Any, path: Path, trust_pickle: bool = False) -> No
         model.load_replay_buffer(path)
         return
     buffer = model.replay_buffer
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            for name in _BUFFER_ARRAYS:
-                target = getattr(buffer, name, None)
-                if target is None:
-                    continue
-                value = data[name]
-                if value.shape != target.shape:
-                    raise ValueError(f"{path}: {name} has shape {value.shape}, the model's buffer {target.shape}")
-                target[...] = value
-            pos, full = int(data["pos"]), bool(data["full"])
-    except KeyError as err:
-        raise ValueError(f"{path}: a replay buffer without {err.args[0]!r}") from None
-    except (OSError, zipfile.BadZipFile, EOFError) as err:
-        raise ValueError(f"{path}: not a readable .npz replay buffer ({err})") from None
-    if not 0 <= pos < buffer.buffer_size:
-        raise ValueError(f"{path}: pos {pos} outside [0, {buffer.buffer_size})")
-    buffer.pos, buffer.full = pos, full
+    data = _read_npz(path, ".npz replay buffer")
+    names = ["pos", "full", *(name for name in _BUFFER_ARRAYS if getattr(buffer, name, None) is not None)]
+    missing = [name for name in names if name not in data]
+    if missing:
+        raise ValueError(f"{path}: a replay buffer without {', '.join(map(repr, missing))}")
+    for name in names[2:]:
+        target, value = getattr(buffer, name), data[name]
+        if value.shape != target.shape or value.dtype.kind not in "biuf":
+            raise ValueError(
+                f"{path}: {name} has shape {value.shape} ({value.dtype}), the model's buffer {target.shape} (numbers)"
+            )
+    pos, full = data["pos"], data["full"]
+    if pos.shape != () or pos.dtype.kind not in "iu" or not 0 <= int(pos) < buffer.buffer_size:
+        raise ValueError(f"{path}: pos must be an integer in [0, {buffer.buffer_size}), got {pos!r}")
+    if full.shape != () or full.dtype.kind != "b":
+        raise ValueError(f"{path}: full must be a bool, got {full!r}")
+    for name in names[2:]:
+        getattr(buffer, name)[...] = data[name]
+    buffer.pos, buffer.full = int(pos), bool(full)
 
 
 # -- the model -----------------------------------------------------------------------------------------------
@@ -252,7 +262,9 @@ def _model_data(path: Path) -> dict[str, Any]:
     except FileNotFoundError:
         raise
     except KeyError:
-        raise ValueError(f"{path}: not a stable-baselines3 model (no 'data' entry in the zip)") from None
+        raise ValueError(
+            f"{path}: not a stable-baselines3 model zip (no 'data' entry: truncated, or not a model)"
+        ) from None
     except (zipfile.BadZipFile, OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ValueError(f"{path}: not a readable stable-baselines3 model zip ({type(err).__name__}: {err})") from None
     if not isinstance(data, dict):
@@ -368,5 +380,7 @@ def _check_described(path: Path, data: Mapping[str, Any], key: str, rebuilt: Any
 def _sb3_load(cls: type, path: Path, **kwargs: Any) -> Any:
     try:
         return cls.load(path, **kwargs)
-    except (AssertionError, KeyError, EOFError, zipfile.BadZipFile, RuntimeError, pickle.UnpicklingError) as err:
+    except (
+        AssertionError, KeyError, EOFError, zipfile.BadZipFile, RuntimeError, ValueError, pickle.UnpicklingError
+    ) as err:  # fmt: skip
         raise ValueError(f"{path}: not a loadable stable-baselines3 model ({type(err).__name__}: {err})") from None

@@ -6,6 +6,18 @@ Entrants are named by strings and imported only when the CLI runs (:func:`resolv
 ``"name"`` (default: the directory's name) and ``"privileged"``. A run directory is the entrant ``<name>``; one of
 its model files is ``<name>-best`` (``best_model.zip``), ``<name>-final`` (``model.zip``), ``<name>-steps<N>``
 (``checkpoints/model_<N>.zip``) or ``<name>-<stem>``, so a checkpoint never takes the row of its run.
+
+A run directory may come from someone else, so its ``policy.json`` does not choose what code runs: its ``loader``
+must be one of :func:`loaders` -- the project's (:data:`PROJECT_LOADERS`) or one that an installed package declares
+as an entry point of the group :data:`LOADER_GROUP` (installing the package is trusting it), e.g. in its
+``pyproject.toml``::
+
+    [project.entry-points."quad_env.loaders"]
+    my_agents = "my_agents.load:load_policy"     # policy.json: {"loader": "my_agents.load:load_policy"}
+
+A loader is called as ``loader(model_path, env)``, and as ``loader(model_path, env, trust_pickle=True)`` for the
+entrant of ``model_entrant(path, trust_pickle=True)``: then it may unpickle the run's files, which runs any code
+they hold (see ``train.load_policy``).
 """
 
 from __future__ import annotations
@@ -15,6 +27,7 @@ import json
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +43,24 @@ from quad_env.benchmark.schema import (
 from quad_env.schema import load_yaml, validate
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
-__all__ = ["Prepared", "effective_kwargs", "model_entrant", "prepare", "resolve"]
+__all__ = [
+    "LOADER_GROUP",
+    "PROJECT_LOADERS",
+    "Prepared",
+    "TrustedModelEntrant",
+    "effective_kwargs",
+    "loaders",
+    "model_entrant",
+    "prepare",
+    "resolve",
+]
+
+PROJECT_LOADERS = ("train.common:load_policy",)
+"""The project's model loaders, as ``policy.json`` names them (``train``'s runs)."""
+
+LOADER_GROUP = "quad_env.loaders"
+"""The entry-point group of the model loaders that installed packages declare; the entry point's value is the
+``"module:attr"`` that ``policy.json`` names."""
 
 
 def resolve(target: str, who: str) -> Any:
@@ -55,9 +85,41 @@ def resolve(target: str, who: str) -> Any:
     return obj
 
 
-def model_entrant(path: str | Path) -> ModelEntrant:
+def loaders() -> dict[str, Callable[[], Any]]:
+    """``{"module:attr": load}`` of the loaders ``policy.json`` may name: :data:`PROJECT_LOADERS` and the entry
+    points of :data:`LOADER_GROUP`; ``load()`` imports the loader (nothing is imported before)."""
+    known: dict[str, Callable[[], Any]] = {}
+    for ep in entry_points(group=LOADER_GROUP):
+        known.setdefault(ep.value.replace(" ", ""), ep.load)
+    for target in PROJECT_LOADERS:
+        known[target] = lambda target=target: resolve(target, f"the project's loader {target!r}")
+    return known
+
+
+def _loader(target: str, where: str) -> Callable[[], Any]:
+    """The import of a ``policy.json`` loader, if it is one of :func:`loaders`; else a LeaderboardError (a
+    ValueError) naming ``where``, the key and the allowed values."""
+    known = loaders()
+    if target not in known:
+        raise LeaderboardError(
+            f"{where}: loader: {target!r} is not a known model loader; allowed: {', '.join(sorted(known))} (the "
+            f"project's, and the entry points of group {LOADER_GROUP!r} of installed packages): a run directory "
+            "does not choose which code runs"
+        )
+    return known[target]
+
+
+class TrustedModelEntrant(ModelEntrant):
+    """A :class:`~quad_env.benchmark.schema.ModelEntrant` whose loader may unpickle the run's files
+    (``model_entrant(path, trust_pickle=True)``)."""
+
+    trust_pickle: bool = True
+
+
+def model_entrant(path: str | Path, *, trust_pickle: bool = False) -> ModelEntrant:
     """The entrant for ``--model PATH`` (a run directory, or a ``.zip`` in one or in its ``checkpoints/``), from
-    the run's ``policy.json``."""
+    the run's ``policy.json``, whose ``loader`` must be one of :func:`loaders`. ``trust_pickle``: the loader may
+    unpickle the run's files, which runs any code they hold (only for runs from someone you trust)."""
     given = Path(path)
     if given.is_dir():
         run_dir = given
@@ -78,8 +140,9 @@ def model_entrant(path: str | Path) -> ModelEntrant:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise LeaderboardError(f"--model {given}: cannot read {meta_path}: {err}") from None
     run = validate(RunPolicy, meta, f"--model {given}: {meta_path}")
+    _loader(run.loader, f"--model {given}: {meta_path}")
     name = run.name if run.name is not None else run_dir.resolve().name
-    return ModelEntrant(
+    return (TrustedModelEntrant if trust_pickle else ModelEntrant)(
         name=name if given.is_dir() else f"{name}-{_model_label(given.stem)}",
         policy=run.loader,
         privileged=run.privileged,
@@ -120,10 +183,13 @@ class Prepared:
 def prepare(entrant: Entrant, kwargs: dict[str, Any]) -> Prepared:
     """Resolve the entrant's ``policy`` (imports it) and bind ``kwargs`` (see :func:`effective_kwargs`): a class
     with ``from_env`` is built by ``from_env(env, **kwargs)``, a factory by ``f(env, **kwargs)``, a model's loader
-    by ``loader(model_path, env)``."""
+    by ``loader(model_path, env)`` (one of :func:`loaders` only; with ``trust_pickle=True`` for a
+    :class:`TrustedModelEntrant`)."""
     if isinstance(entrant, ModelEntrant):
-        loader = resolve(entrant.policy, f"model {entrant.model} (loader in policy.json)")
+        loader = _loader(entrant.policy, f"model {entrant.model} (policy.json of {entrant.run_dir})")()
         model = Path(entrant.model)
+        if getattr(entrant, "trust_pickle", False):
+            return Prepared(entrant, kwargs, lambda env: loader(model, env, trust_pickle=True))
         return Prepared(entrant, kwargs, lambda env: loader(model, env))
     obj = resolve(entrant.policy, f"entrant {entrant.name!r}")
     if hasattr(obj, "from_env"):
