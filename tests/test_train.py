@@ -947,3 +947,78 @@ def test_a_base_with_a_stateful_option_is_reset_per_episode():
     assert _is_stateful(PDCompensator(J0, ki=4.0))
     assert _is_stateful(PDCompensator(J0, attitude_filter={"kind": "complementary"}))
     assert _is_stateful(AdaptiveGeometric(J0))
+
+
+def _kept_base(run: Path, tmp_path: Path) -> Path:
+    """A copy of ``run`` whose model selection kept its base controller."""
+    copy = Path(shutil.copytree(run, tmp_path / "kept-base"))
+    evals = json.loads((copy / "evaluations.json").read_text())
+    (copy / "evaluations.json").write_text(json.dumps({**evals, "selected": "base"}))
+    return copy
+
+
+def test_load_policy_has_one_interface_whether_the_run_kept_its_base(ppo_run, tmp_path):
+    kept = _kept_base(ppo_run, tmp_path)
+    venv = QuadSO3TrackVectorEnv(3, task="realistic", max_episode_steps=50)
+    obs, _ = venv.reset(seed=7)
+    base = make_base(load_config(kept / "config.yaml").residual.base, venv)
+    for run, kind in ((ppo_run, common.ResidualPolicy), (kept, common.BaseOnlyPolicy)):
+        for env in (venv, gym.make(REALISTIC)):
+            policy = common.load_policy(run, env)
+            assert isinstance(policy, kind)
+            batch, single = policy(obs), policy(obs[0])
+            assert batch.shape == (3, 3) and single.shape == (3,)
+            assert policy.predict(obs, episode_start=np.ones(3, bool))[0].shape == (3, 3)
+            assert policy.predict(obs[1])[0].shape == (3,)
+    shipped = common.load_policy(kept, venv)
+    np.testing.assert_array_equal(shipped(obs), base.predict(obs)[0])
+    np.testing.assert_array_equal(shipped(obs[2]), base.predict(obs[2:])[0][0])
+
+
+def test_load_policy_names_its_bad_arguments(ppo_run, tmp_path):
+    venv = QuadSO3TrackVectorEnv(3, task="realistic", max_episode_steps=50)
+    with pytest.raises(FileNotFoundError, match=r"config\.yaml: neither a run directory nor a model \.zip; load_"):
+        common.load_policy(ppo_run / "config.yaml", venv)
+    with pytest.raises(FileNotFoundError, match=r"nope: no such file or directory; load_policy takes a run dir"):
+        common.load_policy(ppo_run / "nope", venv)
+    with pytest.raises(FileNotFoundError, match=r"not in a run directory \(.*config\.yaml not found\)"):
+        common.load_policy(tmp_path, venv)
+    with pytest.raises(ValueError, match=r"env must be a quad_env env .*, got NoneType"):
+        common.load_policy(ppo_run, None)
+    obs, _ = venv.reset(seed=0)
+    for policy in (common.load_policy(ppo_run, venv), common.load_policy(_kept_base(ppo_run, tmp_path), venv)):
+        with pytest.raises(ValueError, match=r"^predict: observation must have shape \(15,\) or \(N, 15\), got \(4,\)"):
+            policy(np.zeros(4))
+        with pytest.raises(ValueError, match=r"got \(2, 3, 15\)"):
+            policy(np.zeros((2, 3, 15)))
+        with pytest.raises(ValueError, match=r"^predict: observation rows \[1\] are not finite"):
+            policy(np.where(np.arange(3)[:, None] == 1, np.nan, obs))
+        with pytest.raises(ValueError, match=r"^predict: observation is not an array of numbers"):
+            policy([[0.0] * 15, [0.0]])
+        for batch in (obs, obs[:1]):  # (the same batch size as the last call's, and another one)
+            with pytest.raises(ValueError, match=r"episode_start must have one entry per observation \((3|1)\), got"):
+                policy.predict(batch, episode_start=np.ones(2, bool))
+
+
+def test_ctrl_c_in_training_ends_with_one_line_saying_how_to_resume(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    argv = [sys.executable, "-m", "train.ppo", *tiny_argv(out, "n_timesteps=100000000")]
+    proc = subprocess.Popen(argv, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(3000):  # until the first checkpoint is written (or the process ends)
+            if (out / "checkpoints" / "latest.json").is_file() or proc.poll() is not None:
+                break
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines() == [
+        f"interrupted: python -m train.ppo --resume {out} continues the run from its latest checkpoint"
+    ]
+    steps = json.loads((out / "checkpoints" / "latest.json").read_text())["steps"]
+    assert common.main("ppo", ["--resume", str(out), "--timesteps", str(steps + 256), "--no-progress-bar"]) == 0

@@ -437,11 +437,11 @@ class ResidualPolicy:
     ) -> tuple[np.ndarray, Any]:
         obs, single = _observations(observation, self.obs_dim)
         n = obs.shape[0]
+        starts = _episode_starts(episode_start, n)
         if self.transform.num_envs != n:
             ext = self.transform.start(obs)
             starts, state = np.ones(n, dtype=bool), None
         else:
-            starts = _episode_starts(episode_start, n)
             ext, _ = self.transform.advance(obs, starts)
         if self.critic_dim:  # (the actor masks them out: any value gives the same action)
             ext = np.concatenate([ext, np.zeros((n, self.critic_dim), ext.dtype)], axis=1)
