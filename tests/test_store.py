@@ -467,3 +467,18 @@ def test_merge_accepts_the_round_off_of_the_iae_parts(results, tmp_path):
 
     b = _variant(outs["b"], tmp_path / "b", round_off)
     assert run("--merge", outs["a"], b, "--out", tmp_path / "merged") == 0
+
+
+def test_the_merge_cli_names_a_negative_iae_in_one_line_without_a_traceback(results, tmp_path):
+    import subprocess
+    import sys
+
+    _, outs = results
+    b = _variant(outs["b"], tmp_path / "b", lambda d: _first_episode(d, "pd_paper")["iae"].__setitem__(0, -0.5))
+    merged = tmp_path / "merged"
+    argv = [sys.executable, "-m", "quad_env.leaderboard", "--merge", str(outs["a"]), str(b), "--out", str(merged)]
+    result = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert not merged.exists()
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert f"{b}: entrants.pd_paper.tasks.nominal.episodes.iae[0]: Input should be greater than or equal to 0" in line
