@@ -15,8 +15,8 @@ is code. Here:
 * :func:`read_json` names the file it cannot decode, and :func:`inside` keeps a path read from a run's file
   inside the run.
 
-``trust_pickle=True`` (the CLIs' ``--trust-pickle``) means: the files come from someone you trust; then a
-``.pkl`` is unpickled and a model zip is loaded as SB3 loads it.
+``trust_pickle=True`` (``--trust-pickle`` with a training CLI's ``--resume``) means: the files come from someone
+you trust; then a ``.pkl`` is unpickled and a model zip is loaded as SB3 loads it.
 """
 
 from __future__ import annotations
@@ -113,16 +113,16 @@ def _read_npz(path: Path, what: str) -> dict[str, np.ndarray]:
 class Normalizer:
     """VecNormalize's statistics and settings, frozen: ``normalize_obs`` is ``VecNormalize.normalize_obs``."""
 
-    obs_mean: np.ndarray
-    obs_var: np.ndarray
-    obs_count: float
-    ret_mean: np.ndarray
-    ret_var: np.ndarray
+    obs_mean: np.ndarray  # (d,) running mean of the model's inputs
+    obs_var: np.ndarray  # (d,) their running variance
+    obs_count: float  # samples behind the two
+    ret_mean: np.ndarray  # () running mean of the discounted return (reward normalization)
+    ret_var: np.ndarray  # () its variance
     ret_count: float
-    clip_obs: float
+    clip_obs: float  # normalized inputs are clipped to [-clip_obs, clip_obs]
     clip_reward: float
-    epsilon: float
-    gamma: float
+    epsilon: float  # added to the variances
+    gamma: float  # the return's discount
     norm_obs: bool
     norm_reward: bool
 
