@@ -8,12 +8,12 @@ Usage::
     python -m baselines.tune --backend ray                    # each evaluation's tasks in parallel (local Ray)
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`quad_env.benchmark.DEFAULT_SUITE`), ``--controller
-NAME ...`` (a key of :data:`CONTROLLERS`: ``pd_compensator``, ``geometric``, ``adaptive``, and for suite v2
-``pd_integral``, ``pd_observer``, ``geometric_integral``, ``geometric_observer``, ``pd_scheduled``; default every one
-whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME ...`` (default
-every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget EVALS`` (default
-60), ``--seed-offset S`` (default 0), ``--out DIR`` (default ``results/tuned`` of the working directory: tuning
-never writes into the package), ``--backend {local,ray}`` and ``--address ADDR``.
+NAME ...`` (a key of :data:`CONTROLLERS`: ``pd_compensator``, ``geometric``, ``adaptive``, ``pd_integral``,
+``pd_observer``, ``pd_observer_filtered``, ``geometric_integral``, ``geometric_observer``, ``pd_scheduled``;
+default every one whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME
+...`` (default every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget
+EVALS`` (default 60), ``--seed-offset S`` (default 0), ``--out DIR`` (default ``results/tuned`` of the working
+directory: tuning never writes into the package), ``--backend {local,ray}`` and ``--address ADDR``.
 
 ``--backend ray`` runs the task batches of each objective evaluation (and the reference's, once) as Ray tasks of
 1 CPU in parallel, on a local Ray instance with this machine's CPUs or on the cluster at ``--address`` (``auto``,
@@ -52,8 +52,9 @@ Search
 Nelder-Mead (:func:`scipy.optimize.minimize`, ``method="Nelder-Mead"``) in log-parameter space ``x = log(gains)``,
 starting from the published gains (the ``kwargs`` of the suite's untuned entrant: ``pd_paper``, ``geometric``,
 ``adaptive``; a gain it does not set takes the constructor's default). The initial simplex is the start plus one
-vertex per gain at ``+35 %`` (``log 1.35`` in ``x``); scipy's default 5 % simplex is too small to find anything with a
-budget of tens of evaluations on a noisy objective. Details:
+vertex per gain at ``+35 %`` (``log 1.35`` in ``x``; ``x4`` for a roll-pitch bound, ``x2`` for a yaw bound and a
+filter cutoff, whose good values may lie a decade from the published ones); scipy's default 5 % simplex is too small
+to find anything with a budget of tens of evaluations on a noisy objective. Details:
 
 * Budget: a hard cap on the number of objective evaluations, the start included (each is one run of all tasks). The
   search stops when it is spent (or when Nelder-Mead converges, ``xatol = 1e-3`` in ``x``, ``fatol = 1e-4``) and
@@ -82,18 +83,33 @@ controller (file name)    gain                   published   bounds         mean
                           ``gamma`` (kg m^2 s^2) 1 (default) [0.05, 20]     tracking adaptation gain, Gamma = gamma M
 ``pd_integral``           ``eta``, ``xi``        8, 1        as above       as ``pd_compensator``
                           ``ki`` (1/s)           4           [0.5, 40]      integral action's pole (baselines.integral)
+                          ``..._roll_pitch``     0.1         [0.02, 2]      ``integral_bound[0, 1]`` (N m)
+                          ``..._yaw``            0.01        [0.001, 0.1]   ``integral_bound[2]`` (N m)
 ``pd_observer``           ``eta``, ``xi``        8, 1        as above       as ``pd_compensator``
                           ``observer_bandwidth`` 4           [0.5, 50]      disturbance observer (rad/s)
+                          ``..._roll_pitch``     0.1         [0.02, 2]      ``observer_bound[0, 1]`` (N m)
+                          ``..._yaw``            0.01        [0.001, 0.1]   ``observer_bound[2]`` (N m)
+``pd_observer_filtered``  as ``pd_observer``     as above    as above       as ``pd_observer``
+                          ``attitude_cutoff``    10          [1, 100]       the filter's ``w_R`` (rad/s)
+                          ``rate_cutoff``        40          [4, 400]       the filter's ``w_W`` (rad/s)
 ``geometric_integral``    ``k_R``, ``k_Omega``   8.81, 2.54  as above       as ``geometric``
                           ``ki`` (1/s)           4           [0.5, 40]      integral action's pole
+                          bounds                 0.1, 0.01   as above       as ``pd_integral``
 ``geometric_observer``    ``k_R``, ``k_Omega``   8.81, 2.54  as above       as ``geometric``
                           ``observer_bandwidth`` 4           [0.5, 50]      disturbance observer (rad/s)
+                          bounds                 0.1, 0.01   as above       as ``pd_observer``
 ``pd_scheduled``          ``eta_high`` (rad/s)   24          [8, 60]        gain at no measured noise
                           ``eta_low`` (rad/s)    6           [2, 16]        gain at high noise
                           ``xi``                 1           [0.3, 3]       damping ratio
                           ``attitude_noise_ref`` 1e-3        [1e-4, 1e-2]   rad, noise level of the switch-over
                           ``rate_noise_ref``     4e-3        [4e-4, 4e-2]   rad/s, likewise
 ========================  =====================  ==========  =============  =====================================
+
+A bound is searched per axis group (:data:`ROLL_PITCH`, :data:`YAW`): one value for roll and pitch, one for yaw,
+written into the per-axis keyword (``observer_bound: [b, b, b_yaw]``); the rotors' yaw authority (about 0.034 N m)
+is about 60 times below their roll and pitch authority. The filter's cutoffs are options inside ``attitude_filter``
+(:data:`FILTER_GAINS`), searched where the untuned entrant sets that mapping. The metadata's ``sets`` says which
+keyword each such gain writes.
 
 Other constructor arguments keep the untuned entrant's ``kwargs`` (``scale_with_inertia: true`` for the geometric
 controller) or the constructor defaults (the adaptive controller's ``kappa``, ``window``, ``w0``, ``s0``,
@@ -112,12 +128,12 @@ since is due for re-tuning), date, command and wall time. Metadata stays in comm
 ``kwargs_file`` is passed to the controller. Read the per-task scores too: the geometric mean can reward a gain set
 that is much better on most tasks and worse on a few.
 
-Adopting tuned gains: the suite's ``kwargs_file`` entries are ``tuned/<controller>.yaml``, relative to the suite
-file's directory: a suite reads its tuned gains from the ``tuned/`` directory beside it. To score new gains on the
-leaderboard, copy the suite file (:data:`quad_env.benchmark.DEFAULT_SUITE`) beside the output directory, into
-``results/`` for the default ``--out``, and run ``python -m quad_env.leaderboard --suite results/v1.yaml``. To ship
-them as the package's tuned gains, copy the files into ``quad_env/benchmark/suites/tuned/`` of a checkout and
-commit them. The suite's tasks and digest stay the same either way, so the results merge with earlier runs.
+Adopting tuned gains: a suite's ``kwargs_file`` entries are relative to the suite file's directory (suite v3 reads
+``tuned_v3/<controller>.yaml``). To score new gains on the leaderboard, copy the suite file
+(:data:`quad_env.benchmark.DEFAULT_SUITE`) to ``results/`` and the output files to ``results/tuned_v3/`` (the default
+``--out`` is ``results/tuned``), and run ``python -m quad_env.leaderboard --suite results/v3.yaml``. To ship them as
+the package's tuned gains, copy the files into ``quad_env/benchmark/suites/tuned_v3/`` of a checkout and commit them.
+The suite's tasks and digest stay the same either way, so the results merge with earlier runs.
 
 Exit status: 0; 1 when a requested controller could not be tuned, or its file not written (the error then shows its
 tuned kwargs; the others are still written); 2 for usage errors, reported in one line before anything is evaluated
@@ -175,7 +191,10 @@ __all__ = [
     "FAILED_SCORE",
     "TUNING_SEEDS",
     "ControllerSpec",
+    "FILTER_GAINS",
     "Gain",
+    "ROLL_PITCH",
+    "YAW",
     "SearchResult",
     "TuneError",
     "TuneResult",
@@ -212,12 +231,73 @@ class TuneError(ValueError):
 
 @dataclass(frozen=True)
 class Gain:
-    """A tuned keyword argument: searched in log space within ``[low, high]``."""
+    """A tuned value: searched in log space within ``[low, high]``, the initial simplex ``factor`` times the start.
+
+    ``name`` is its name in the output's metadata; ``target`` the keyword argument it sets (default ``name``), a
+    dotted path for an option inside a mapping (``"attitude_filter.rate_cutoff"``); ``axes`` the components of a
+    per-axis keyword (N m per axis, ``(x, y, z)``) that take the value, e.g. ``(0, 1)`` for roll and pitch: the other
+    components keep the start's."""
 
     name: str
     low: float
     high: float
     unit: str = ""
+    target: str = ""
+    axes: tuple[int, ...] = ()
+    factor: float = 1.35  # the initial simplex's step from the start: x factor (log factor in x)
+
+    @property
+    def path(self) -> list[str]:
+        return (self.target or self.name).split(".")
+
+    def read(self, kwargs: Mapping[str, Any]) -> float | None:
+        """The value of this gain in ``kwargs`` (the first of its axes), or None where ``kwargs`` does not set it."""
+        value: Any = kwargs
+        for key in self.path:
+            if not isinstance(value, Mapping) or key not in value:
+                return None
+            value = value[key]
+        if self.axes:
+            value = np.broadcast_to(np.asarray(value, dtype=float), (3,))[self.axes[0]]
+        return float(value)
+
+    def write(self, kwargs: dict[str, Any], value: float) -> None:
+        """Set this gain to ``value`` in ``kwargs`` (in place; nested mappings and per-axis lists are copied)."""
+        *outer, last = self.path
+        node = kwargs
+        for key in outer:
+            node[key] = dict(node.get(key) or {})
+            node = node[key]
+        if self.axes:
+            current = node.get(last)
+            if current is None:
+                raise TuneError(f"gain {self.name!r}: the start kwargs set no {'.'.join(self.path)} to take axes from")
+            vector = [float(v) for v in np.broadcast_to(np.asarray(current, dtype=float), (3,))]
+            for axis in self.axes:
+                vector[axis] = float(value)
+            node[last] = vector
+        else:
+            node[last] = float(value)
+
+
+ROLL_PITCH, YAW = (0, 1), (2,)
+"""The axis groups of a per-axis bound: searched as one value for roll and pitch, one for yaw."""
+
+
+def _bounds(keyword: str) -> tuple[Gain, Gain]:
+    """The per-axis-group gains of ``integral_bound`` or ``observer_bound`` (N m): the rotors' roll and pitch
+    authority is about 60 times their yaw authority (about 0.034 N m at hover)."""
+    return (
+        Gain(f"{keyword}_roll_pitch", 0.02, 2.0, "N m", keyword, ROLL_PITCH, factor=4.0),
+        Gain(f"{keyword}_yaw", 0.001, 0.1, "N m", keyword, YAW, factor=2.0),
+    )
+
+
+FILTER_GAINS = (
+    Gain("attitude_cutoff", 1.0, 100.0, "rad/s", "attitude_filter.attitude_cutoff", factor=2.0),
+    Gain("rate_cutoff", 4.0, 400.0, "rad/s", "attitude_filter.rate_cutoff", factor=2.0),
+)
+"""The complementary filter's cutoffs (baselines.filters), for an entrant whose kwargs set ``attitude_filter``."""
 
 
 @dataclass(frozen=True)
@@ -253,28 +333,56 @@ CONTROLLERS: dict[str, ControllerSpec] = {
         "adaptive_tuned",
         (Gain("c", 1.0, 40.0, "1/s"), Gain("k_s", 1.0, 40.0, "1/s"), Gain("gamma", 0.05, 20.0, "kg m^2 s^2")),
     ),
-    # The variants that reject constant disturbances (baselines.integral), and the noise-scheduled PD: entrants of
-    # suite v2 (their integral and observer bounds, low about yaw, are the published entrants' and stay fixed).
+    # The variants that reject constant disturbances (baselines.integral): their bounds are searched too, per axis
+    # group; and the noise-scheduled PD.
     "pd_integral": ControllerSpec(
         "pd_integral",
         "baselines.pd_compensator:PDCompensator",
         "pd_integral",
         "pd_integral_tuned",
-        (Gain("eta", 2.0, 40.0, "rad/s"), Gain("xi", 0.3, 3.0), Gain("ki", 0.5, 40.0, "1/s")),
+        (
+            Gain("eta", 2.0, 40.0, "rad/s"),
+            Gain("xi", 0.3, 3.0),
+            Gain("ki", 0.5, 40.0, "1/s"),
+            *_bounds("integral_bound"),
+        ),
     ),
     "pd_observer": ControllerSpec(
         "pd_observer",
         "baselines.pd_compensator:PDCompensator",
         "pd_observer",
         "pd_observer_tuned",
-        (Gain("eta", 2.0, 40.0, "rad/s"), Gain("xi", 0.3, 3.0), Gain("observer_bandwidth", 0.5, 50.0, "rad/s")),
+        (
+            Gain("eta", 2.0, 40.0, "rad/s"),
+            Gain("xi", 0.3, 3.0),
+            Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
+            *_bounds("observer_bound"),
+        ),
+    ),
+    "pd_observer_filtered": ControllerSpec(
+        "pd_observer_filtered",
+        "baselines.pd_compensator:PDCompensator",
+        "pd_observer_filtered",
+        "pd_observer_filtered_tuned",
+        (
+            Gain("eta", 2.0, 40.0, "rad/s"),
+            Gain("xi", 0.3, 3.0),
+            Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
+            *_bounds("observer_bound"),
+            *FILTER_GAINS,
+        ),
     ),
     "geometric_integral": ControllerSpec(
         "geometric_integral",
         "baselines.geometric:GeometricLee",
         "geometric_integral",
         "geometric_integral_tuned",
-        (Gain("k_R", 1.0, 100.0, "N m"), Gain("k_Omega", 0.3, 30.0, "N m s"), Gain("ki", 0.5, 40.0, "1/s")),
+        (
+            Gain("k_R", 1.0, 100.0, "N m"),
+            Gain("k_Omega", 0.3, 30.0, "N m s"),
+            Gain("ki", 0.5, 40.0, "1/s"),
+            *_bounds("integral_bound"),
+        ),
     ),
     "geometric_observer": ControllerSpec(
         "geometric_observer",
@@ -285,7 +393,8 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             Gain("k_R", 1.0, 100.0, "N m"),
             Gain("k_Omega", 0.3, 30.0, "N m s"),
             Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
-        ),  # fmt: skip
+            *_bounds("observer_bound"),
+        ),
     ),
     "pd_scheduled": ControllerSpec(
         "pd_scheduled",
@@ -298,7 +407,7 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             Gain("xi", 0.3, 3.0),
             Gain("attitude_noise_ref", 1e-4, 1e-2, "rad"),
             Gain("rate_noise_ref", 4e-4, 4e-2, "rad/s"),
-        ),  # fmt: skip
+        ),
     ),
 }
 
@@ -394,7 +503,7 @@ def nelder_mead(
     x0: Sequence[float],
     bounds: Sequence[tuple[float, float]],
     budget: int,
-    step: float = INITIAL_STEP,
+    step: float | Sequence[float] = INITIAL_STEP,
     on_eval: Callable[[int, np.ndarray, float, float], None] | None = None,
 ) -> SearchResult:
     """Minimize ``fun(gains)`` by Nelder-Mead in log space from ``x0`` within ``bounds`` (module docstring).
@@ -435,8 +544,9 @@ def nelder_mead(
 
     z0 = np.log(x0)
     n = len(z0)
-    simplex = np.vstack([z0, z0 + step * np.eye(n)])
-    simplex = np.where(simplex > hi, simplex - 2 * step * np.eye(n + 1, n, -1), simplex)  # step inward at a bound
+    steps = np.diag(np.broadcast_to(np.asarray(step, dtype=float), (n,)))
+    simplex = np.vstack([z0, z0 + steps])
+    simplex = np.where(simplex > hi, simplex - 2 * np.vstack([np.zeros(n), steps]), simplex)  # inward at a bound
     try:
         res = minimize(
             f,
@@ -505,14 +615,16 @@ def _start_kwargs(spec: ControllerSpec, suite: Suite) -> tuple[dict[str, Any], d
     params = inspect.signature(cls).parameters
     start: dict[str, float] = {}
     for g in spec.gains:
-        if g.name in base:
-            start[g.name] = float(base[g.name])
-        elif g.name in params and params[g.name].default is not inspect.Parameter.empty:
-            start[g.name] = float(params[g.name].default)
+        value = g.read(base)
+        keyword = g.path[0]
+        if value is not None:
+            start[g.name] = value
+        elif len(g.path) == 1 and not g.axes and keyword in params and isinstance(params[keyword].default, float):
+            start[g.name] = float(params[keyword].default)
         else:
             raise TuneError(
-                f"controller {spec.name!r}: {spec.policy} has no keyword argument {g.name!r} with a default, and "
-                f"entrant {spec.published_entrant!r} does not set it"
+                f"controller {spec.name!r}: entrant {spec.published_entrant!r} does not set {'.'.join(g.path)} "
+                f"(gain {g.name!r}) and {spec.policy} has no float default for it"
             )
     return base, start
 
@@ -546,7 +658,10 @@ def tune(
     scores: dict[tuple[float, ...], dict[str, float]] = {}
 
     def kwargs_of(x: np.ndarray) -> dict[str, Any]:
-        return {**base, **{n: float(v) for n, v in zip(names, x, strict=True)}}
+        kwargs = dict(base)
+        for g, v in zip(spec.gains, x, strict=True):
+            g.write(kwargs, float(v))
+        return kwargs
 
     def fun(x: np.ndarray) -> float:
         first = not scores
@@ -575,7 +690,10 @@ def tune(
         f"[{controller}] budget {budget} evaluations, each {len(objective.tasks)} tasks x {objective.episodes} "
         f"episodes x {objective.steps} steps"
     )
-    result = nelder_mead(fun, [start[n] for n in names], [(g.low, g.high) for g in spec.gains], budget, on_eval=on_eval)
+    result = nelder_mead(
+        fun, [start[n] for n in names], [(g.low, g.high) for g in spec.gains], budget,
+        step=[math.log(g.factor) for g in spec.gains], on_eval=on_eval,
+    )  # fmt: skip
     wall = time.perf_counter() - t0
     log(f"[{controller}] {result.message}; {result.nfev} evaluations, {wall:.0f} s")
     log(
@@ -636,9 +754,11 @@ def metadata(result: TuneResult, suite: Suite, command: str) -> dict[str, Any]:
         "scores_tuned": {t: _r(v) for t, v in result.scores_tuned.items()},
         "bounds": {g.name: [g.low, g.high] for g in spec.gains},
         "units": {g.name: g.unit for g in spec.gains if g.unit},
+        "sets": {g.name: _setting(g) for g in spec.gains if g.target or g.axes},
         "method": (
-            "scipy.optimize.minimize Nelder-Mead in log-gain space from the published gains, initial simplex +35 % "
-            f"per gain, bounds clipped, gains rounded to {SIGNIFICANT_DIGITS} significant digits, best evaluated point"
+            "scipy.optimize.minimize Nelder-Mead in log-gain space from the published gains, initial simplex "
+            f"{_factors(spec.gains)}, bounds clipped, gains rounded to {SIGNIFICANT_DIGITS} significant digits, best "
+            "evaluated point"
         ),
         "budget": result.budget,
         "evaluations": result.search.nfev,
@@ -656,6 +776,18 @@ def metadata(result: TuneResult, suite: Suite, command: str) -> dict[str, Any]:
         "command": command,
         "wall_time_s": round(result.wall_time_s, 1),
     }
+
+
+def _factors(gains: Sequence[Gain]) -> str:
+    """The initial simplex's steps in words: ``+35 % per gain`` or ``+35 % per gain, x4 on observer_bound_...``."""
+    other = [f"x{g.factor:g} on {g.name}" for g in gains if g.factor != 1.35]
+    return ", ".join(["+35 % per gain", *other])
+
+
+def _setting(g: Gain) -> str:
+    """What a gain sets, for the metadata: ``observer_bound[0, 1]``, ``attitude_filter.rate_cutoff``."""
+    axes = f"[{', '.join(map(str, g.axes))}]" if g.axes else ""
+    return ".".join(g.path) + axes
 
 
 def render(kwargs: Mapping[str, Any], meta: Mapping[str, Any]) -> str:

@@ -298,8 +298,47 @@ def test_every_tuned_gain_is_a_constructor_argument(name):
         pytest.skip(f"{spec.policy} not importable: {err}")
     params = inspect.signature(cls).parameters
     for g in spec.gains:
-        assert g.name in params, (spec.name, g.name)
+        assert g.path[0] in params, (spec.name, g.name)
         assert 0 < g.low < g.high
+        if g.axes or len(g.path) > 1:  # a bound per axis group, or a filter option
+            assert g.path[0] in ("integral_bound", "observer_bound", "attitude_filter"), g.name
+    bounds = {g.name: g for g in spec.gains if g.axes}
+    for keyword in ("integral_bound", "observer_bound"):
+        if any(g.path[0] == keyword for g in spec.gains):  # both axis groups, each once
+            assert sorted(g.axes for g in bounds.values() if g.path[0] == keyword) == [T.ROLL_PITCH, T.YAW]
+
+
+def test_a_gain_reads_and_writes_its_axes_and_options():
+    """A roll-pitch bound writes the first two components of the per-axis keyword, the yaw bound the third; a
+    filter cutoff an option inside attitude_filter; the kwargs given are not changed."""
+    rp, yaw = (g for g in T.CONTROLLERS["pd_observer"].gains if g.axes)
+    cutoff = T.FILTER_GAINS[1]
+    start = {"eta": 8.0, "observer_bound": [0.1, 0.1, 0.01], "attitude_filter": {"rate_filter": "model"}}
+    assert (rp.read(start), yaw.read(start), cutoff.read(start)) == (0.1, 0.01, None)
+    kwargs = dict(start)
+    rp.write(kwargs, 1.5)
+    yaw.write(kwargs, 0.002)
+    cutoff.write(kwargs, 80.0)
+    assert kwargs == {"eta": 8.0, "observer_bound": [1.5, 1.5, 0.002],
+                      "attitude_filter": {"rate_filter": "model", "rate_cutoff": 80.0}}  # fmt: skip
+    assert start == {"eta": 8.0, "observer_bound": [0.1, 0.1, 0.01], "attitude_filter": {"rate_filter": "model"}}
+    assert rp.read({"observer_bound": 0.3}) == 0.3  # (a scalar bound is the same on every axis)
+    with pytest.raises(T.TuneError, match="observer_bound_yaw.*set no observer_bound"):
+        yaw.write({}, 0.01)
+
+
+def test_the_bounds_start_from_the_published_entrant_and_step_wider():
+    """The start point of pd_observer_filtered is its published entrant's (suite v3), bounds and cutoffs included;
+    the initial simplex steps x4 on the roll-pitch bound and x2 on the yaw bound and the cutoffs."""
+    suite = benchmark.load_suite("v3")
+    base, start = T._start_kwargs(T.CONTROLLERS["pd_observer_filtered"], suite)
+    assert start == {"eta": 8.0, "xi": 1.0, "observer_bandwidth": 4.0, "observer_bound_roll_pitch": 0.1,
+                     "observer_bound_yaw": 0.01, "attitude_cutoff": 10.0, "rate_cutoff": 40.0}  # fmt: skip
+    assert base["attitude_filter"] == {"attitude_cutoff": 10.0, "rate_cutoff": 40.0}
+    seen = []
+    T.nelder_mead(lambda x: seen.append(x) or float(np.sum(np.log(x) ** 2)), [1.0, 1.0], [(0.1, 10.0)] * 2, budget=3,
+                  step=[math.log(4.0), math.log(2.0)])  # fmt: skip
+    np.testing.assert_allclose(seen, [[1.0, 1.0], [4.0, 1.0], [1.0, 2.0]])
 
 
 def test_ctrl_c_keeps_the_controllers_tuned_before_it(tiny_suite, tmp_path, capsys, monkeypatch):

@@ -224,6 +224,6 @@ class StepConfig(NamedTuple):
     @classmethod
     def plant_only(cls, n_sub: int, h: float) -> StepConfig:
         """The settings of a bare plant: ``n_sub`` steps of ``h`` s, no optional model, no termination bounds."""
-        off = dict(actuator_on=False, disturbance_on=False, payload_change_on=False, payload_release=False, noise_on=False,
-                   privileged=False)
+        off = dict(actuator_on=False, disturbance_on=False, payload_change_on=False, payload_release=False,
+                   noise_on=False, privileged=False)  # fmt: skip
         return cls(n_sub=n_sub, h=h, impulse_duration=0.02, max_rate=np.inf, max_error_angle=np.inf, **off)
