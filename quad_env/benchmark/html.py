@@ -122,6 +122,8 @@ def _plots(doc: Mapping[str, Any]) -> list[tuple[str, str]]:
     for ax, t in zip(axes, tasks, strict=False):
         for n in names:
             res = ents[n]["tasks"][t]
+            if res.get("mean_error") is None:  # (the oracle's, on a reduced run)
+                continue
             curve = np.maximum(np.asarray(res["mean_error"], dtype=float), 1e-12)
             time_s = res["dt"] * np.arange(1, len(curve) + 1)
             color, style = styles[n]

@@ -380,6 +380,31 @@ def _run_pairs(
         errors.extend(prepared[e].entrant.name for e in sorted(failed))
 
 
+def _oracle_row(
+    suite: Suite, tasks: Sequence[TaskSpec], episodes: int, note: Callable[[str], None]
+) -> dict[str, Any] | None:
+    """The oracle's row of the suite (:mod:`~quad_env.benchmark.oracle`), or None with a note when the suite has
+    one but its data file is missing or is not this suite's."""
+    if suite.oracle is None:
+        return None
+    from quad_env.benchmark import oracle
+
+    path = oracle.data_path(suite)
+    try:
+        data = oracle.load(path)
+    except FileNotFoundError:
+        note(f"note: no oracle row: {path} does not exist (python -m quad_env.benchmark.oracle computes it)")
+        return None
+    except LeaderboardError as err:
+        note(f"note: no oracle row: {err}")
+        return None
+    problem = oracle.problem(suite, data)
+    if problem is not None:
+        note(f"note: no oracle row: {path}: {problem}")
+        return None
+    return oracle.entrant_record(suite, data, [t.name for t in tasks], episodes)
+
+
 def evaluate(
     suite: Suite,
     entrants: Sequence[Entrant],
@@ -406,7 +431,8 @@ def evaluate(
     :func:`quad_env.evaluation.aggregate`), ``episodes`` (per-episode lists of every metric in
     :data:`quad_env.evaluation.METRICS`), ``mean_error`` (error function per step, mean over episodes) and
     ``wall_time_s``), ``scores``, ``ranking`` and ``wins`` (:func:`~quad_env.benchmark.compute_scores`). A run's
-    record says whether it was ``interrupted``.
+    record says whether it was ``interrupted``. A suite with an oracle adds its row (privileged, ``oracle: true``,
+    from the suite's data file, not evaluated: :mod:`~quad_env.benchmark.oracle`) to every run.
 
     ``backend`` runs the pairs (:mod:`~quad_env.benchmark.backends`; default in this process, in order); every
     policy is built here once before any of them. The document does not depend on the backend apart from its
@@ -462,6 +488,9 @@ def evaluate(
         "errors": errors,
         "interrupted": interrupted,
     }
+    oracle = _oracle_row(suite, tasks, episodes, note) if not interrupted else None
+    if oracle is not None:  # (not in the run's `evaluated`: its data comes with the suite)
+        new_entrants[suite.oracle.name] = oracle
     doc.update(machine=machine, runs=[run], entrants=new_entrants)
     doc = merge_documents(existing, _jsonable(doc))
     if interrupted:

@@ -1,8 +1,9 @@
 """The suite schema: what a suite file may say, as strict pydantic models (:mod:`quad_env.schema`).
 
 A suite file (YAML, read by :func:`load_suite`) has ``version`` (a string), ``suite`` (its name), ``description``,
-``episode_steps``, ``episodes`` (per task), ``transient`` (s), ``heldout_seed``, ``tasks``, ``entrants`` and
-``reference`` (the entrant that normalizes the scores). A task is ``name``, ``task`` (what
+``episode_steps``, ``episodes`` (per task), ``transient`` (s), ``heldout_seed``, ``tasks``, ``entrants``,
+``reference`` (the entrant that normalizes the scores) and optionally ``oracle`` (:class:`OracleSpec`). A task is
+``name``, ``task`` (what
 :func:`quad_env.tasks.get_task` takes: a preset name, or a mapping with ``preset`` plus overrides), optional ``env``
 (keyword arguments of :class:`~quad_env.core.TrackingCore`) and ``description``. An entrant is ``name``, ``policy``
 (``"module:attr"``), ``kwargs``, optional ``kwargs_file`` (a YAML mapping laid over ``kwargs``; a relative path is
@@ -26,6 +27,7 @@ import difflib
 import hashlib
 import importlib.resources
 import inspect
+import itertools
 import json
 import os
 from collections.abc import Sequence
@@ -49,6 +51,7 @@ __all__ = [
     "KwargsFile",
     "LeaderboardError",
     "ModelEntrant",
+    "OracleSpec",
     "PolicyEntrant",
     "RunPolicy",
     "Suite",
@@ -278,6 +281,62 @@ class KwargsFile(pydantic.RootModel[Kwargs]):
     model_config = pydantic.ConfigDict(strict=True, frozen=True)
 
 
+# -- the oracle -------------------------------------------------------------------------------------------------
+
+
+class OracleSpec(StrictModel):
+    """The suite's clairvoyant oracle (:mod:`quad_env.benchmark.oracle`): per episode, the best IAE of ``policy``
+    over a family of constant settings, each flown on every episode, the best picked afterwards knowing the IAE.
+
+    ``grid`` declares the family as a product: one value per key, every combination (in the grid's order, the last
+    key fastest). A value that is a mapping is laid over the keyword arguments (``observer: [{}, {observer_bandwidth:
+    1.5}]``: off or on); any other value sets the keyword of the key's name (``eta: [8.0, 12.0]``). ``kwargs`` are
+    common to every setting. ``settings`` is the cost, written out: the number of settings, hence of times each
+    episode is flown; it must equal the grid's product. ``data`` is the file of its results, relative to the suite
+    file's directory, computed by ``python -m quad_env.benchmark.oracle``."""
+
+    name: Name = "oracle"
+    policy: Target
+    kwargs: Kwargs = {}
+    grid: Annotated[dict[str, Annotated[list[Any], pydantic.Field(min_length=1)]], pydantic.Field(min_length=1)]
+    settings: Annotated[int, pydantic.Field(ge=1)]
+    data: Name
+    description: Text = ""
+
+    @pydantic.field_validator("grid")
+    @classmethod
+    def _keys(cls, grid: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        bad = [k for k in grid if not k.isidentifier()]
+        if bad:
+            raise _problem(f"grid keys must be identifiers, got {', '.join(map(repr, bad))}")
+        return grid
+
+    @pydantic.model_validator(mode="after")
+    def _cost(self) -> OracleSpec:
+        count = len(self.combinations())
+        if self.settings != count:
+            raise _problem(f"settings must be the number of the grid's combinations, {count}; got {self.settings}")
+        return self
+
+    def combinations(self) -> list[dict[str, Any]]:
+        """The keyword arguments of every setting, in order."""
+        out = []
+        for values in itertools.product(*self.grid.values()):
+            kwargs = json.loads(json.dumps(self.kwargs))  # (a deep copy)
+            for key, value in zip(self.grid, values, strict=True):
+                if isinstance(value, dict):
+                    kwargs.update(json.loads(json.dumps(value)))
+                else:
+                    kwargs[key] = value
+            out.append(kwargs)
+        return out
+
+    def digest(self) -> str:
+        """Hash of what the oracle's results depend on beside the suite's tasks: policy, kwargs, grid."""
+        content = {"policy": self.policy, "kwargs": self.kwargs, "grid": self.grid}
+        return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16]
+
+
 # -- the suite --------------------------------------------------------------------------------------------------
 
 
@@ -296,6 +355,7 @@ class Suite(StrictModel):
     transient: Annotated[float, pydantic.Field(allow_inf_nan=False)]  # s: IAE splits into transient and tracking
     entrants: Annotated[list[Entrant], pydantic.Field(min_length=1)]
     reference: Name  # the entrant that normalizes the scores
+    oracle: OracleSpec | None = None  # the clairvoyant oracle's unranked row
 
     _path: str | None = pydantic.PrivateAttr(None)
 
@@ -374,6 +434,13 @@ class Suite(StrictModel):
         if by_name[reference].privileged or by_name[reference].kwargs_file is not None:
             raise _problem(f"{reference!r} must be a non-privileged entrant without kwargs_file")
         return reference
+
+    @pydantic.field_validator("oracle")
+    @classmethod
+    def _not_an_entrant(cls, oracle: OracleSpec | None, info: pydantic.ValidationInfo) -> OracleSpec | None:
+        if oracle is not None and oracle.name in {e.name for e in info.data.get("entrants", [])}:
+            raise _problem(f"name {oracle.name!r} is an entrant's; the oracle's row needs a name of its own")
+        return oracle
 
     def task_seed(self, task: TaskSpec) -> int:
         """The ``reset(seed=...)`` of a task's batch: env ``i`` gets this plus ``i``."""

@@ -16,6 +16,12 @@ comparison is *paired* (:mod:`quad_env.benchmark.paired`): per episode the log-r
   quotient of the two scores (the IQM is not linear), so two entrants close in score can still be told apart, or
   not.
 
+- **Headroom captured**: where the document has the suite's oracle (an entrant flagged ``oracle``,
+  :mod:`quad_env.benchmark.oracle`), each other entrant's share of the headroom, per task and overall:
+  ``log(score) / log(score of the oracle)`` (the scores being ratios to the reference: 0 is the reference, 1 the
+  oracle, negative worse than the reference, above 1 beyond the oracle). None where the oracle leaves no headroom
+  (its score is not below 1) or a score is missing.
+
 Non-privileged entrants are ranked by the overall score; privileged ones (env built with ``privileged=True``) are
 scored and compared the same way and shown apart, never ranked. Every bootstrap has a fixed seed (:data:`SEED`), so
 a document's numbers are reproducible.
@@ -31,7 +37,7 @@ import numpy as np
 from quad_env.benchmark.paired import PairedRatio, compare, log_iae
 from quad_env.benchmark.schema import LeaderboardError
 
-__all__ = ["HEADLINES", "SEED", "compute_scores", "privileged_names"]
+__all__ = ["HEADLINES", "SEED", "compute_scores", "headroom_share", "privileged_names"]
 
 HEADLINES = {"overall": "iae", "transient": "iae_transient", "tracking": "iae_tracking"}
 """The headline scores of an entrant and the per-episode metric (of :data:`quad_env.evaluation.METRICS`) of each."""
@@ -133,7 +139,9 @@ def compute_scores(doc: Mapping[str, Any], intervals: bool = True, seed: int = S
     - ``scores[name]``: ``overall``, ``transient``, ``tracking`` (the headline ratios to the reference) and
       ``overall_ci``, ``transient_ci``, ``tracking_ci`` (their 95% CIs ``[low, high]``); ``tasks`` (``{task:
       ratio}``) and ``tasks_ci`` (``{task: [low, high]}``). A ratio is None where the reference or the entrant lacks
-      the task (an overall one: lacks any task), or an IAE is not finite (null in the document).
+      the task (an overall one: lacks any task), or an IAE is not finite (null in the document). With an oracle
+      in the document, every other entrant also has ``headroom`` (``{"overall": share, "tasks": {task: share}}``,
+      :func:`headroom_share`).
     - ``ranking``: the non-privileged entrants, best overall score first (None last, ties by name).
     - ``wins[a][b]`` for every two entrants ``a != b`` (the ranked ones, then the privileged): ``ratio`` and ``ci``,
       the overall paired ratio of ``a``'s IAE to ``b``'s and its CI; ``overall``, its verdict (-1: ``a`` beats ``b``,
@@ -164,10 +172,27 @@ def compute_scores(doc: Mapping[str, Any], intervals: bool = True, seed: int = S
             if metric == "iae":
                 scores[n]["tasks"] = {t: _value(per_task[k, i, 0]) for k, t in enumerate(tasks)}
                 scores[n]["tasks_ci"] = {t: _interval(*per_task[k, i, 1:]) for k, t in enumerate(tasks)}
+    oracles = [n for n in names if ents[n].get("oracle")]
+    if oracles:
+        best = scores[oracles[0]]
+        for n in names:
+            if n not in oracles:
+                scores[n]["headroom"] = {
+                    "overall": headroom_share(scores[n]["overall"], best["overall"]),
+                    "tasks": {t: headroom_share(scores[n]["tasks"][t], best["tasks"][t]) for t in tasks},
+                }
     ranked = _by_overall((n for n in names if not ents[n].get("privileged")), scores)
     order = [*ranked, *_by_overall((n for n in names if ents[n].get("privileged")), scores)]
     wins = _wins(logs_iae, names, tasks, order, seed) if intervals and tasks else None
     return {"scores": scores, "ranking": ranked, "wins": wins}
+
+
+def headroom_share(score: float | None, oracle: float | None) -> float | None:
+    """``log(score) / log(oracle)``: the share of the oracle's headroom (its score below 1, the reference's) that a
+    score captures; None if either is missing or the oracle is not below 1."""
+    if score is None or oracle is None or not oracle < 1.0 or not score > 0.0:
+        return None
+    return float(np.log(score) / np.log(oracle))
 
 
 def privileged_names(doc: Mapping[str, Any]) -> list[str]:

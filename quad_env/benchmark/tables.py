@@ -62,6 +62,11 @@ def score_cell(value: float | None, ci: Sequence[float] | None = None) -> str:
     return f"{_fixed(value, 3 + more)} [{_fixed(low, 2 + more)}, {_fixed(high, 2 + more)}]"
 
 
+def _share_cell(share: float | None) -> str:
+    """A headroom share as a percentage, ``42%`` (``—``: none)."""
+    return "—" if share is None else f"{round(100 * share)}%"  # (an int: no "-0%")
+
+
 def _iae_cell(agg: Mapping[str, Any] | None) -> str:
     if agg is None:
         return "—"
@@ -169,6 +174,31 @@ def tables(doc: Mapping[str, Any]) -> list[tuple[str, str, list[str], list[list[
                 for n in everyone
             ],
         ),
+    ]
+    oracle = next((n for n in privileged if ents[n].get("oracle")), None)
+    if oracle is not None:
+        others = [n for n in everyone if n != oracle]
+        out.append(
+            (
+                "Headroom captured",
+                f"The share of the headroom each entrant captured: log(score) / log(score of `{oracle}`), per task "
+                f"and overall, the scores being the paired ratios to `{ref}` above. `{oracle}` "
+                f"({ents[oracle].get('description') or 'the suite oracle'}) is a clairvoyant choice, not a "
+                f"controller: 0 is `{ref}`, 1 is `{oracle}`, a negative share is worse than `{ref}`; — where "
+                f"`{oracle}` leaves no headroom (its score is not below 1).",
+                ["entrant", "overall", *tasks],
+                [
+                    [
+                        label(n),
+                        _share_cell(scores[n]["headroom"]["overall"]),
+                        *(_share_cell(scores[n]["headroom"]["tasks"].get(t)) for t in tasks),
+                    ]
+                    for n in others
+                    if "headroom" in scores[n]
+                ],
+            )
+        )
+    out += [
         (
             "IQM IAE per task",
             f"Interquartile mean of the IAE of the error function (eq 70, s) over the {n_ep} episodes of each task, "
@@ -195,10 +225,17 @@ def tables(doc: Mapping[str, Any]) -> list[tuple[str, str, list[str], list[list[
         ),
     ]
     if privileged:
+        oracle_note = (
+            f" `{oracle}` is the suite's clairvoyant oracle: {ents[oracle].get('description')}, from the suite's data "
+            "(python -m quad_env.benchmark.oracle)."
+            if oracle is not None
+            else ""
+        )
         out.append(
             (
                 "Privileged entrants (not ranked)",
-                "These observe the plant's true inertia (privileged=True); scored like the others, never ranked.",
+                "These observe the plant's true inertia (privileged=True) or, the oracle, the outcome of every "
+                f"episode; scored like the others, never ranked.{oracle_note}",
                 ["entrant", f"overall{ci_head}", f"transient{ci_head}", f"tracking{ci_head}", "failure rate"],
                 [[n, *_headline_cells(scores[n]), _failure_rate(ents[n], tasks)] for n in privileged],
             )
@@ -254,13 +291,15 @@ def terminal_ranking(doc: Mapping[str, Any], width: int = 100) -> list[str]:
     privileged = privileged_names(doc)
     with_ci = any(scores[n].get("overall_ci") for n in scores)
     ci_head = " [95% CI]" if with_ci else ""
-    header = ["rank", "entrant", *(f"{h}{ci_head}" for h in HEADLINES), "failures"]
-    right = {0, len(header) - 1}  # rank, failures
+    headroom = any("headroom" in scores[n] for n in scores)
+    header = ["rank", "entrant", *(f"{h}{ci_head}" for h in HEADLINES), "failures", *(["headroom"] * headroom)]
+    right = {0, *range(len(HEADLINES) + 2, len(header))}  # rank, failures, headroom
     rows = []
     ranked = doc["suite"].get("ranked", True)
     order = ((str(i + 1) if ranked else "·", n) for i, n in enumerate(doc["ranking"]))
     for rank, n in [*order, *(("p", n) for n in privileged)]:
-        rows.append([rank, n, *_headline_cells(scores[n]), _failure_rate(ents[n], tasks)])
+        share = [_share_cell(scores[n].get("headroom", {}).get("overall"))] if headroom else []
+        rows.append([rank, n, *_headline_cells(scores[n]), _failure_rate(ents[n], tasks), *share])
     widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(header)]
     over = sum(widths) + 2 * (len(widths) - 1) - width
     widths[1] -= max(0, min(over, widths[1] - 16))  # shorten the entrant names, to 16 characters at least
@@ -284,5 +323,10 @@ def terminal_ranking(doc: Mapping[str, Any], width: int = 100) -> list[str]:
         notes.append(reduced_note(doc))
     out = [wrapped for note in notes for wrapped in textwrap.wrap(note, width)] + [line(r) for r in [header, *rows]]
     if privileged:
-        out += textwrap.wrap("p: privileged (observes the true inertia), not ranked.", width)
+        out += textwrap.wrap("p: privileged (observes the true inertia, or the oracle), not ranked.", width)
+    if headroom:
+        out += textwrap.wrap(
+            "headroom: the share of the oracle's headroom captured overall, log(score) / log(score of the oracle).",
+            width,
+        )
     return out
