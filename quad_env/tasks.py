@@ -33,6 +33,7 @@ __all__ = [
     "ReferenceDist",
     "InitialDist",
     "Task",
+    "YAW_CUTOFF",
     "Episode",
     "ActuatorModel",
     "SensorNoise",
@@ -401,7 +402,8 @@ class ActuatorModel:
     v4^2), k (v1^2 + v3^2 - v2^2 - v4^2)]`` at the hover thrust ``mass * 9.81`` N (``b sum v_i^2``):
 
     1. the yaw torque command is low-passed first, a first-order filter of cutoff ``yaw_cutoff`` (Hz; PX4's
-       ``MC_YAW_TQ_CUTOFF``, 2 Hz by default; 0: none), as flight controllers do because yaw is the axis through
+       ``MC_YAW_TQ_CUTOFF``, 2 Hz by default, :data:`YAW_CUTOFF`, which the presets ``realistic`` and ``real``
+       set; 0, the field's default: none), as flight controllers do because yaw is the axis through
        which sensor noise reaches the motors: at this vehicle's yaw authority a yaw torque of 0.034 N m already
        takes two rotors from hover to their limits;
     2. roll and pitch come first: their thrusts are set at the hover thrust (within the speed limits up to about
@@ -433,7 +435,7 @@ class ActuatorModel:
     time_constant: float | tuple[float, float] = 0.02  # s, motor lag (a range: drawn per episode)
     fault_loss: tuple[float, float] = (0.0, 0.0)  # fraction of one rotor's efficiency lost at the fault
     fault_time: tuple[float, float] = (1.0, 9.0)  # s
-    yaw_cutoff: float = 2.0  # Hz, the yaw torque command's low-pass (0: none)
+    yaw_cutoff: float = 0.0  # Hz, the yaw torque command's low-pass (0: none; the presets: YAW_CUTOFF)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "enabled", flag("actuator.enabled", self.enabled))
@@ -807,6 +809,9 @@ class Task:
 _RANDOM_REF = ReferenceDist("random_smooth", {"max_angle": 0.8, "max_rate": 1.5})
 _SMALL_INITIAL = InitialDist(angle=(0.0, 0.3), rate=(0.0, 0.5))
 
+YAW_CUTOFF = 2.0
+"""Hz, the yaw torque low-pass of the presets with rotors (:attr:`ActuatorModel.yaw_cutoff`; PX4's default)."""
+
 PRESETS: dict[str, Task] = {
     # The paper's simulations (Sec. V), references as documented in quad_env.references.
     "sim1_nominal": Task("sim1_nominal"),
@@ -847,7 +852,7 @@ PRESETS: dict[str, Task] = {
         ),
         initial=_SMALL_INITIAL,
         inertia_scale=(1.0, 1.25),
-        actuator=ActuatorModel(enabled=True),
+        actuator=ActuatorModel(enabled=True, yaw_cutoff=YAW_CUTOFF),
         noise=SensorNoise(attitude_std=0.005, rate_std=0.02, attitude_bias=0.005, rate_bias=0.01),
         disturbance=Disturbance(
             constant=(0.0, 0.02), sine_amplitude=(0.0, 0.01), impulse_rate=0.2, impulse_magnitude=(0.0, 0.2)
@@ -864,7 +869,7 @@ PRESETS: dict[str, Task] = {
         ),
         initial=_SMALL_INITIAL,
         inertia_scale=(1.0, 1.25),
-        actuator=ActuatorModel(enabled=True, time_constant=(0.01, 0.04)),
+        actuator=ActuatorModel(enabled=True, time_constant=(0.01, 0.04), yaw_cutoff=YAW_CUTOFF),
         noise=SensorNoise(
             attitude_std=(0.0005, 0.01), rate_std=(0.002, 0.04), attitude_bias=(0.0, 0.01), rate_bias=(0.0, 0.02)
         ),

@@ -114,7 +114,7 @@ def out_copy(tiny, tmp_path):
 def test_packaged_suite_is_valid_and_resolvable():
     suite = benchmark.load_suite("v1")  # the ideal track (the default suite, v2: tests/test_suite_v2.py)
     assert suite.path.endswith("quad_env/benchmark/suites/v1.yaml") and suite.version == "1" and not suite.ranked
-    assert suite.digest() == "7eca922c6f2d1e09"  # suite v1's tasks: results.json files of v1 still merge
+    assert suite.digest() == "002235efbbeae4fe"  # suite v1's tasks as resolved: a change is a new digest
     assert (suite.episode_steps, suite.episodes, suite.transient, suite.heldout_seed) == (1000, 32, 1.0, 10_000_000)
     names = [t.name for t in suite.tasks]
     assert names == [
@@ -136,7 +136,7 @@ def test_packaged_suite_is_valid_and_resolvable():
 
 def test_default_suite_is_package_data():
     """The default suite is read through importlib.resources, from any working directory."""
-    resource = importlib.resources.files("quad_env.benchmark").joinpath("suites", "v2.yaml")
+    resource = importlib.resources.files("quad_env.benchmark").joinpath("suites", "v3.yaml")
     assert benchmark.DEFAULT_SUITE == Path(os.fspath(resource)) and benchmark.DEFAULT_SUITE.is_file()
     from_text = benchmark.parse_suite(parse_yaml(resource.read_text(encoding="utf-8")))
     assert from_text.digest() == benchmark.load_suite().digest()

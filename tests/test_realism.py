@@ -93,8 +93,11 @@ def test_motor_lag_step_response_has_the_documented_time_constant():
 def test_the_yaw_command_is_low_passed_at_the_cutoff():
     """One physics step per control step and a yaw command of 0.01 N m (within the authority): the mixer's yaw
     command after k steps is 0.01 (1 - d^k), d = exp(-2 pi 2 Hz 1 ms) (PX4's MC_YAW_TQ_CUTOFF); roll and pitch
-    pass unfiltered. With the lag at 0.1 ms the applied torque follows the rotors' commands within 1e-4 N m."""
-    act = tasks.ActuatorModel(enabled=True, time_constant=1e-4)
+    pass unfiltered. With the lag at 0.1 ms the applied torque follows the rotors' commands within 1e-4 N m. The
+    field's default is no filter; the presets with rotors set it."""
+    assert tasks.ActuatorModel().yaw_cutoff == 0.0
+    assert tasks.PRESETS["real"].actuator.yaw_cutoff == tasks.PRESETS["realistic"].actuator.yaw_cutoff == 2.0
+    act = tasks.ActuatorModel(enabled=True, time_constant=1e-4, yaw_cutoff=tasks.YAW_CUTOFF)
     env = QuadSO3TrackEnv(task=_task(actuator=act, initial={"angle": (0, 0), "rate": (0, 0)}), control_dt=1e-3)
     env.reset(seed=0)
     assert env.core.yaw_torque[0] == 0.0

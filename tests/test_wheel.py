@@ -52,7 +52,7 @@ def test_wheel_installs_and_runs_the_leaderboard(tmp_path):
     assert "wrote" in done.stdout
     doc = json.loads((out / "results.json").read_text())
     assert Path(doc["suite"]["file"]).is_relative_to(venv)  # the installed package data, not the checkout
-    assert doc["suite"]["digest"] == "8f2fe09712751db9" and doc["settings"]["tasks"] == ["nominal"]
+    assert doc["suite"]["digest"] == "40626d330df7a8e2" and doc["settings"]["tasks"] == ["nominal"]
     assert doc["scores"]["pd_paper"]["overall"] == pytest.approx(1.0)
     outputs = {p.name for p in out.iterdir()} - {".results.json.lock"}  # the lock file of --out may stay
     assert outputs == {"results.json", "leaderboard.md", "leaderboard.html"}

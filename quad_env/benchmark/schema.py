@@ -16,9 +16,10 @@ batch gets ``heldout_seed + SEED_STRIDE k + i``; held-out seeds are ``>= HELDOUT
 the tuning, training and validation seeds (all below 1,000,000).
 
 The suites shipped with the package are package data in ``suites/`` beside this module (:data:`SUITES`), loadable
-by name (``load_suite("v1")``); the default one is :data:`DEFAULT_SUITE` (version 2), with its tuned gains in
-``suites/tuned_v2/``. A suite with ``ranked: false`` (version 1, the ideal track) is scored, and its report lists the
-entrants by score without ranking them.
+by name (``load_suite("v1")``); the default one is :data:`DEFAULT_SUITE` (version 3), with its tuned gains in
+``suites/tuned_v3/`` and its oracle's data in ``suites/oracle_v3.json``. A suite with ``ranked: false`` (version 1,
+the ideal track; version 2, the tasks of version 3 on other seeds, kept for its results) is scored, and its report
+lists the entrants by score without ranking them.
 """
 
 from __future__ import annotations
@@ -66,10 +67,10 @@ __all__ = [
 SUITES = Path(os.fspath(importlib.resources.files(__package__) / "suites"))
 """The suite files shipped with the package (package data, installed as files beside the modules)."""
 
-DEFAULT_SUITE = SUITES / "v2.yaml"
-"""The ranked benchmark suite ``quad_so3_track`` version 2 (real sensing and actuation, events within the episode);
-its ``kwargs_file`` entries point into ``tuned_v2/`` beside it. ``v1.yaml`` (``load_suite("v1")``) is the unranked
-ideal track, with its gains in ``tuned/``."""
+DEFAULT_SUITE = SUITES / "v3.yaml"
+"""The ranked benchmark suite ``quad_so3_track`` version 3 (real sensing and actuation, events within the episode,
+the oracle's row); its ``kwargs_file`` entries point into ``tuned_v3/`` beside it. ``v2.yaml`` and ``v1.yaml``
+(``load_suite("v2")``, ``load_suite("v1")``) are unranked."""
 
 HELDOUT_MIN = 10_000_000
 """Seeds at or above this are held out for the leaderboard. Tuning 0-99,999, training 100,000-899,999 and

@@ -1,9 +1,8 @@
-# The quad_env benchmark suite, version 2: held-out tasks under real sensing and actuation, with changes within the
-# episode. The ranked suite (the default of python -m quad_env.leaderboard); version 1 (v1.yaml) is the unranked
-# ideal / paper track.
+# The quad_env benchmark suite, version 2: the tasks of version 3 (v3.yaml, the ranked default) on other held-out
+# seeds, kept so that its results stay loadable; unranked. Its tasks resolve with the current simulator (the
+# payload release and the mixer's yaw low-pass of version 3), so its digest is not that of results computed before.
 #
-#   python -m quad_env.leaderboard                      # every entrant below, every task
-#   python -m quad_env.leaderboard --controller geometric --model runs/ppo_residual/0
+#   python -m quad_env.leaderboard --suite v2
 #
 # Any change to the tasks, the episode length, the transient or the seeds is a new suite and must come with a new
 # `version`; results.json stores a digest of the resolved tasks, and the CLI never merges results across versions,
@@ -15,7 +14,7 @@ description: >-
   Attitude tracking on SO(3) under real sensing and actuation (rotor lag and limits, sensor noise and bias,
   latency, external torques, each drawn per episode), with payloads picked up or dropped, liquid that starts to
   slosh, a rotor that loses efficiency and a gust within the episode; 9 held-out tasks, 32 episodes each, 10 s per episode.
-ranked: true
+ranked: false
 
 # --- Episodes --------------------------------------------------------------------------------------------------------
 episode_steps: 1000  # control steps per episode: 10 s at the default 10 ms control step (10 physics steps of 1 ms)
