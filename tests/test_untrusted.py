@@ -440,6 +440,28 @@ def test_the_leaderboard_cli_refuses_a_pickled_normalizer_in_one_line(run, tmp_p
     assert not marker.exists() and not (out / "results.json").exists()
 
 
+def test_the_leaderboard_cli_trusts_a_pickled_normalizer_only_with_trust_pickle(run, tmp_path):
+    """--trust-pickle reaches the loader: the older run (its statistics pickled) then loads; alone it is a usage
+    error."""
+    vecnorm = common.make_training_env(load_config(run / "config.yaml"))
+    Normalizer.load(run / "best_vecnormalize.npz").apply_to(vecnorm)
+    venv, vecnorm.venv = vecnorm.venv, None
+    (run / "best_vecnormalize.pkl").write_bytes(pickle.dumps(vecnorm))
+    vecnorm.venv = venv
+    vecnorm.close()
+    (run / "best_vecnormalize.npz").unlink()
+    out = tmp_path / "out"
+    argv = ["-m", "quad_env.leaderboard", "--model", str(run), "--tasks", "nominal", "--episodes", "1"]
+    argv += ["--out", str(out)]
+    refused = cli(*argv)
+    assert refused.returncode == 2 and "best_vecnormalize.pkl" in one_line(refused)
+    trusted = cli(*argv, "--trust-pickle")
+    assert trusted.returncode == 0, trusted.stderr
+    assert run.name in json.loads((out / "results.json").read_text())["entrants"]
+    alone = cli("-m", "quad_env.leaderboard", "--trust-pickle", "--out", str(out))
+    assert alone.returncode == 2 and "--trust-pickle applies to --model only" in alone.stderr
+
+
 def installed_loader(model, env, **kwargs):
     """A loader as an installed package declares it (see test_a_loader_an_installed_package_declares_is_allowed)."""
     installed_loader.calls.append((Path(model), kwargs))

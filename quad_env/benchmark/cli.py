@@ -13,7 +13,8 @@ Usage::
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`~quad_env.benchmark.DEFAULT_SUITE`),
 ``--controller NAME ...``, ``--model PATH ...``, ``--policy module:callable ...``, ``--tasks NAME ...``,
-``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``, ``--merge PATH ...``,
+``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``, ``--trust-pickle`` (``--model``'s
+files may be unpickled: only for runs from someone you trust), ``--merge PATH ...``,
 ``--backend {local,ray}`` and ``--address ADDR``. Without ``--controller``, ``--model`` or ``--policy`` every
 entrant of the suite is evaluated; with any of them, only those (plus the reference entrant when ``--out`` has no
 result for it). An entrant whose ``kwargs_file`` does not exist is skipped with a note.
@@ -147,6 +148,12 @@ def _parser() -> argparse.ArgumentParser:
         "with --merge: keep the record that finished last",
     )
     p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="let --model's loader unpickle the run's files (an older run's .pkl, a model zip whose pickled parts its "
+        "config cannot rebuild): unpickling runs any code they hold, so only for runs from someone you trust",
+    )
+    p.add_argument(
         "--merge",
         nargs="+",
         default=None,
@@ -171,7 +178,7 @@ def _select(suite: Suite, args: argparse.Namespace) -> tuple[list[Entrant], list
     for target in dict.fromkeys(args.policy):
         entrants.append(validate(PolicyEntrant, {"name": target, "policy": target}, f"--policy {target}"))
     for path in args.model:
-        entrants.append(model_entrant(path))
+        entrants.append(model_entrant(path, trust_pickle=args.trust_pickle))
     clash = [e.name for e in entrants if e.source != "suite" and e.name in suite_names]
     if clash:
         raise LeaderboardError(
@@ -262,6 +269,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     check_backend_options(parser, args)
     command = shlex.join(["python", "-m", "quad_env.leaderboard", *argv])
+    if args.trust_pickle and not args.model:
+        parser.error("--trust-pickle applies to --model only (the files of the run directories given)")
     if args.merge is not None:
         return _merge(parser, args)
     try:
