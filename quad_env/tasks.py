@@ -335,6 +335,16 @@ class ReferenceDist:
     def _build(self) -> references.SumOfSines | tuple:
         """The deterministic reference, or for ``random_smooth`` its checked arguments (no draw)."""
         p = self.params
+        for key, value in p.items():  # every parameter of every kind is a number or a sequence of numbers
+            try:
+                finite = bool(np.all(np.isfinite(np.asarray(value, dtype=np.float64))))
+            except (TypeError, ValueError):
+                finite = False
+            if not finite or isinstance(value, bool | str):
+                raise ValueError(
+                    f"reference.params.{key} (kind {self.kind!r}) must be a finite number or a sequence of them, "
+                    f"got {value!r}"
+                )
         try:
             if self.kind == "paper":
                 return references.paper_tracking(**p)

@@ -454,6 +454,20 @@ def test_unresolvable_policy_names_the_entrant(tmp_path, capsys):
     assert "ZeroTorque" in err
 
 
+def nothing_policy(env):
+    """A factory that forgets to return its policy."""
+
+
+def test_a_factory_that_builds_no_policy_is_named_before_any_rollout(tmp_path, capsys):
+    entrants = [*TINY["entrants"][:1], {"name": "empty", "policy": "tests.test_leaderboard:nothing_policy"}]
+    suite = write_suite(tmp_path / "s.yaml", entrants=entrants)
+    with pytest.raises(SystemExit):
+        run("--suite", suite, "--controller", "empty", "--out", tmp_path / "x")
+    err = capsys.readouterr().err
+    assert "entrant 'empty': tests.test_leaderboard:nothing_policy built NoneType, not a policy: expected a " in err
+    assert not (tmp_path / "x" / "results.json").exists()
+
+
 def test_model_via_policy_json_and_a_failing_entrant(tiny, tmp_path, capsys):
     run_dir = tmp_path / "ppo_run"
     run_dir.mkdir()

@@ -123,6 +123,11 @@ def test_replace_is_nested_and_rejects_unknown_keys():
         (lambda: tasks.ReferenceDist("spiral"), "reference.kind must be one of"),
         (lambda: tasks.ReferenceDist("sinusoid", {"offset": 0, "amplitude": 1.0, "omega": 20.0}), "rate bound"),
         (lambda: tasks.ReferenceDist("hold", {"offset": 7.0}), r"\|zeta_d\| may reach"),
+        (
+            lambda: tasks.ReferenceDist("sinusoid", {"offset": 0, "amplitude": "big", "omega": 1.0}),
+            r"reference.params.amplitude \(kind 'sinusoid'\) must be a finite number or a sequence of them, got 'big'",
+        ),
+        (lambda: tasks.ReferenceDist("random_smooth", {"max_angle": [0.3, np.inf, 0.3]}), r"params.max_angle"),
         (lambda: tasks.InitialDist(angle=(0.5, 0.1)), "initial.angle must satisfy"),
         (lambda: tasks.InitialDist(rate=(0.0, np.nan)), "initial.rate must satisfy"),
         (lambda: tasks.Task(inertia_scale=(0.1, 1.0)), "inertia_scale must satisfy 0.5 <= low"),

@@ -456,12 +456,18 @@ def evaluate(
     # Build every policy once before any rollout, so a bad kwarg or model fails in seconds, not after an hour.
     for p in prepared:
         env = _make_env(suite, tasks[0], p.entrant.privileged, 1)
+        e = p.entrant
+        what = f"model {e.model}" if isinstance(e, ModelEntrant) else f"entrant {e.name!r}"
         try:
-            p.make(env)
+            policy = p.make(env)
         except Exception as err:  # the entrant's own code
-            e = p.entrant
-            what = f"model {e.model}" if isinstance(e, ModelEntrant) else f"entrant {e.name!r}"
             raise LeaderboardError(f"{what}: building the policy failed: {type(err).__name__}: {err}") from None
+        else:
+            if not (hasattr(policy, "predict") or callable(policy)):
+                raise LeaderboardError(
+                    f"{what}: {e.policy} built {type(policy).__name__}, not a policy: expected a callable "
+                    "policy(obs) -> actions or an object with predict(obs, state, episode_start, deterministic)"
+                )
         finally:
             env.close()
 
