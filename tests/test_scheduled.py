@@ -118,9 +118,13 @@ def test_eta_is_high_without_noise_and_low_with_the_realistic_noise():
 
 def test_it_behaves_like_the_better_fixed_gain_on_each_task():
     """IQM of the IAE (the leaderboard's statistic) against the PD compensator at its two ends, eta = 24 and
-    eta = 6 rad/s (xi = 1). Measured: nominal 3.12e-4 (= eta 24; eta 6: 1.03e-3), realistic 4.74e-3 (eta 6:
-    4.64e-3, eta 24: 2.87e-2)."""
-    for task, seed in (("nominal", SEED + 4), ("realistic", SEED + 5)):
+    eta = 6 rad/s (xi = 1). Measured: nominal 3.12e-4 (= eta 24; eta 6: 1.03e-3); realistic with the mixer's yaw
+    low-pass off 4.74e-3 (eta 6: 4.64e-3, eta 24: 2.87e-2). With the preset's 2 Hz yaw low-pass the IAE rises
+    steeply with the gain near eta = 6 (6.0: 5.36e-3, 6.5: 5.68e-3, 7.0: 6.25e-3: the filter's delay on the
+    yaw axis), so the scheduled gain (6.3-6.5 once the noise is estimated, 24 before) scores 6.24e-3: within
+    1.2 x of the better fixed gain, a ninth of the worse one (5.33e-2)."""
+    unfiltered = {"preset": "realistic", "actuator": {"yaw_cutoff": 0.0}}
+    for task, seed, within in (("nominal", SEED + 4, 1.05), (unfiltered, SEED + 5, 1.05), ("realistic", SEED + 5, 1.2)):
         sched, high, low = (
             trim_mean(iae, 0.25)
             for iae in (
@@ -129,4 +133,5 @@ def test_it_behaves_like_the_better_fixed_gain_on_each_task():
                 run(PDCompensator, task, seed, eta=6.0)[1],
             )
         )
-        assert sched < 1.05 * min(high, low), f"{task}: scheduled {sched:.4g}, eta=24 {high:.4g}, eta=6 {low:.4g}"
+        assert sched < within * min(high, low), f"{task}: scheduled {sched:.4g}, eta=24 {high:.4g}, eta=6 {low:.4g}"
+        assert sched < 0.5 * max(high, low)  # (far from the worse one)
