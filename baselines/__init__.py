@@ -4,6 +4,7 @@
 * :class:`EulerPD`: roll-pitch-yaw PD, the paper's Sim 2 comparison (singular at 90 deg pitch);
 * :class:`GeometricLee`: Lee, Leok & McClamroch (2010) geometric attitude tracking;
 * :class:`AdaptiveGeometric`: geometric tracking with on-line estimation of the inertia (unknown payloads);
+* :class:`INDI`: incremental nonlinear dynamic inversion (Smeur, Chu & de Croon 2016) with an attitude loop on SO(3);
 * :class:`ZeroTorque`: the trivial entrant.
 
 ``python -m baselines.reproduce`` reruns the paper's Sims 1-4 and writes figures and a report;
@@ -14,6 +15,7 @@ from baselines.adaptive import AdaptiveGeometric
 from baselines.base import Controller, split_obs
 from baselines.euler_pd import EulerPD
 from baselines.geometric import GeometricLee
+from baselines.indi import INDI
 from baselines.pd_compensator import PDCompensator, linearized_closed_loop
 from baselines.trivial import ZeroTorque
 
@@ -25,5 +27,6 @@ __all__ = [
     "EulerPD",
     "GeometricLee",
     "AdaptiveGeometric",
+    "INDI",
     "ZeroTorque",
 ]

@@ -9,7 +9,7 @@ Usage::
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`quad_env.benchmark.DEFAULT_SUITE`), ``--controller
 NAME ...`` (a key of :data:`CONTROLLERS`: ``pd_compensator``, ``geometric``, ``adaptive``, ``pd_integral``,
-``pd_observer``, ``pd_observer_filtered``, ``geometric_integral``, ``geometric_observer``, ``pd_scheduled``;
+``pd_observer``, ``pd_observer_filtered``, ``geometric_integral``, ``geometric_observer``, ``indi``, ``pd_scheduled``;
 default every one whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME
 ...`` (default every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget
 EVALS`` (default 60), ``--seed-offset S`` (default 0), ``--out DIR`` (default ``results/tuned`` of the working
@@ -98,6 +98,11 @@ controller (file name)    gain                   published   bounds         mean
 ``geometric_observer``    ``k_R``, ``k_Omega``   8.81, 2.54  as above       as ``geometric``
                           ``observer_bandwidth`` 4           [0.5, 50]      disturbance observer (rad/s)
                           bounds                 0.1, 0.01   as above       as ``pd_observer``
+``indi``                  ``eta`` (rad/s)        8           [2, 40]        the attitude loop's natural frequency
+                          ``xi``                 1           [0.3, 3]       its damping
+                          ``filter_cutoff``      40          [4, 150]       the increment's low-pass (rad/s)
+                          ``actuator_...``       0.02        [0.002, 0.1]   ``actuator_time_constant`` (s)
+                          ``yaw_authority``      0.03        [0.005, 0.1]   the command's yaw clip (N m)
 ``pd_scheduled``          ``eta_high`` (rad/s)   24          [8, 60]        gain at no measured noise
                           ``eta_low`` (rad/s)    6           [2, 16]        gain at high noise
                           ``xi``                 1           [0.3, 3]       damping ratio
@@ -394,6 +399,19 @@ CONTROLLERS: dict[str, ControllerSpec] = {
             Gain("k_Omega", 0.3, 30.0, "N m s"),
             Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
             *_bounds("observer_bound"),
+        ),
+    ),
+    "indi": ControllerSpec(
+        "indi",
+        "baselines.indi:INDI",
+        "indi",
+        "indi_tuned",
+        (
+            Gain("eta", 2.0, 40.0, "rad/s"),
+            Gain("xi", 0.3, 3.0),
+            Gain("filter_cutoff", 4.0, 150.0, "rad/s", factor=2.0),
+            Gain("actuator_time_constant", 0.002, 0.1, "s", factor=2.0),
+            Gain("yaw_authority", 0.005, 0.1, "N m", factor=2.0),
         ),
     ),
     "pd_scheduled": ControllerSpec(

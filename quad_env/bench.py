@@ -1,5 +1,5 @@
 """Throughput benchmark: python -m quad_env.bench [--seconds S] [--sizes 1 64 1024 4096] [--tasks full ...]
-[--cold-start].
+[--cold-start] [--controllers NAME ...] [--suite v3] [--batch 32].
 
 Prints, in one run: steps/s of the single env through ``gymnasium.make`` next to Gymnasium's ``Pendulum-v1``, env
 steps/s of the vector env at several batch sizes (10 ms control, 1 ms physics, random actions, episode sampling
@@ -7,7 +7,9 @@ and autoreset included) for each task, physics steps/s of the simulator's hot lo
 and of the standalone integrator (``dynamics.step``). Each figure is the median of three timed runs of about ``S``
 seconds; the two single envs take five turns each, alternating, so that a slow spell of a shared machine hits both
 alike. ``--cold-start`` also times, in a fresh interpreter with an empty numba cache, the first import,
-``gymnasium.make``, reset and step.
+``gymnasium.make``, reset and step. Last, each controller's cost: env steps/s and microseconds per env step of one
+control step of a suite entrant (every entrant of ``--suite`` by default, ``--controllers NAME ...`` for some,
+``--controllers`` alone for none) on a batch of ``--batch`` observations, the env not stepping.
 """
 
 from __future__ import annotations
@@ -132,6 +134,30 @@ def physics_step(num_envs: int, seconds: float) -> float:
     return _rate(run, num_envs, seconds)
 
 
+def controller_cost(entrant: str, suite: str, num_envs: int, seconds: float) -> tuple[float, str]:
+    """Env steps/s of one control step of a suite entrant (``policy(obs)`` on a batch of ``num_envs`` observations of
+    the suite's first task, as the leaderboard builds it; the env does not step), and the entrant's policy."""
+    from quad_env.benchmark import effective_kwargs, load_suite, prepare
+    from quad_env.benchmark.runner import _make_env
+
+    s = load_suite(suite)
+    found = [e for e in s.entrants if e.name == entrant]
+    if not found:
+        raise SystemExit(f"python -m quad_env.bench: error: suite {suite} has no entrant {entrant!r}")
+    kwargs = effective_kwargs(found[0], s.directory)
+    if kwargs is None:
+        raise SystemExit(f"python -m quad_env.bench: error: entrant {entrant!r}: its kwargs_file does not exist")
+    env = _make_env(s, s.tasks[0], found[0].privileged, num_envs)
+    obs, _ = env.reset(seed=0)
+    policy = prepare(found[0], kwargs).make(env)
+
+    def run(n: int) -> None:
+        for _ in range(n):
+            policy(obs)
+
+    return _rate(run, num_envs, seconds), found[0].policy
+
+
 _COLD_START = """
 import time
 t0 = time.perf_counter()
@@ -159,9 +185,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096], help="vector env batch sizes")
     parser.add_argument("--tasks", nargs="+", default=["full"], help="vector env tasks (presets; default full)")
     parser.add_argument("--cold-start", action="store_true", help="also time a cold start (empty numba cache)")
+    parser.add_argument(
+        "--controllers",
+        nargs="*",
+        default=None,
+        metavar="NAME",
+        help="suite entrants whose control step to time (default: every entrant of --suite; none: no names)",
+    )
+    parser.add_argument("--suite", default="v3", help="the suite of --controllers (default: %(default)s)")
+    parser.add_argument(
+        "--batch", type=int, default=32, help="envs per control step of --controllers (default: 32, a task's batch)"
+    )
     args = parser.parse_args(argv)
-    if args.seconds <= 0 or any(s < 1 for s in args.sizes):
-        parser.error("--seconds must be > 0 and every --sizes entry >= 1")
+    if args.seconds <= 0 or any(s < 1 for s in args.sizes) or args.batch < 1:
+        parser.error("--seconds must be > 0 and every --sizes entry and --batch >= 1")
     unknown = [t for t in args.tasks if t not in PRESETS]
     if unknown:
         parser.error(f"unknown task {unknown[0]!r}; presets: {', '.join(PRESETS)}")
@@ -189,6 +226,17 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'physics step alone, dynamics.step':<44} {'':>12} {'physics steps/s':>16}")
     for n in args.sizes:
         print(f"  {'N = ' + str(n):<42} {'':>12} {physics_step(n, args.seconds):16,.0f}")
+    if args.controllers is None:
+        from quad_env.benchmark import load_suite
+
+        names = [e.name for e in load_suite(args.suite).entrants]
+    else:
+        names = list(dict.fromkeys(args.controllers))
+    if names:
+        print(f"{f'controllers of suite {args.suite}, N = {args.batch}':<44} {'env steps/s':>12} {'us / env step':>16}")
+    for name in names:
+        rate, policy = controller_cost(name, args.suite, args.batch, args.seconds)
+        print(f"  {name:<42} {rate:12,.0f} {1e6 / rate:16.2f}   ({policy})")
 
 
 if __name__ == "__main__":

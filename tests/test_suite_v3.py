@@ -62,7 +62,7 @@ def test_event_tasks_have_their_event_in_every_episode(name):
         assert np.all(np.isinf(info[other])), other
 
 
-@pytest.mark.parametrize(("suite", "tuned", "count"), [(V3, "tuned_v3", 9), (V2, "tuned_v2", 8)], ids=["v3", "v2"])
+@pytest.mark.parametrize(("suite", "tuned", "count"), [(V3, "tuned_v3", 10), (V2, "tuned_v2", 8)], ids=["v3", "v2"])
 def test_every_entrant_is_shipped(suite, tuned, count):
     """Every entrant's policy imports and every kwargs_file is package data (the suite's tuned directory), so the
     default leaderboard runs every entrant of the suite."""

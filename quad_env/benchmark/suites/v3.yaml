@@ -175,6 +175,18 @@ entrants:
     kwargs: {}
     kwargs_file: tuned_v3/geometric_observer.yaml
 
+  # Incremental nonlinear dynamic inversion (baselines.indi; Smeur, Chu & de Croon 2016): the torque that produced
+  # the measured angular acceleration plus J0 times the change wanted, with an attitude loop on SO(3); filter
+  # (order, rad/s), actuator model (s, Hz) and yaw clip (N m) as the real preset's vehicle.
+  - name: indi
+    policy: baselines.indi:INDI
+    kwargs: {eta: 8.0, xi: 1.0, filter_order: 2, filter_cutoff: 40.0, actuator_time_constant: 0.02, yaw_cutoff: 2.0,
+             yaw_authority: 0.03}
+  - name: indi_tuned
+    policy: baselines.indi:INDI
+    kwargs: {}
+    kwargs_file: tuned_v3/indi.yaml
+
   # The noise-scheduled PD (baselines.scheduled): the paper's law with its gain moved between eta_high and eta_low
   # on the sensor noise it measures, episode by episode: the hand-written rule a learned controller must beat.
   - name: pd_scheduled

@@ -1,0 +1,220 @@
+r"""Incremental nonlinear dynamic inversion (INDI) for attitude tracking on SO(3).
+
+INDI (Smeur, Chu & de Croon, "Adaptive incremental nonlinear dynamic inversion for attitude control of micro air
+vehicles", JGCD 39(3), 2016; Sun et al., T-RO 2020 and 2022) inverts only the *increment* of the dynamics: the
+torque that produced the angular acceleration measured a moment ago is known, so the torque for the acceleration
+wanted now is that torque plus ``J0`` times the difference of the two accelerations. Whatever else acts on the body
+(an external torque, a weak rotor, the gyroscopic term, an inertia error) is in the measured acceleration and cancels,
+without a model of it. Per control step ``k`` (``dt`` s), one row per env::
+
+    alpha_cmd = -eta^2 e_R - 2 xi eta e_W + R^T R_d dOmega_d/dt - Omega x (R^T R_d Omega_d)      (attitude loop)
+    Omega_f   = H(Omega_m)                                  (the measured rate, low-passed; rad/s)
+    alpha_f   = (Omega_f[k] - Omega_f[k-1]) / dt            (its derivative: the filtered angular acceleration)
+    tau_0     = A(u[k-1])                                   (the torque produced over the last step; actuator model)
+    tau_f     = H(tau_0)                                    (the same filter: synchronization)
+    tau       = tau_f + J0 (alpha_cmd - alpha_f)            (N m)
+
+with ``e_R = 1/2 vee(R_d^T R - R^T R_d)`` and ``e_W = Omega - R^T R_d Omega_d``, Lee, Leok & McClamroch's errors
+(:mod:`baselines.geometric`), and the exact feedforward of the reference's acceleration: the closed loop wants the
+error dynamics ``de_W/dt = -eta^2 e_R - 2 xi eta e_W``, a second-order system of natural frequency ``eta`` (rad/s)
+and damping ``xi`` about every axis, whatever the inertia. ``u[k-1]`` is the torque commanded on the previous step
+as the env applies it (clipped to ``max_torque``).
+
+* ``H`` is a Butterworth low-pass of order ``filter_order`` (1 or 2) and cutoff ``filter_cutoff`` (rad/s), designed
+  by :func:`scipy.signal.butter` for the control rate (bilinear transform, the cutoff pre-warped), run per env and
+  axis in transposed direct form II (:class:`ButterworthLowPass`). It is started at rest on its first input, so an
+  episode begins without a filter transient. The derivative of the filtered rate is the filtered derivative of the
+  rate (the filter is linear and time-invariant): the noise of the differentiated gyro, about ``sqrt(2) sigma / dt``,
+  is what the cutoff trades against the delay it adds.
+* Synchronization. The increment is only right if ``tau_f`` is the torque that produced ``alpha_f``: both pass the
+  same filter, so they carry the same delay. The difference ``Omega[k] - Omega[k-1]`` is the rate's change over the
+  last step, produced by the torque applied during it: ``tau_0[k] = A(u[k-1])``.
+* ``A`` is the actuator model: with ``actuator_time_constant = T > 0`` a first-order lag of the command,
+  ``tau_0[k] = tau_0[k-1] + (1 - exp(-dt / T)) (u[k-1] - tau_0[k-1])`` (the env's rotors lag by 10-40 ms); ``T = 0``:
+  the command itself (an ideal actuator: the torque is held over the step). About yaw the model is the slower of
+  that lag and the mixer's yaw low-pass (``yaw_cutoff`` Hz, 2 as the ``real`` preset's mixer; 0: none), and the
+  command is clipped to ``yaw_authority`` (N m, 0.03: below the rotors' 0.034 N m at hover; None: the torque limit):
+  beyond what the rotors can produce, the modelled torque would exceed the produced one every step and the
+  increment would wind up, as the measured acceleration never reaches the command. The law never sees the rotors'
+  state, nor a fault: a rotor that lost thrust makes ``tau_0`` an over-estimate, which the increment corrects
+  only through ``J0 alpha_f`` (INDI's known sensitivity to the control effectiveness).
+* ``J0`` is the nominal inertia the law is told; only the increment uses it, so an inertia error scales the
+  increment's gain and leaves no steady error.
+
+Defaults: ``eta = 8`` rad/s and ``xi = 1`` (the paper's PD), ``filter_order = 2``, ``filter_cutoff = 40`` rad/s,
+``actuator_time_constant = 0.02`` s (the ``realistic`` preset's rotor lag), ``yaw_cutoff = 2`` Hz,
+``yaw_authority = 0.03`` N m. On an ideal plant (no actuator, no noise, ``J0 = J``, ``actuator_time_constant = 0``,
+``yaw_cutoff = 0``, ``yaw_authority = None``) the law tracks as the ideal inversion ``tau = J alpha_cmd +
+Omega x J Omega`` does, a step late in its knowledge of the acceleration (``tests/test_indi.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from scipy import signal
+
+from baselines.base import Controller, split_obs
+from quad_env.so3 import exp, hat, vee
+
+__all__ = ["INDI", "ButterworthLowPass"]
+
+FILTER_ORDERS = (1, 2)
+
+
+class ButterworthLowPass:
+    """A Butterworth low-pass of ``order`` (1 or 2) and ``cutoff`` (rad/s, below the Nyquist rate ``pi / dt``) at
+    the control step ``dt`` (s), run on ``(N, 3)`` signals, one state per env and axis.
+
+    Coefficients ``b``, ``a`` of :func:`scipy.signal.butter` (``fs = 1 / dt``, the cutoff in Hz ``cutoff / 2 pi``);
+    per sample, transposed direct form II: ``y = b0 x + z0``, ``z_i = b_{i+1} x - a_{i+1} y + z_{i+1}``. A row's
+    first sample after :meth:`reset` or :meth:`reset_envs` starts its state at rest on that sample (``y = x``,
+    :func:`scipy.signal.lfilter_zi`)."""
+
+    def __init__(self, order: int, cutoff: float, dt: float):
+        if isinstance(order, bool) or order not in FILTER_ORDERS:
+            raise ValueError(f"filter_order must be one of {FILTER_ORDERS}, got {order!r}")
+        nyquist = np.pi / dt
+        if not (np.isfinite(cutoff) and 0.0 < cutoff < nyquist):
+            raise ValueError(
+                f"filter_cutoff must lie in (0, {nyquist:.4g}) rad/s (the Nyquist rate pi / dt), got {cutoff}"
+            )
+        self.order, self.cutoff, self.dt = int(order), float(cutoff), float(dt)
+        self.b, self.a = signal.butter(self.order, self.cutoff / (2 * np.pi), fs=1.0 / self.dt)
+        self.zi = signal.lfilter_zi(self.b, self.a)  # the state at rest on a unit input
+        self.z = np.zeros((0, 3, self.order))
+        self.fresh = np.zeros(0, dtype=bool)
+
+    def reset(self, n: int) -> None:
+        self.z = np.zeros((n, 3, self.order))
+        self.fresh = np.ones(n, dtype=bool)
+
+    def reset_envs(self, mask: np.ndarray) -> None:
+        self.fresh[mask] = True
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """The filter's output ``(N, 3)`` for this step's input ``x`` ``(N, 3)`` (advances the state)."""
+        if self.fresh.any():
+            self.z[self.fresh] = x[self.fresh][:, :, None] * self.zi
+            self.fresh[:] = False
+        y = self.b[0] * x + self.z[:, :, 0]
+        for i in range(self.order):
+            following = self.z[:, :, i + 1] if i + 1 < self.order else 0.0
+            self.z[:, :, i] = self.b[i + 1] * x - self.a[i + 1] * y + following
+        return y
+
+
+class _Increments:
+    """INDI's per-env memory: the filters of the rate and of the produced torque, the last filtered rate, the
+    actuator model's torque and the last command (N m)."""
+
+    def __init__(self, order: int, cutoff: float, dt: float, lag: float):
+        self.rate_filter = ButterworthLowPass(order, cutoff, dt)
+        self.torque_filter = ButterworthLowPass(order, cutoff, dt)
+        self.lag = lag  # the actuator model's per-step gain (1: none)
+        self.reset(0)
+
+    def reset(self, n: int) -> None:
+        self.rate_filter.reset(n)
+        self.torque_filter.reset(n)
+        self.Omega_f = np.zeros((n, 3))
+        self.tau_0 = np.zeros((n, 3))
+        self.command = np.zeros((n, 3))
+        self.started = np.zeros(n, dtype=bool)
+
+    def reset_envs(self, mask: np.ndarray) -> None:
+        self.rate_filter.reset_envs(mask)
+        self.torque_filter.reset_envs(mask)
+        self.tau_0[mask] = 0.0
+        self.command[mask] = 0.0  # (the env starts each episode with no torque commanded)
+        self.started[mask] = False
+
+    def update(self, Omega: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(alpha_f, tau_f)`` of this step from the measured rate ``Omega`` ``(N, 3)``; on an episode's first step
+        the acceleration is unknown: ``alpha_f = 0``, ``tau_f = 0`` (the law is then ``J0 alpha_cmd``)."""
+        self.tau_0 = self.tau_0 + self.lag * (self.command - self.tau_0)
+        first = ~self.started
+        Omega_f = self.rate_filter(Omega)
+        tau_f = self.torque_filter(self.tau_0)
+        alpha_f = (Omega_f - self.Omega_f) / dt
+        alpha_f[first] = 0.0
+        tau_f[first] = 0.0
+        self.Omega_f = Omega_f
+        self.started[:] = True
+        return alpha_f, tau_f
+
+    def record(self, applied: np.ndarray) -> None:
+        self.command = applied
+
+
+class INDI(Controller):
+    """Incremental nonlinear dynamic inversion (module docstring).
+
+    Gains: ``eta`` (rad/s, > 0) and ``xi`` (> 0), the attitude loop's natural frequency and damping; the filter's
+    ``filter_order`` (1 or 2) and ``filter_cutoff`` (rad/s, below ``pi / dt``); the actuator model's
+    ``actuator_time_constant`` (s, >= 0; 0: ideal), ``yaw_cutoff`` (Hz, >= 0; 0: none) and ``yaw_authority`` (N m,
+    > 0, or None). ``attitude_filter``: the base class's option (a complementary
+    filter before the law). Stateful: call once per step and reset on new episodes (the evaluator and
+    :meth:`predict` do)."""
+
+    def __init__(
+        self,
+        nominal_inertia: np.ndarray,
+        max_torque: float | np.ndarray = 2.0,
+        dt: float = 0.01,
+        eta: float = 8.0,
+        xi: float = 1.0,
+        filter_order: int = 2,
+        filter_cutoff: float = 40.0,
+        actuator_time_constant: float = 0.02,
+        yaw_cutoff: float = 2.0,
+        yaw_authority: float | None = 0.03,
+        attitude_filter: Mapping[str, Any] | None = None,
+    ):
+        super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
+        for name, value in (("eta", eta), ("xi", xi)):
+            if isinstance(value, bool) or not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        if isinstance(actuator_time_constant, bool) or not (
+            np.isfinite(actuator_time_constant) and actuator_time_constant >= 0
+        ):
+            raise ValueError(f"actuator_time_constant must be finite and >= 0 s, got {actuator_time_constant!r}")
+        if isinstance(yaw_cutoff, bool) or not (np.isfinite(yaw_cutoff) and yaw_cutoff >= 0):
+            raise ValueError(f"yaw_cutoff must be finite and >= 0 Hz, got {yaw_cutoff!r}")
+        if yaw_authority is not None and (isinstance(yaw_authority, bool) or not (
+            np.isfinite(yaw_authority) and yaw_authority > 0
+        )):  # fmt: skip
+            raise ValueError(f"yaw_authority must be None or finite and > 0 N m, got {yaw_authority!r}")
+        self.eta, self.xi = float(eta), float(xi)
+        self.actuator_time_constant, self.yaw_cutoff = float(actuator_time_constant), float(yaw_cutoff)
+        self.yaw_authority = None if yaw_authority is None else float(yaw_authority)
+        lag = np.full(3, 1.0 if self.actuator_time_constant == 0 else -np.expm1(-self.dt / self.actuator_time_constant))
+        if self.yaw_cutoff > 0:  # the mixer's yaw low-pass in series with the rotors' lag: the slower of the two
+            lag[2] = min(lag[2], -np.expm1(-2 * np.pi * self.yaw_cutoff * self.dt))
+        self.limit = self.max_torque.copy()
+        if self.yaw_authority is not None:
+            self.limit[..., 2] = np.minimum(self.limit[..., 2], self.yaw_authority)
+        self.increments = _Increments(filter_order, float(filter_cutoff), self.dt, lag)
+        self._add_state(self.increments)
+
+    def alpha_cmd(self, obs: np.ndarray) -> np.ndarray:
+        """The attitude loop's angular acceleration ``(N, 3)`` rad/s^2 (module docstring); no state."""
+        o = split_obs(obs)
+        R, R_d, Omega = exp(o["zeta"]), exp(o["zeta_d"]), o["Omega"]
+        R_e = np.swapaxes(R, -1, -2) @ R_d  # R^T R_d
+        e_R = 0.5 * vee(np.swapaxes(R_e, -1, -2) - R_e)
+        Omega_d_body = np.einsum("nij,nj->ni", R_e, o["Omega_d"])
+        Omega_d_dot_body = np.einsum("nij,nj->ni", R_e, o["Omega_d_dot"])
+        e_W = Omega - Omega_d_body
+        ff = Omega_d_dot_body - np.einsum("nij,nj->ni", hat(Omega), Omega_d_body)
+        return -(self.eta**2) * e_R - 2.0 * self.xi * self.eta * e_W + ff
+
+    def torque(self, obs: np.ndarray) -> np.ndarray:
+        """Body torque ``(N, 3)`` N m: one step of the increment (call once per step)."""
+        alpha = self.alpha_cmd(obs)
+        alpha_f, tau_f = self.increments.update(split_obs(obs)["Omega"], self.dt)
+        tau = np.clip(tau_f + np.einsum("ij,nj->ni", self.J, alpha - alpha_f), -self.limit, self.limit)
+        self.increments.record(self.applied(tau))
+        return tau

@@ -1,0 +1,181 @@
+"""Incremental nonlinear dynamic inversion (baselines.indi): its filter and synchronization by hand, the rejection of
+a constant torque, and the ideal inversion it reduces to on an ideal plant.
+
+Seeds from 71,000 on (development range, disjoint from the leaderboard's held-out seeds >= 10,000,000).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from baselines.base import split_obs
+from baselines.indi import INDI, ButterworthLowPass
+from quad_env import inertia
+from quad_env.evaluation import episode_metrics, rollout
+from quad_env.vector_env import QuadSO3TrackVectorEnv
+
+SEED = 71_000
+DT = 0.01
+IDEAL = {"actuator_time_constant": 0.0, "yaw_cutoff": 0.0, "yaw_authority": None}
+"""An actuator model for a plant without rotors: the command is the torque, held over the step."""
+
+
+# -- the filter ------------------------------------------------------------------------------------------------------
+
+
+def test_the_first_order_filter_by_hand():
+    """Bilinear transform of 1 / (1 + s / w) with the cutoff pre-warped, K = tan(w dt / 2): b0 = b1 = K / (1 + K),
+    a1 = (K - 1) / (K + 1); from rest, a unit step gives y_k = 1 + (b0 - 1) (-a1)^k."""
+    w = 20.0
+    K = np.tan(w * DT / 2)
+    f = ButterworthLowPass(1, w, DT)
+    np.testing.assert_allclose(f.b, [K / (1 + K), K / (1 + K)], rtol=1e-13)
+    np.testing.assert_allclose(f.a, [1.0, (K - 1) / (K + 1)], rtol=1e-13)
+    f.reset(2)
+    f(np.zeros((2, 3)))  # (at rest on 0)
+    b0, a1 = K / (1 + K), (K - 1) / (K + 1)
+    for k in range(30):
+        y = f(np.ones((2, 3)))
+        np.testing.assert_allclose(y, 1 + (b0 - 1) * (-a1) ** k, rtol=1e-13)
+
+
+def test_the_second_order_filter_by_hand():
+    """Butterworth of order 2: with K = tan(w dt / 2) and n = 1 + sqrt(2) K + K^2, b = K^2 / n (1, 2, 1), a = (1,
+    2 (K^2 - 1) / n, (1 - sqrt(2) K + K^2) / n); its DC gain is 1 and a constant input passes unchanged from rest."""
+    w = 40.0
+    K = np.tan(w * DT / 2)
+    n = 1 + np.sqrt(2) * K + K**2
+    f = ButterworthLowPass(2, w, DT)
+    np.testing.assert_allclose(f.b, np.array([1, 2, 1]) * K**2 / n, rtol=1e-13)
+    np.testing.assert_allclose(f.a, [1.0, 2 * (K**2 - 1) / n, (1 - np.sqrt(2) * K + K**2) / n], rtol=1e-13)
+    f.reset(1)
+    x = np.array([[0.3, -2.0, 7.0]])
+    for _ in range(5):
+        np.testing.assert_allclose(f(x), x, rtol=1e-13)  # (started at rest on its first input)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"filter_order": 3}, r"filter_order must be one of \(1, 2\)"),
+        ({"filter_cutoff": 400.0}, r"filter_cutoff must lie in \(0, 314.2\) rad/s"),
+        ({"filter_cutoff": 0.0}, "filter_cutoff must lie in"),
+        ({"eta": -1.0}, "eta must be finite and > 0"),
+        ({"actuator_time_constant": np.nan}, "actuator_time_constant must be finite and >= 0 s"),
+        ({"yaw_cutoff": -2.0}, "yaw_cutoff must be finite and >= 0 Hz"),
+        ({"yaw_authority": 0.0}, "yaw_authority must be None or finite and > 0 N m"),
+    ],
+)
+def test_bad_options_raise_naming_the_field(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        INDI(inertia.J0, **kwargs)
+
+
+# -- synchronization -------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_the_filtered_acceleration_and_torque_are_synchronized(order):
+    """A body at rest, a constant command u from step 0 (an ideal actuator: it acts over the next step), measured
+    rates Omega_k = k dt J^-1 u (a principal-axis motion: no gyroscopic torque). The increment's two filtered
+    signals are the same filter's step response, both starting at step 1: J0 alpha_f = tau_f at every step, so
+    the torque commanded stays u exactly; for order 1 both equal u (1 + (b0 - 1) (-a1)^(k - 1))."""
+    u = np.array([[0.2, -0.1, 0.05]])
+    J = inertia.J0
+    ctrl = INDI(J, dt=DT, filter_order=order, filter_cutoff=15.0, **IDEAL)
+    ctrl.reset(1)
+    inc = ctrl.increments
+    accel = np.linalg.solve(J, u[0])
+    f = inc.rate_filter
+    b0, a1 = f.b[0], f.a[1]
+    for k in range(40):
+        alpha_f, tau_f = inc.update(k * DT * accel[None], DT)
+        if k == 0:
+            assert not alpha_f.any() and not tau_f.any()  # (the first step: nothing measured yet)
+        else:
+            np.testing.assert_allclose(alpha_f @ J.T, tau_f, rtol=1e-9, atol=1e-15)
+            if order == 1:
+                np.testing.assert_allclose(tau_f, u * (1 + (b0 - 1) * (-a1) ** (k - 1)), rtol=1e-12)
+        inc.record(u)
+
+
+def test_the_actuator_model_lags_the_command():
+    """With a time constant T the modelled torque follows the command u as u (1 - exp(-k dt / T)); the yaw axis
+    with the mixer's 2 Hz low-pass, the slower, as u (1 - exp(-2 pi 2 k dt))."""
+    ctrl = INDI(inertia.J0, dt=DT, actuator_time_constant=0.02, yaw_cutoff=2.0, yaw_authority=None)
+    ctrl.reset(1)
+    u = np.array([[0.5, 0.5, 0.02]])
+    inc = ctrl.increments
+    inc.record(u)
+    for k in range(1, 20):
+        inc.update(np.zeros((1, 3)), DT)
+        expected = u * (1 - np.exp(-k * DT * np.array([1 / 0.02, 1 / 0.02, 2 * np.pi * 2.0])))
+        np.testing.assert_allclose(inc.tau_0, expected, rtol=1e-12)
+
+
+# -- closed loop -----------------------------------------------------------------------------------------------------
+
+
+def hold_task(bias):
+    """A constant attitude at the identity from rest, no noise, a constant disturbance of ``bias`` N m."""
+    return {
+        "preset": "nominal",
+        "initial": {"angle": [0.0, 0.0], "rate": [0.0, 0.0]},
+        "reference": {"kind": "hold", "params": {}},
+        "disturbance": {"constant": [bias, bias]},
+    }
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_it_rejects_a_constant_torque(order):
+    """The constant torque is in the measured acceleration: the steady error goes to round-off, as with the integral
+    entrants. Measured after 5 s (max of 4 envs): 1.6e-10 rad for both orders; after 1 s 7-14 micro-rad."""
+    env = QuadSO3TrackVectorEnv(num_envs=4, task=hold_task(0.05), max_episode_steps=500)
+    r = rollout(env, INDI.from_env(env, filter_order=order, filter_cutoff=20.0, **IDEAL), seed=SEED)
+    assert not r.terminated.any()
+    assert np.all(r.geodesic_angle[-1] < 1e-9)
+    assert np.all(r.geodesic_angle[100] > 1e-6)  # (the disturbance did move it)
+
+
+class IdealInversion(INDI):
+    """The ideal inversion of the same attitude loop with the plant's true inertia: tau = J alpha_cmd + Omega x J
+    Omega (no filter, no increment)."""
+
+    def __init__(self, true_inertia, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.true_inertia = true_inertia
+
+    def torque(self, obs):
+        Omega = split_obs(obs)["Omega"]
+        J = self.true_inertia
+        return self.alpha_cmd(obs) @ J.T + np.cross(Omega, Omega @ J.T)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.25])
+def test_on_an_ideal_plant_it_tracks_as_the_ideal_inversion(scale):
+    """The paper's tracking task, no noise, no rotors: each episode's IAE within 2% of the ideal inversion's with
+    the true inertia (measured: 0.988-1.002) when J0 = J, and within 12% (measured: 0.996-1.063) when the plant is
+    25% heavier than J0, which only the increment's gain sees."""
+    task = {"preset": "nominal", "inertia_scale": [scale, scale]}
+    env = QuadSO3TrackVectorEnv(num_envs=8, task=task, max_episode_steps=1000)
+    indi = rollout(env, INDI.from_env(env, **IDEAL), seed=SEED)
+    J0 = env.core.nominal_inertia
+    ideal = IdealInversion(scale * J0, J0, max_torque=env.core.max_torque, dt=env.core.control_dt, **IDEAL)
+    reference = rollout(env, ideal, seed=SEED)
+    ratio = episode_metrics(indi)["iae"] / episode_metrics(reference)["iae"]
+    assert np.all(np.abs(ratio - 1) < (0.02 if scale == 1.0 else 0.12)), ratio
+    assert not indi.terminated.any()
+
+
+def test_yaw_is_limited_to_its_authority_and_the_model_sees_the_limit():
+    """The command is clipped to yaw_authority about yaw, so the torque the model records is one the rotors can
+    produce (else the increment winds up: the measured acceleration never reaches the command)."""
+    ctrl = INDI(inertia.J0, dt=DT, yaw_authority=0.03)
+    obs = np.zeros((2, 15), np.float32)
+    obs[:, 2] = 0.5  # a large yaw error
+    ctrl.reset(2)
+    tau = ctrl.torque(obs)
+    assert np.all(np.abs(tau[:, 2]) == pytest.approx(0.03))
+    np.testing.assert_allclose(ctrl.increments.command[:, 2], ctrl.applied(tau)[:, 2])
+    assert ctrl.stateful
