@@ -5,6 +5,7 @@
 * :class:`GeometricLee`: Lee, Leok & McClamroch (2010) geometric attitude tracking;
 * :class:`AdaptiveGeometric`: geometric tracking with on-line estimation of the inertia (unknown payloads);
 * :class:`INDI`: incremental nonlinear dynamic inversion (Smeur, Chu & de Croon 2016) with an attitude loop on SO(3);
+* :class:`MPC`: linear MPC on the paper's moving operating point, offset-free, the torque limit a constraint (OSQP);
 * :class:`ZeroTorque`: the trivial entrant.
 
 ``python -m baselines.reproduce`` reruns the paper's Sims 1-4 and writes figures and a report;
@@ -16,6 +17,7 @@ from baselines.base import Controller, split_obs
 from baselines.euler_pd import EulerPD
 from baselines.geometric import GeometricLee
 from baselines.indi import INDI
+from baselines.mpc import MPC
 from baselines.pd_compensator import PDCompensator, linearized_closed_loop
 from baselines.trivial import ZeroTorque
 
@@ -28,5 +30,6 @@ __all__ = [
     "GeometricLee",
     "AdaptiveGeometric",
     "INDI",
+    "MPC",
     "ZeroTorque",
 ]

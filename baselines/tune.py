@@ -9,7 +9,8 @@ Usage::
 
 Options: ``--suite FILE`` (default: the packaged suite, :data:`quad_env.benchmark.DEFAULT_SUITE`), ``--controller
 NAME ...`` (a key of :data:`CONTROLLERS`: ``pd_compensator``, ``geometric``, ``adaptive``, ``pd_integral``,
-``pd_observer``, ``pd_observer_filtered``, ``geometric_integral``, ``geometric_observer``, ``indi``, ``pd_scheduled``;
+``pd_observer``, ``pd_observer_filtered``, ``geometric_integral``, ``geometric_observer``, ``indi``, ``mpc``,
+``pd_scheduled``;
 default every one whose untuned entrant the suite has, tuned one after the other in one process), ``--tasks NAME
 ...`` (default every task of the suite), ``--episodes N`` (default 8), ``--steps N`` (default 500), ``--budget
 EVALS`` (default 60), ``--seed-offset S`` (default 0), ``--out DIR`` (default ``results/tuned`` of the working
@@ -103,6 +104,9 @@ controller (file name)    gain                   published   bounds         mean
                           ``filter_cutoff``      40          [4, 150]       the increment's low-pass (rad/s)
                           ``actuator_...``       0.02        [0.002, 0.1]   ``actuator_time_constant`` (s)
                           ``yaw_authority``      0.03        [0.005, 0.1]   the command's yaw clip (N m)
+``mpc``                   ``eta`` (rad/s)        8           [2, 40]        the weights' natural frequency
+                          ``xi``                 1           [0.71, 3]      their damping (>= 1/sqrt 2)
+                          observer               4, bounds   as above       as ``pd_observer``
 ``pd_scheduled``          ``eta_high`` (rad/s)   24          [8, 60]        gain at no measured noise
                           ``eta_low`` (rad/s)    6           [2, 16]        gain at high noise
                           ``xi``                 1           [0.3, 3]       damping ratio
@@ -316,118 +320,57 @@ class ControllerSpec:
     gains: tuple[Gain, ...]
 
 
-CONTROLLERS: dict[str, ControllerSpec] = {
-    "pd_compensator": ControllerSpec(
-        "pd_compensator",
-        "baselines.pd_compensator:PDCompensator",
-        "pd_paper",
-        "pd_tuned",
-        (Gain("eta", 2.0, 40.0, "rad/s"), Gain("xi", 0.3, 3.0)),
-    ),
-    "geometric": ControllerSpec(
-        "geometric",
-        "baselines.geometric:GeometricLee",
-        "geometric",
-        "geometric_tuned",
-        (Gain("k_R", 1.0, 100.0, "N m"), Gain("k_Omega", 0.3, 30.0, "N m s")),
-    ),
-    "adaptive": ControllerSpec(
-        "adaptive",
-        "baselines.adaptive:AdaptiveGeometric",
-        "adaptive",
-        "adaptive_tuned",
-        (Gain("c", 1.0, 40.0, "1/s"), Gain("k_s", 1.0, 40.0, "1/s"), Gain("gamma", 0.05, 20.0, "kg m^2 s^2")),
-    ),
-    # The variants that reject constant disturbances (baselines.integral): their bounds are searched too, per axis
-    # group; and the noise-scheduled PD.
-    "pd_integral": ControllerSpec(
-        "pd_integral",
-        "baselines.pd_compensator:PDCompensator",
-        "pd_integral",
-        "pd_integral_tuned",
-        (
-            Gain("eta", 2.0, 40.0, "rad/s"),
-            Gain("xi", 0.3, 3.0),
-            Gain("ki", 0.5, 40.0, "1/s"),
-            *_bounds("integral_bound"),
+PD_GAINS = (Gain("eta", 2.0, 40.0, "rad/s"), Gain("xi", 0.3, 3.0))
+GEOMETRIC_GAINS = (Gain("k_R", 1.0, 100.0, "N m"), Gain("k_Omega", 0.3, 30.0, "N m s"))
+INTEGRAL_GAINS = (Gain("ki", 0.5, 40.0, "1/s"), *_bounds("integral_bound"))
+OBSERVER_GAINS = (Gain("observer_bandwidth", 0.5, 50.0, "rad/s"), *_bounds("observer_bound"))
+"""The gains of the laws and of their options (:mod:`baselines.integral`), shared by the controllers below."""
+
+_PD, _GEOMETRIC = "baselines.pd_compensator:PDCompensator", "baselines.geometric:GeometricLee"
+
+
+def _spec(name: str, policy: str, published: str, tuned: str, *gains: Gain) -> tuple[str, ControllerSpec]:
+    return name, ControllerSpec(name, policy, published, tuned, gains)
+
+
+CONTROLLERS: dict[str, ControllerSpec] = dict(
+    [
+        _spec("pd_compensator", _PD, "pd_paper", "pd_tuned", *PD_GAINS),
+        _spec("geometric", _GEOMETRIC, "geometric", "geometric_tuned", *GEOMETRIC_GAINS),
+        _spec(
+            "adaptive", "baselines.adaptive:AdaptiveGeometric", "adaptive", "adaptive_tuned",
+            Gain("c", 1.0, 40.0, "1/s"), Gain("k_s", 1.0, 40.0, "1/s"), Gain("gamma", 0.05, 20.0, "kg m^2 s^2"),
         ),
-    ),
-    "pd_observer": ControllerSpec(
-        "pd_observer",
-        "baselines.pd_compensator:PDCompensator",
-        "pd_observer",
-        "pd_observer_tuned",
-        (
-            Gain("eta", 2.0, 40.0, "rad/s"),
-            Gain("xi", 0.3, 3.0),
-            Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
-            *_bounds("observer_bound"),
+        # The variants that reject constant disturbances (baselines.integral): their bounds are searched too, per
+        # axis group; INDI, MPC and the noise-scheduled PD.
+        _spec("pd_integral", _PD, "pd_integral", "pd_integral_tuned", *PD_GAINS, *INTEGRAL_GAINS),
+        _spec("pd_observer", _PD, "pd_observer", "pd_observer_tuned", *PD_GAINS, *OBSERVER_GAINS),
+        _spec(
+            "pd_observer_filtered", _PD, "pd_observer_filtered", "pd_observer_filtered_tuned",
+            *PD_GAINS, *OBSERVER_GAINS, *FILTER_GAINS,
         ),
-    ),
-    "pd_observer_filtered": ControllerSpec(
-        "pd_observer_filtered",
-        "baselines.pd_compensator:PDCompensator",
-        "pd_observer_filtered",
-        "pd_observer_filtered_tuned",
-        (
-            Gain("eta", 2.0, 40.0, "rad/s"),
-            Gain("xi", 0.3, 3.0),
-            Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
-            *_bounds("observer_bound"),
-            *FILTER_GAINS,
+        _spec(
+            "geometric_integral", _GEOMETRIC, "geometric_integral", "geometric_integral_tuned",
+            *GEOMETRIC_GAINS, *INTEGRAL_GAINS,
         ),
-    ),
-    "geometric_integral": ControllerSpec(
-        "geometric_integral",
-        "baselines.geometric:GeometricLee",
-        "geometric_integral",
-        "geometric_integral_tuned",
-        (
-            Gain("k_R", 1.0, 100.0, "N m"),
-            Gain("k_Omega", 0.3, 30.0, "N m s"),
-            Gain("ki", 0.5, 40.0, "1/s"),
-            *_bounds("integral_bound"),
+        _spec(
+            "geometric_observer", _GEOMETRIC, "geometric_observer", "geometric_observer_tuned",
+            *GEOMETRIC_GAINS, *OBSERVER_GAINS,
         ),
-    ),
-    "geometric_observer": ControllerSpec(
-        "geometric_observer",
-        "baselines.geometric:GeometricLee",
-        "geometric_observer",
-        "geometric_observer_tuned",
-        (
-            Gain("k_R", 1.0, 100.0, "N m"),
-            Gain("k_Omega", 0.3, 30.0, "N m s"),
-            Gain("observer_bandwidth", 0.5, 50.0, "rad/s"),
-            *_bounds("observer_bound"),
-        ),
-    ),
-    "indi": ControllerSpec(
-        "indi",
-        "baselines.indi:INDI",
-        "indi",
-        "indi_tuned",
-        (
-            Gain("eta", 2.0, 40.0, "rad/s"),
-            Gain("xi", 0.3, 3.0),
+        _spec(
+            "indi", "baselines.indi:INDI", "indi", "indi_tuned", *PD_GAINS,
             Gain("filter_cutoff", 4.0, 150.0, "rad/s", factor=2.0),
             Gain("actuator_time_constant", 0.002, 0.1, "s", factor=2.0),
             Gain("yaw_authority", 0.005, 0.1, "N m", factor=2.0),
         ),
-    ),
-    "pd_scheduled": ControllerSpec(
-        "pd_scheduled",
-        "baselines.scheduled:ScheduledPD",
-        "pd_scheduled",
-        "pd_scheduled_tuned",
-        (
-            Gain("eta_high", 8.0, 60.0, "rad/s"),
-            Gain("eta_low", 2.0, 16.0, "rad/s"),
-            Gain("xi", 0.3, 3.0),
-            Gain("attitude_noise_ref", 1e-4, 1e-2, "rad"),
-            Gain("rate_noise_ref", 4e-4, 4e-2, "rad/s"),
+        _spec("mpc", "baselines.mpc:MPC", "mpc", "mpc_tuned", PD_GAINS[0], Gain("xi", 0.71, 3.0), *OBSERVER_GAINS),
+        _spec(
+            "pd_scheduled", "baselines.scheduled:ScheduledPD", "pd_scheduled", "pd_scheduled_tuned",
+            Gain("eta_high", 8.0, 60.0, "rad/s"), Gain("eta_low", 2.0, 16.0, "rad/s"), Gain("xi", 0.3, 3.0),
+            Gain("attitude_noise_ref", 1e-4, 1e-2, "rad"), Gain("rate_noise_ref", 4e-4, 4e-2, "rad/s"),
         ),
-    ),
-}
+    ]
+)  # fmt: skip
 
 
 # -- seeds and objective ---------------------------------------------------------------------------------------------

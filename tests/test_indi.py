@@ -14,6 +14,7 @@ from baselines.indi import INDI, ButterworthLowPass
 from quad_env import inertia
 from quad_env.evaluation import episode_metrics, rollout
 from quad_env.vector_env import QuadSO3TrackVectorEnv
+from tests.test_integral import hold_task
 
 SEED = 71_000
 DT = 0.01
@@ -115,16 +116,6 @@ def test_the_actuator_model_lags_the_command():
 
 
 # -- closed loop -----------------------------------------------------------------------------------------------------
-
-
-def hold_task(bias):
-    """A constant attitude at the identity from rest, no noise, a constant disturbance of ``bias`` N m."""
-    return {
-        "preset": "nominal",
-        "initial": {"angle": [0.0, 0.0], "rate": [0.0, 0.0]},
-        "reference": {"kind": "hold", "params": {}},
-        "disturbance": {"constant": [bias, bias]},
-    }
 
 
 @pytest.mark.parametrize("order", [1, 2])

@@ -62,7 +62,7 @@ def test_event_tasks_have_their_event_in_every_episode(name):
         assert np.all(np.isinf(info[other])), other
 
 
-@pytest.mark.parametrize(("suite", "tuned", "count"), [(V3, "tuned_v3", 10), (V2, "tuned_v2", 8)], ids=["v3", "v2"])
+@pytest.mark.parametrize(("suite", "tuned", "count"), [(V3, "tuned_v3", 11), (V2, "tuned_v2", 8)], ids=["v3", "v2"])
 def test_every_entrant_is_shipped(suite, tuned, count):
     """Every entrant's policy imports and every kwargs_file is package data (the suite's tuned directory), so the
     default leaderboard runs every entrant of the suite."""
@@ -71,7 +71,8 @@ def test_every_entrant_is_shipped(suite, tuned, count):
     for e in suite.entrants:
         assert callable(benchmark.resolve(e.policy, e.name))
         assert benchmark.effective_kwargs(e, suite.directory) is not None
-    assert {e.name for e in suite.entrants if e.privileged} == {"pd_true_inertia"} and suite.reference == "pd_paper"
+    privileged = {"pd_true_inertia", "mpc_true_inertia"} if suite is V3 else {"pd_true_inertia"}
+    assert {e.name for e in suite.entrants if e.privileged} == privileged and suite.reference == "pd_paper"
 
 
 def test_the_tuned_files_of_v3_are_v3s_with_their_command():
@@ -83,7 +84,8 @@ def test_the_tuned_files_of_v3_are_v3s_with_their_command():
         if e.kwargs_file is None:
             continue
         meta = read_metadata(V3.directory / e.kwargs_file)
-        assert meta["suite"]["digest"] == V3.digest() and meta["kwargs_file_of"] == e.name, e.name
+        assert meta["suite"]["digest"] == V3.digest(), e.name
+        assert meta["kwargs_file_of"] == e.name or e.privileged, e.name  # (a privileged twin shares its file)
         assert meta["command"].startswith("python -m baselines.tune --suite v3"), e.name
         assert all(lo in TUNING_SEEDS and hi in TUNING_SEEDS for lo, hi in meta["seeds"].values()), e.name
         if "integral" in e.name or "observer" in e.name:

@@ -187,6 +187,16 @@ entrants:
     kwargs: {}
     kwargs_file: tuned_v3/indi.yaml
 
+  # Linear MPC on the paper's moving operating point (baselines.mpc): the linearization of eqs 45-50 at each step,
+  # a horizon of 10 steps, the torque limit as a constraint (OSQP), the observer's estimate as a known input.
+  - name: mpc
+    policy: baselines.mpc:MPC
+    kwargs: {horizon: 10, eta: 8.0, xi: 1.0, observer_bandwidth: 4.0, observer_bound: [0.1, 0.1, 0.01]}
+  - name: mpc_tuned
+    policy: baselines.mpc:MPC
+    kwargs: {}
+    kwargs_file: tuned_v3/mpc.yaml
+
   # The noise-scheduled PD (baselines.scheduled): the paper's law with its gain moved between eta_high and eta_low
   # on the sensor noise it measures, episode by episode: the hand-written rule a learned controller must beat.
   - name: pd_scheduled
@@ -202,10 +212,15 @@ entrants:
     policy: baselines.trivial:ZeroTorque
     kwargs: {}
 
-  # Privileged: the paper's law with the plant's true inertia; not ranked.
+  # Privileged: the paper's law, and the tuned MPC, with the plant's true inertia; not ranked.
   - name: pd_true_inertia
     policy: baselines.pd_compensator:PDCompensator
     kwargs: {eta: 8.0, xi: 1.0, use_true_inertia: true}
+    privileged: true
+  - name: mpc_true_inertia
+    policy: baselines.mpc:MPC
+    kwargs: {use_true_inertia: true}
+    kwargs_file: tuned_v3/mpc.yaml
     privileged: true
 
 # --- Oracle ----------------------------------------------------------------------------------------------------------
