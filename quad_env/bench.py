@@ -138,7 +138,7 @@ def controller_cost(entrant: str, suite: str, num_envs: int, seconds: float) -> 
     """Env steps/s of one control step of a suite entrant (``policy(obs)`` on a batch of ``num_envs`` observations of
     the suite's first task, as the leaderboard builds it; the env does not step), and the entrant's policy."""
     from quad_env.benchmark import effective_kwargs, load_suite, prepare
-    from quad_env.benchmark.runner import _make_env
+    from quad_env.benchmark.runner import task_env
 
     s = load_suite(suite)
     found = [e for e in s.entrants if e.name == entrant]
@@ -147,7 +147,7 @@ def controller_cost(entrant: str, suite: str, num_envs: int, seconds: float) -> 
     kwargs = effective_kwargs(found[0], s.directory)
     if kwargs is None:
         raise SystemExit(f"python -m quad_env.bench: error: entrant {entrant!r}: its kwargs_file does not exist")
-    env = _make_env(s, s.tasks[0], found[0].privileged, num_envs)
+    env = task_env(s, s.tasks[0], found[0].privileged, num_envs)
     obs, _ = env.reset(seed=0)
     policy = prepare(found[0], kwargs).make(env)
 

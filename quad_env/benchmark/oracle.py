@@ -40,10 +40,10 @@ from typing import Any
 import numpy as np
 
 from quad_env.benchmark.entrants import prepare
+from quad_env.benchmark.runner import machine_info, task_env
 from quad_env.benchmark.schema import DEFAULT_SUITE, LeaderboardError, OracleSpec, PolicyEntrant, Suite, load_suite
 from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
 from quad_env.files import write_atomic
-from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 __all__ = ["FORMAT", "compute", "data_path", "entrant_record", "load", "main", "problem"]
 
@@ -59,9 +59,9 @@ def data_path(suite: Suite) -> Path:
 
 
 def _fly(suite: Suite, task: Any, policy: str, kwargs: dict[str, Any], episodes: int) -> tuple[dict, np.ndarray, float]:
-    """One setting on one task: the per-episode metrics, the error function ``(T, N)`` (2 after a failure, as the
-    metrics count it) and the control step."""
-    env = QuadSO3TrackVectorEnv(num_envs=episodes, task=task.task, max_episode_steps=suite.episode_steps, **task.env)
+    """One setting on one task, flown as the leaderboard flies an entrant: the per-episode metrics, the error
+    function ``(T, N)`` (2 after a failure, as the metrics count it) and the control step."""
+    env = task_env(suite, task, False, episodes)
     try:
         make = prepare(PolicyEntrant(name="oracle", policy=policy, kwargs=kwargs), kwargs).make
         r = rollout(env, make(env), seed=suite.task_seed(task))
@@ -78,8 +78,6 @@ def compute(
 ) -> dict[str, Any]:
     """The oracle's data document for ``suite`` (every task, or those named), its full ``episodes`` per task.
     ``progress(done, total, text)`` is called after each setting."""
-    from quad_env.benchmark.runner import machine_info
-
     spec = _spec(suite)
     settings = spec.combinations()
     chosen = [t for t in suite.tasks if tasks is None or t.name in tasks]
@@ -89,7 +87,8 @@ def compute(
         for task in chosen:
             metrics, e, dt = _fly(suite, task, spec.policy, kwargs, suite.episodes)
             if task.name not in best:
-                best[task.name] = {"metrics": metrics, "e": e, "dt": dt, "setting": np.zeros(suite.episodes, int)}
+                best[task.name] = {"metrics": metrics, "e": e, "dt": dt, "setting": np.zeros(suite.episodes, int),
+                                   "seed": suite.task_seed(task)}  # fmt: skip
                 continue
             b = best[task.name]
             better = metrics["iae"] < b["metrics"]["iae"]  # (strict: the earlier setting keeps a tie)
@@ -108,7 +107,7 @@ def compute(
         "transient": suite.transient,
         "tasks": {
             name: {
-                "seed": suite.task_seed(next(t for t in chosen if t.name == name)),
+                "seed": b["seed"],
                 "dt": b["dt"],
                 "episodes": {m: [float(v) for v in b["metrics"][m]] for m in METRICS},
                 "setting": [int(s) for s in b["setting"]],

@@ -56,6 +56,7 @@ __all__ = [
     "read_results",
     "results_header",
     "run_settings",
+    "task_env",
     "write_outputs",
 ]
 
@@ -78,7 +79,9 @@ class EvaluationInterrupted(KeyboardInterrupt):
         self.doc, self.errors = doc, errors
 
 
-def _make_env(suite: Suite, task: TaskSpec, privileged: bool, episodes: int) -> QuadSO3TrackVectorEnv:
+def task_env(suite: Suite, task: TaskSpec, privileged: bool, episodes: int) -> QuadSO3TrackVectorEnv:
+    """The vector env of a suite task as every entrant flies it: ``episodes`` envs, the suite's episode length, the
+    task's env kwargs, the privileged observation if ``privileged``."""
     return QuadSO3TrackVectorEnv(
         num_envs=episodes,
         task=task.task,
@@ -131,7 +134,7 @@ def _jsonable(x: Any) -> Any:
 def evaluate_pair(suite: Suite, task: TaskSpec, prepared: Prepared, episodes: int) -> dict[str, Any]:
     """Run one entrant on one task: aggregates, per-episode metrics, the mean error function over time."""
     start = time.perf_counter()
-    env = _make_env(suite, task, prepared.entrant.privileged, episodes)
+    env = task_env(suite, task, prepared.entrant.privileged, episodes)
     try:
         policy = prepared.make(env)
         seed = suite.task_seed(task)
@@ -152,7 +155,7 @@ def evaluate_together(
     matrix products, in a fraction of the time on small batches. Each result's ``wall_time_s`` is its share of the
     whole (the time over the number of tasks)."""
     start = time.perf_counter()
-    envs = [_make_env(suite, task, privileged, episodes) for task in tasks]
+    envs = [task_env(suite, task, privileged, episodes) for task in tasks]
     try:
         seeds = [suite.task_seed(task) for task in tasks]
         runs = rollouts(envs, make(envs), seeds)
@@ -387,7 +390,7 @@ def _oracle_row(
     one but its data file is missing or is not this suite's."""
     if suite.oracle is None:
         return None
-    from quad_env.benchmark import oracle
+    from quad_env.benchmark import oracle  # (here: the oracle module imports this one)
 
     path = oracle.data_path(suite)
     try:
@@ -455,7 +458,7 @@ def evaluate(
         prepared.append(prepare(entrant, kwargs))
     # Build every policy once before any rollout, so a bad kwarg or model fails in seconds, not after an hour.
     for p in prepared:
-        env = _make_env(suite, tasks[0], p.entrant.privileged, 1)
+        env = task_env(suite, tasks[0], p.entrant.privileged, 1)
         e = p.entrant
         what = f"model {e.model}" if isinstance(e, ModelEntrant) else f"entrant {e.name!r}"
         try:
