@@ -39,7 +39,8 @@ as the env applies it (clipped to ``max_torque``).
   state, nor a fault: a rotor that lost thrust makes ``tau_0`` an over-estimate, which the increment corrects
   only through ``J0 alpha_f`` (INDI's known sensitivity to the control effectiveness).
 * ``J0`` is the nominal inertia the law is told; only the increment uses it, so an inertia error scales the
-  increment's gain and leaves no steady error.
+  increment's gain and leaves no steady error. ``use_true_inertia=True`` (privileged observations) uses the
+  plant's ``J``: the control effectiveness ``J^-1`` of a torque exact, the suite's unranked reference for this law.
 
 Defaults: ``eta = 8`` rad/s and ``xi = 1`` (the paper's PD), ``filter_order = 2``, ``filter_cutoff = 40`` rad/s,
 ``actuator_time_constant = 0.02`` s (the ``realistic`` preset's rotor lag), ``yaw_cutoff = 2`` Hz,
@@ -57,6 +58,8 @@ import numpy as np
 from scipy import signal
 
 from baselines.base import Controller, split_obs
+from baselines.pd_compensator import inertia_from_obs
+from quad_env.core import PRIVILEGED_LAYOUT
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["INDI", "ButterworthLowPass"]
@@ -155,7 +158,8 @@ class INDI(Controller):
     Gains: ``eta`` (rad/s, > 0) and ``xi`` (> 0), the attitude loop's natural frequency and damping; the filter's
     ``filter_order`` (1 or 2) and ``filter_cutoff`` (rad/s, below ``pi / dt``); the actuator model's
     ``actuator_time_constant`` (s, >= 0; 0: ideal), ``yaw_cutoff`` (Hz, >= 0; 0: none) and ``yaw_authority`` (N m,
-    > 0, or None). ``attitude_filter``: the base class's option (a complementary
+    > 0, or None); ``use_true_inertia`` (privileged observations): the increment's inertia is the plant's ``J``.
+    ``attitude_filter``: the base class's option (a complementary
     filter before the law). Stateful: call once per step and reset on new episodes (the evaluator and
     :meth:`predict` do)."""
 
@@ -171,9 +175,13 @@ class INDI(Controller):
         actuator_time_constant: float = 0.02,
         yaw_cutoff: float = 2.0,
         yaw_authority: float | None = 0.03,
+        use_true_inertia: bool = False,
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
+        if not isinstance(use_true_inertia, bool | np.bool_):
+            raise ValueError(f"use_true_inertia must be True or False, got {use_true_inertia!r}")
+        self.use_true_inertia = bool(use_true_inertia)
         for name, value in (("eta", eta), ("xi", xi)):
             if isinstance(value, bool) or not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
@@ -213,8 +221,14 @@ class INDI(Controller):
 
     def torque(self, obs: np.ndarray) -> np.ndarray:
         """Body torque ``(N, 3)`` N m: one step of the increment (call once per step)."""
+        if self.use_true_inertia and obs.shape[1] < PRIVILEGED_LAYOUT["J"].stop:
+            raise ValueError(f"use_true_inertia=True needs privileged observations, got dim {obs.shape[1]}")
         alpha = self.alpha_cmd(obs)
         alpha_f, tau_f = self.increments.update(split_obs(obs)["Omega"], self.dt)
-        tau = np.clip(tau_f + np.einsum("ij,nj->ni", self.J, alpha - alpha_f), -self.limit, self.limit)
+        if self.use_true_inertia:
+            J, spec = inertia_from_obs(np.asarray(obs, dtype=np.float64)), "nij,nj->ni"
+        else:
+            J, spec = self.J, "ij,nj->ni"
+        tau = np.clip(tau_f + np.einsum(spec, J, alpha - alpha_f), -self.limit, self.limit)
         self.increments.record(self.applied(tau))
         return tau

@@ -43,8 +43,10 @@ Per step, per env:
 
 Defaults: ``horizon = 10`` (0.1 s), ``eta = 8`` rad/s, ``xi = 1`` (the paper's), ``observer_bandwidth = 4`` rad/s
 with ``observer_bound = (0.1, 0.1, 0.01)`` N m (the suite's published observer). ``use_true_inertia=True`` (with
-privileged observations) builds the model from the plant's true inertia instead of ``J0``: the privileged
-reference of the suite.
+privileged observations) builds the model from the plant's true inertia instead of ``J0``, and
+``known_disturbance=True`` adds the true external torque acting now (``quad_env.core.PRIVILEGED_LAYOUT``) to the
+known input, ``tau_c = ... - d_ext - d_hat``, and the observer, told of it, estimates what is left (the actuator's
+shortfall, noise). Both together are the suite's privileged reference for this law.
 """
 
 from __future__ import annotations
@@ -261,8 +263,10 @@ class MPC(Controller):
     """Linear MPC on the moving operating point (module docstring).
 
     ``horizon`` (control steps, >= 1), ``eta`` (rad/s, > 0), ``xi`` (>= 1/sqrt 2): the weights; ``observer_bandwidth``
-    (rad/s, >= 0; 0: no disturbance estimate) and ``observer_bound`` (N m per axis); ``use_true_inertia``: the
-    model's inertia from the privileged observation. Stateful (the observer, the warm starts)."""
+    (rad/s, >= 0; 0: no disturbance estimate) and ``observer_bound`` (N m per axis). Privileged (``privileged=True``
+    observations): ``use_true_inertia``, the model's inertia is the plant's; ``known_disturbance``, the external
+    torque acting now is a known input, and the observer (if any) estimates what it leaves. Stateful (the observer,
+    the warm starts)."""
 
     def __init__(
         self,
@@ -275,9 +279,13 @@ class MPC(Controller):
         observer_bandwidth: float = 4.0,
         observer_bound: float | np.ndarray | None = (0.1, 0.1, 0.01),
         use_true_inertia: bool = False,
+        known_disturbance: bool = False,
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
+        for name, value in (("use_true_inertia", use_true_inertia), ("known_disturbance", known_disturbance)):
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"{name} must be True or False, got {value!r}")
         if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or not 1 <= horizon <= 200:
             raise ValueError(f"horizon must be an integer in [1, 200] control steps, got {horizon!r}")
         if isinstance(eta, bool) or not (np.isfinite(eta) and eta > 0):
@@ -285,7 +293,7 @@ class MPC(Controller):
         if isinstance(xi, bool) or not (np.isfinite(xi) and xi >= np.sqrt(0.5)):
             raise ValueError(f"xi must be finite and >= 1/sqrt(2) (a rate weight >= 0), got {xi!r}")
         self.horizon, self.eta, self.xi = int(horizon), float(eta), float(xi)
-        self.use_true_inertia = bool(use_true_inertia)
+        self.use_true_inertia, self.known_disturbance = bool(use_true_inertia), bool(known_disturbance)
         self.Q = np.diag([self.eta**4] * 3 + [2 * self.eta**2 * (2 * self.xi**2 - 1)] * 3)
         e, z = self.eta, self.xi  # the double integrator's continuous-time cost-to-go (module docstring), per step
         self.terminal = np.kron(np.array([[2 * z * e**3, e**2], [e**2, 2 * z * e]]), np.eye(3)) / self.dt
@@ -320,12 +328,19 @@ class MPC(Controller):
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape[0] != self.num_envs:
             self.reset(obs.shape[0])
+        if (self.use_true_inertia or self.known_disturbance) and obs.shape[1] < PRIVILEGED_LAYOUT["disturbance"].stop:
+            raise ValueError(
+                f"use_true_inertia and known_disturbance need privileged observations (privileged=True, dim "
+                f"{PRIVILEGED_LAYOUT['disturbance'].stop}), got dim {obs.shape[1]}"
+            )
         o = split_obs(obs)
         A, B, x, J0 = self.model(obs)
         Omega = o["Omega"]
         tau_c = np.einsum("nij,nj->ni", J0, o["Omega_d_dot"]) + np.cross(Omega, np.einsum("nij,nj->ni", J0, Omega))
+        external = obs[:, PRIVILEGED_LAYOUT["disturbance"]] if self.known_disturbance else 0.0
         if self.observer is not None:
             tau_c = tau_c - self.observer.update(J0, Omega)
+        tau_c = tau_c - external
         Ad, Bd = discretize(A, B, self.dt)
         J0_inv = np.linalg.inv(J0)
         R = np.swapaxes(J0_inv, 1, 2) @ J0_inv
@@ -346,6 +361,6 @@ class MPC(Controller):
             V[i] = solution
         self.solvers.last = V.copy()
         tau = tau_c + V[:, :3]
-        if self.observer is not None:
-            self.observer.record(self.applied(tau))
+        if self.observer is not None:  # (with known_disturbance the observer estimates what the external torque leaves)
+            self.observer.record(self.applied(tau) + external)
         return tau

@@ -67,7 +67,7 @@ _SYM = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))  # (xx, yy, 
 
 
 def inertia_from_obs(obs: np.ndarray) -> np.ndarray:
-    """The true inertia ``(N, 3, 3)`` kg m^2 from privileged observations ``(N, 27)``."""
+    """The true inertia ``(N, 3, 3)`` kg m^2 from privileged observations ``(N, >= 21)``."""
     obs = np.asarray(obs, dtype=np.float64)
     flat = obs[:, PRIVILEGED_LAYOUT["J"]]
     J = np.zeros((obs.shape[0], 3, 3))
@@ -193,7 +193,7 @@ class PDCompensator(Controller):
         if self.use_true_inertia:
             if obs.shape[1] < PRIVILEGED_LAYOUT["J"].stop:
                 raise ValueError(
-                    f"use_true_inertia=True needs privileged observations (dim >= 27), got dim {obs.shape[1]}"
+                    f"use_true_inertia=True needs privileged observations (dim >= 21), got dim {obs.shape[1]}"
                 )
             J0 = inertia_from_obs(obs)  # (N, 3, 3)
         else:

@@ -37,7 +37,7 @@ OMEGA_D_DOT_BOUND = 100.0
 J_BOUND, J_DOT_BOUND = 2.0, 10.0
 """Bounds (kg m^2, kg m^2/s) of the privileged inertia entries: J0 * 2 + any payload stays below."""
 
-_PRIVILEGED = ("J", "J_dot")
+_PRIVILEGED = ("J", "J_dot", "disturbance")
 
 OBS_LAYOUT: dict[str, slice] = {
     name: slice(f.start, f.stop) for name, f in OBS._asdict().items() if name not in _PRIVILEGED
@@ -49,8 +49,9 @@ branch nearest zeta_d), ``Omega`` (rad/s), ``zeta_d`` (rad), ``Omega_d`` (rad/s,
 PRIVILEGED_LAYOUT: dict[str, slice] = {
     name: slice(f.start, f.stop) for name, f in OBS._asdict().items() if name in _PRIVILEGED
 }
-"""Extra observation entries with ``privileged=True``: ``J`` (kg m^2, true plant inertia, xx yy zz xy xz yz) and
-``J_dot`` (kg m^2/s)."""
+"""Extra observation entries with ``privileged=True``: ``J`` (kg m^2, true plant inertia, xx yy zz xy xz yz),
+``J_dot`` (kg m^2/s) and ``disturbance`` (N m, the external torque, ``quad_env.tasks.Disturbance``, acting at
+the observation's time)."""
 
 NOISE_CHUNK = 128
 """White sensor noise is drawn per env in chunks of this many control steps (same draws for any batch size)."""
@@ -59,6 +60,9 @@ GRAVITY = 9.81  # m/s^2
 
 MAX_TORQUE = 100.0
 """Largest torque limit (N m per axis) an env accepts: far above any quadrotor's (the default is 2 N m)."""
+
+EXTERNAL_TORQUE_BOUND = 2 * MAX_TORQUE
+"""Bound (N m) on each component of the privileged external torque in the observation."""
 
 MAX_REWARD_WEIGHT = 1e6
 """Largest reward weight accepted."""
@@ -179,7 +183,7 @@ class TrackingCore:
         self.reward_weights = reward_weights if reward_weights is not None else RewardWeights()
         self.privileged = flag("privileged", privileged)
         self.max_episode_steps = max_episode_steps
-        self.obs_dim = OBS.J_dot.stop if privileged else OBS.J.start
+        self.obs_dim = OBS.disturbance.stop if privileged else OBS.J.start
         self.obs_low, self.obs_high = self._obs_bounds()
         self._weights = np.array([getattr(self.reward_weights, name) for name in layout.REWARD_WEIGHTS._fields])
         self.set_task(task)
@@ -288,6 +292,7 @@ class TrackingCore:
             "Omega_d_dot": OMEGA_D_DOT_BOUND,
             "J": J_BOUND,
             "J_dot": J_DOT_BOUND,
+            "disturbance": EXTERNAL_TORQUE_BOUND,
         }
         for name, f in OBS._asdict().items():
             if f.stop <= self.obs_dim:

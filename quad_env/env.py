@@ -81,7 +81,7 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
     | 0-2   | torque x, y, z  | -1  | 1   | max_torque N m   |
 
     ## Observation Space
-    ``Box(low, high, (15,), float32)`` (27 with ``privileged=True``); everything a model-based controller needs.
+    ``Box(low, high, (15,), float32)`` (30 with ``privileged=True``); everything a model-based controller needs.
     Values are clipped to the bounds, which only a diverging episode (terminated) can reach.
 
     | index | observation                                                       | bound (abs)   | unit     |
@@ -93,6 +93,7 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
     | 12-14 | ``dOmega_d/dt`` (exact, the feedforward of eq 57)                 | 100           | rad/s^2  |
     | 15-20 | privileged only: true ``J`` (xx, yy, zz, xy, xz, yz)              | 2             | kg m^2   |
     | 21-26 | privileged only: true ``dJ/dt`` (same order)                      | 10            | kg m^2/s |
+    | 27-29 | privileged only: the external torque acting now                   | 200           | N m      |
 
     The inertia that controllers may use is ``env.unwrapped.nominal_inertia`` (``nominal_factor * J0``; see
     :mod:`quad_env.tasks`), never the plant's.

@@ -187,6 +187,23 @@ def test_observation_contents():
     assert QuadSO3TrackEnv().observation_space.shape == (15,)  # privileged is off by default
 
 
+def test_the_privileged_external_torque_is_the_disturbance_acting_now():
+    """``disturbance``: the task's external torque at the observation's time (``quad_env.dynamics``' reference
+    formula, float32), from the reset on; 0 where the task has none."""
+    env = QuadSO3TrackVectorEnv(num_envs=4, task="real", privileged=True)
+    obs, _ = env.reset(seed=3)
+    core, sl = env.core, PRIVILEGED_LAYOUT["disturbance"]
+    for step in range(40):
+        expected = dynamics.disturbance_torque(core.time, core.disturbance, core.task.disturbance.impulse_duration)
+        np.testing.assert_allclose(obs[:, sl], expected, rtol=1e-6, atol=1e-9)
+        if step == 0:
+            assert np.abs(expected).min() > 0  # (the task has a disturbance)
+        obs, *_ = env.step(np.zeros((4, 3), dtype=np.float32))
+    quiet = QuadSO3TrackVectorEnv(num_envs=2, task="nominal", privileged=True)
+    obs, _ = quiet.reset(seed=3)
+    assert np.array_equal(quiet.step(np.zeros((2, 3), dtype=np.float32))[0][:, sl], np.zeros((2, 3)))
+
+
 def test_action_is_clipped_and_scaled_and_nan_rejected():
     env = QuadSO3TrackEnv(task="nominal", max_torque=(1.0, 2.0, 3.0))
     env.reset(seed=0)

@@ -159,6 +159,21 @@ def test_on_an_ideal_plant_it_tracks_as_the_ideal_inversion(scale):
     assert not indi.terminated.any()
 
 
+def test_with_the_true_inertia_a_heavier_plant_tracks_as_the_ideal_inversion():
+    """``use_true_inertia`` (privileged): the increment's gain is right again on a plant 25% heavier than J0, so
+    each episode's IAE is within 2% of the ideal inversion's (as with J0 = J above); without privileged
+    observations it raises, naming the option."""
+    task = {"preset": "nominal", "inertia_scale": [1.25, 1.25]}
+    env = QuadSO3TrackVectorEnv(num_envs=8, task=task, max_episode_steps=1000, privileged=True)
+    indi = rollout(env, INDI.from_env(env, use_true_inertia=True, **IDEAL), seed=SEED)
+    J0 = env.core.nominal_inertia
+    ideal = IdealInversion(1.25 * J0, J0, max_torque=env.core.max_torque, dt=env.core.control_dt, **IDEAL)
+    ratio = episode_metrics(indi)["iae"] / episode_metrics(rollout(env, ideal, seed=SEED))["iae"]
+    assert np.all(np.abs(ratio - 1) < 0.02), ratio
+    with pytest.raises(ValueError, match="use_true_inertia=True needs privileged observations"):
+        INDI(inertia.J0, use_true_inertia=True).torque(np.zeros((2, 15)))
+
+
 def test_yaw_is_limited_to_its_authority_and_the_model_sees_the_limit():
     """The command is clipped to yaw_authority about yaw, so the torque the model records is one the rotors can
     produce (else the increment winds up: the measured acceleration never reaches the command)."""

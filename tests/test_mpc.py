@@ -154,6 +154,24 @@ def test_bad_options_raise_naming_the_field(kwargs, match):
 
 
 def test_the_privileged_model_needs_the_privileged_observation():
-    ctrl = MPC(inertia.J0, use_true_inertia=True)
-    with pytest.raises(ValueError, match="use_true_inertia=True needs privileged observations"):
-        ctrl.torque(np.zeros((2, 15)))
+    for option in ("use_true_inertia", "known_disturbance"):
+        ctrl = MPC(inertia.J0, **{option: True})
+        with pytest.raises(ValueError, match="use_true_inertia and known_disturbance need privileged observations"):
+            ctrl.torque(np.zeros((2, 15)))
+    with pytest.raises(ValueError, match="known_disturbance must be True or False"):
+        MPC(inertia.J0, known_disturbance="yes")
+
+
+def test_a_known_disturbance_is_cancelled_without_an_observer():
+    """The privileged external torque as the known input: no steady error under a constant torque with no
+    observer (after 5 s below 1e-9 rad, as the observer's), and the same torques as the nominal MPC without the
+    disturbance where there is none (the privileged entries change nothing else)."""
+    env = QuadSO3TrackVectorEnv(num_envs=4, task=hold_task(0.05), max_episode_steps=500, privileged=True)
+    r = rollout(env, MPC.from_env(env, observer_bandwidth=0.0, known_disturbance=True), seed=SEED)
+    assert np.all(r.geodesic_angle[-1] < 1e-9)
+    quiet = {"preset": "nominal", "initial": {"angle": [0.1, 0.2], "rate": [0.0, 0.1]}}
+    plain = QuadSO3TrackVectorEnv(num_envs=4, task=quiet, max_episode_steps=100)
+    privileged = QuadSO3TrackVectorEnv(num_envs=4, task=quiet, max_episode_steps=100, privileged=True)
+    a = rollout(plain, MPC.from_env(plain), seed=SEED)
+    b = rollout(privileged, MPC.from_env(privileged, known_disturbance=True), seed=SEED)
+    np.testing.assert_array_equal(a.torque, b.torque)

@@ -14,7 +14,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from train.policies import ActorMask, AsymmetricActorCriticPolicy, pad_critic_inputs
 from train.sb3_vec import make_sb3_vec_env
 
-ACTOR_DIM, OBS_DIM = 15, 27  # quad_env's observation, and with privileged=True (J, J_dot appended)
+ACTOR_DIM, OBS_DIM = 15, 30  # quad_env's observation, and with privileged=True (J, J_dot, disturbance appended)
 
 
 def _policy(obs_dim=OBS_DIM, actor_dim=ACTOR_DIM, **kwargs) -> AsymmetricActorCriticPolicy:

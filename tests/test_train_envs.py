@@ -263,7 +263,7 @@ def test_staggered_under_residual_wrapper_extends_final_obs():
 
 
 def test_critic_layout_from_list():
-    assert CRITIC_DIM == sum(size for _, size in CRITIC_FEATURES) == 16
+    assert CRITIC_DIM == sum(size for _, size in CRITIC_FEATURES) == 17
     assert [name for name, _ in CRITIC_FEATURES] == list(CRITIC_LAYOUT)
     stops = [s.stop for s in CRITIC_LAYOUT.values()]
     assert stops == list(np.cumsum([size for _, size in CRITIC_FEATURES]))
@@ -370,17 +370,18 @@ def test_critic_moves_privileged_entries():
         return CriticFeatures(ResidualActionWrapper(venv, include_base_action=True, history=1), move_privileged=move)
 
     moved, kept = stack(True), stack(False)
-    assert moved.actor_dim == RAW + 3 + 6 and moved.privileged_dim == 12
-    assert kept.actor_dim == RAW + 12 + 3 + 6 and kept.privileged_dim == 0
-    priv = np.r_[PRIVILEGED_LAYOUT["J"], PRIVILEGED_LAYOUT["J_dot"]]
-    assert priv.tolist() == list(range(RAW, RAW + 12))
+    P = 15  # J, J_dot and the external torque
+    assert moved.actor_dim == RAW + 3 + 6 and moved.privileged_dim == P
+    assert kept.actor_dim == RAW + P + 3 + 6 and kept.privileged_dim == 0
+    priv = np.r_[PRIVILEGED_LAYOUT["J"], PRIVILEGED_LAYOUT["J_dot"], PRIVILEGED_LAYOUT["disturbance"]]
+    assert priv.tolist() == list(range(RAW, RAW + P))
     a, _ = moved.reset(seed=3)
     b, _ = kept.reset(seed=3)
     finals = 0
     for t in range(32):
-        actor = np.concatenate([b[:, :RAW], b[:, RAW + 12 : kept.actor_dim]], axis=1)
+        actor = np.concatenate([b[:, :RAW], b[:, RAW + P : kept.actor_dim]], axis=1)
         np.testing.assert_array_equal(a[:, : moved.actor_dim], actor)
-        np.testing.assert_array_equal(a[:, moved.actor_dim : moved.actor_dim + 12], b[:, priv])
+        np.testing.assert_array_equal(a[:, moved.actor_dim : moved.actor_dim + P], b[:, priv])
         np.testing.assert_array_equal(a[:, -CRITIC_DIM:], b[:, -CRITIC_DIM:])
         assert moved.observation_space.contains(a)
         act = actions(1, 3, seed=t)[0]
@@ -389,7 +390,7 @@ def test_critic_moves_privileged_entries():
         for i in np.flatnonzero(info_a.get("_final_obs", np.zeros(3, bool))):
             fa, fb = info_a["final_obs"][i], info_b["final_obs"][i]
             np.testing.assert_array_equal(fa[:RAW], fb[:RAW])
-            np.testing.assert_array_equal(fa[moved.actor_dim : moved.actor_dim + 12], fb[priv])
+            np.testing.assert_array_equal(fa[moved.actor_dim : moved.actor_dim + P], fb[priv])
             np.testing.assert_array_equal(fa[-CRITIC_DIM:], fb[-CRITIC_DIM:])
             finals += 1
     assert finals == 3  # the time limit

@@ -22,7 +22,7 @@ stay at their initial values). ``PPO.save``/``PPO.load`` keep ``actor_dim`` in `
 ``save``/``load`` through :meth:`~AsymmetricActorCriticPolicy._get_constructor_parameters`.
 
 Deploying the actor on an env without the privileged entries: :func:`pad_critic_inputs` appends zeros to its
-observation (any value gives the same action), so ``model.predict(pad_critic_inputs(obs, 27))`` works on a
+observation (any value gives the same action), so ``model.predict(pad_critic_inputs(obs, 30))`` works on a
 15-entry observation.
 """
 

@@ -166,6 +166,7 @@ OBS = fields(
         ("Omega_d_dot", (3,)),  # rad/s^2, their derivative (feedforward)
         ("J", (6,)),  # kg m^2, privileged: true plant inertia (xx, yy, zz, xy, xz, yz)
         ("J_dot", (6,)),  # kg m^2/s, privileged: its time derivative
+        ("disturbance", (3,)),  # N m, privileged: the external torque acting now
     ],
 )
 """The observation vector; the entries from ``J`` on are there with ``privileged=True`` only."""
@@ -217,7 +218,7 @@ class StepConfig(NamedTuple):
     payload_release: bool  # the change lets the payload go (Omega continuous), else grasps it (J Omega conserved)
     impulse_duration: float  # s, of each disturbance pulse
     noise_on: bool  # the observation is measured with noise and bias (STATE.noise, STATE.sensor_bias)
-    privileged: bool  # the observation has the true inertia (OBS.J, OBS.J_dot)
+    privileged: bool  # the observation has the true inertia and the external torque (OBS.J on)
     max_rate: float  # rad/s, |Omega| above it terminates
     max_error_angle: float  # rad, an attitude error above it terminates (inf: never)
 

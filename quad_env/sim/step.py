@@ -7,16 +7,17 @@ observation (``OBS``), the step's results (``STEP_OUT``, ``TORQUES``, ``FLAGS``)
 
 Observation (measured; see ``quad_env.env`` for the spec): ``zeta`` (the attitude's branch nearest zeta_d),
 ``Omega``, the reference ``zeta_d``, ``Omega_d`` and ``dOmega_d/dt`` (eq 41 and its derivative), and with
-``privileged`` the true inertia and its derivative. With sensor noise the measured attitude is
-``R exp(b_R + s_R n_R)`` and the measured rate ``Omega + b_W + s_W n_W``. Reward terms (from the true state):
-``-w_tracking e`` (eq 69), ``-w_rate min(|Omega - Omega_d|^2, (2 max_rate)^2)``, ``-w_effort |clip(action)|^2``,
-``-w_termination`` on the step that terminates.
+``privileged`` the true inertia, its derivative and the external torque acting now. With sensor noise the measured
+attitude is ``R exp(b_R + s_R n_R)`` and the measured rate ``Omega + b_W + s_W n_W``. Reward terms (from the true
+state): ``-w_tracking e`` (eq 69), ``-w_rate min(|Omega - Omega_d|^2, (2 max_rate)^2)``, ``-w_effort
+|clip(action)|^2``, ``-w_termination`` on the step that terminates.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from quad_env.sim.actuators import disturbance_into
 from quad_env.sim.inertia import liquid_inertia_into, liquid_moving, liquid_phase_of
 from quad_env.sim.integrator import (
     advance_inline,
@@ -67,6 +68,7 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
     bias, noise = view(state, n, STATE.sensor_bias), view(state, n, STATE.noise)
     noise_std = view(state, n, STATE.noise_std)
     J_static, liquid = view(state, n, STATE.J_static), view(state, n, STATE.liquid)
+    disturbance = view(state, n, STATE.disturbance)
     terms = counters[COUNTERS.ref_terms]
     weights = params[PARAMS.weights.start : PARAMS.weights.stop]
     low, high = params[PARAMS.obs_low.start : PARAMS.obs_low.start + d], params[PARAMS.obs_low.start + d :]
@@ -78,6 +80,7 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
     jr, jr_dot, Rd, Rm, E = (np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)),
                              np.empty((3, 3)))  # fmt: skip
     v, zeta, J, J_dot = np.empty(3), np.empty(3), np.empty((3, 3)), np.empty((3, 3))
+    external = np.zeros(3)
     row = np.empty(obs.shape[1])
     O = OBS
     for j in range(lo, hi):
@@ -111,6 +114,10 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
             for k in range(6):
                 a, b = SYM_ROWS[k], SYM_COLS[k]
                 row[O.J.start + k], row[O.J_dot.start + k] = J[a, b], J_dot[a, b]
+            if config.disturbance_on:
+                disturbance_into(time[i], disturbance[i], config.impulse_duration, external)
+            for k in range(3):
+                row[O.disturbance.start + k] = external[k]
         for k in range(obs.shape[1]):
             x = row[k]
             x = 0.0 if np.isnan(x) else (big if x == np.inf else (-big if x == -np.inf else x))

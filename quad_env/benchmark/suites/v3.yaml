@@ -212,7 +212,8 @@ entrants:
     policy: baselines.trivial:ZeroTorque
     kwargs: {}
 
-  # Privileged: the paper's law, and the tuned MPC, with the plant's true inertia; not ranked.
+  # Privileged, not ranked: the paper's law and the tuned MPC with the plant's true inertia; the tuned MPC that
+  # knows the external torque too (its observer then estimates what is left); the tuned INDI with the true inertia.
   - name: pd_true_inertia
     policy: baselines.pd_compensator:PDCompensator
     kwargs: {eta: 8.0, xi: 1.0, use_true_inertia: true}
@@ -221,6 +222,16 @@ entrants:
     policy: baselines.mpc:MPC
     kwargs: {use_true_inertia: true}
     kwargs_file: tuned_v3/mpc.yaml
+    privileged: true
+  - name: mpc_true_plant
+    policy: baselines.mpc:MPC
+    kwargs: {use_true_inertia: true, known_disturbance: true}
+    kwargs_file: tuned_v3/mpc.yaml
+    privileged: true
+  - name: indi_true_inertia
+    policy: baselines.indi:INDI
+    kwargs: {use_true_inertia: true}
+    kwargs_file: tuned_v3/indi.yaml
     privileged: true
 
 # --- Oracle ----------------------------------------------------------------------------------------------------------
