@@ -19,6 +19,7 @@ from quad_env.schema import ConfigError  # noqa: E402
 from tests.test_train_suite import SMOKE_SCHEDULE  # noqa: E402
 from train import common, sweep  # noqa: E402
 from train.config import load_config  # noqa: E402
+from train.sweep import cli  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 BASE = REPO / "configs" / "residual.yaml"
@@ -327,7 +328,7 @@ def test_the_cli_notes_a_skipped_trial_and_refuses_a_garbled_sweep_json(tmp_path
     (trial,) = s.trials()
     fake_run(trial.run_dir(s.out), [1.0, 0.5], base=1.0)
     (trial.run_dir(s.out) / "evaluations.json").write_text("{")
-    monkeypatch.setattr(sweep, "run_sweep", lambda *args: {(trial.point_id, trial.seed): (trial.point, "TERMINATED")})
+    monkeypatch.setattr(cli, "run_sweep", lambda *args: {(trial.point_id, trial.seed): (trial.point, "TERMINATED")})
     assert sweep.main(argv) == 1
     err = capsys.readouterr().err
     assert err == (
@@ -352,8 +353,8 @@ def test_ctrl_c_in_a_sweep_ends_with_one_line(tmp_path, monkeypatch, capsys, whe
         raise KeyboardInterrupt
 
     if where == "summarize":
-        monkeypatch.setattr(sweep, "run_sweep", lambda *args: {})
-    monkeypatch.setattr(sweep, where, interrupt)
+        monkeypatch.setattr(cli, "run_sweep", lambda *args: {})
+    monkeypatch.setattr(cli, where, interrupt)
     assert sweep.main(argv) == 130
     assert capsys.readouterr().err == (
         f"interrupted: python -m train.sweep {path} --out {tmp_path / 'out'} --no-leaderboard continues the sweep\n"
