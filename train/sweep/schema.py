@@ -16,7 +16,8 @@ import pydantic
 from pydantic_core import PydanticCustomError
 
 from quad_env.schema import StrictModel
-from train.config import ALGORITHMS, SEED_RANGES
+from quad_env.seeds import seed_problem
+from train.config import ALGORITHMS
 
 __all__ = ["KINDS", "RESERVED", "AshaConfig", "Distribution", "SchedulerConfig", "SweepFile", "dotted_key_problem"]
 
@@ -110,18 +111,16 @@ class Distribution(StrictModel):
         return float(rng.uniform(lo, hi))
 
 
-def _training_seed(seed: int) -> int:
-    lo, hi = SEED_RANGES["training"]
-    if not lo <= seed <= hi:
-        raise _error(f"must lie in [{lo}, {hi}] (the training seeds)")
-    return seed
+def _seed_of(kind: str) -> pydantic.AfterValidator:
+    """The validator of a seed of ``kind`` (a key of :data:`quad_env.seeds.RANGES`)."""
 
+    def check(seed: int) -> int:
+        problem = seed_problem(seed, 1, kind)
+        if problem is not None:
+            raise _error(problem)
+        return seed
 
-def _search_seed(seed: int) -> int:
-    lo, hi = SEED_RANGES["tuning"]
-    if not lo <= seed <= hi:
-        raise _error(f"must lie in [{lo}, {hi}] (the tuning seeds)")
-    return seed
+    return pydantic.AfterValidator(check)
 
 
 def _name(name: str) -> str:
@@ -160,10 +159,10 @@ class SweepFile(StrictModel):
     name: Annotated[str, pydantic.AfterValidator(_name)] = "sweep"
     config: str  # the base training config, relative to the sweep file's directory
     algo: Literal[tuple(ALGORITHMS)] = "ppo"  # type: ignore[valid-type]
-    seeds: Annotated[list[Annotated[int, pydantic.AfterValidator(_training_seed)]], pydantic.Field(min_length=1)]
+    seeds: Annotated[list[Annotated[int, _seed_of("training")]], pydantic.Field(min_length=1)]
     search: Literal["grid", "random", "optuna"] = "grid"
     samples: Annotated[int, pydantic.Field(ge=1)] | None = None
-    search_seed: Annotated[int, pydantic.AfterValidator(_search_seed)] = 0
+    search_seed: Annotated[int, _seed_of("tuning")] = 0
     space: dict[str, Distribution] = {}
     set: dict[str, Any] = {}
     scheduler: SchedulerConfig | None = None
