@@ -173,8 +173,8 @@ def test_relative_kwargs_file_starts_at_the_suite_directory(tmp_path, monkeypatc
             "tasks: duplicate task name 'a'",
         ),
         ({"entrants": [TINY["entrants"][0], TINY["entrants"][0]]}, "entrants: duplicate entrant name 'pd_paper'"),
-        ({"heldout_seed": 999_999}, "heldout_seed: 999999 would give seeds below 10,000,000: seeds >= 10,000,000 are"),
-        ({"heldout_seed": 9_999_999}, "heldout_seed: 9999999 would give seeds below 10,000,000"),
+        ({"heldout_seed": 999_999}, "heldout_seed: seed 999,999 is not in the held-out seeds >= 10,000,000; 999,999 is"),
+        ({"heldout_seed": 9_999_999}, "heldout_seed: seed 9,999,999 is not in the held-out seeds >= 10,000,000"),
         ({"episodes": 1001}, r"episodes: Input should be less than or equal to 1000"),
         ({"episodes": 0}, r"episodes: Input should be greater than or equal to 1"),
         ({"version": 1}, r"version: must be a non-empty string \(quote it"),
@@ -225,7 +225,7 @@ def test_every_problem_of_a_suite_is_reported_at_once(tmp_path):
     lines = str(err.value).splitlines()[1:]
     assert [line.split(":")[0].strip() for line in lines] == ["episodes", "heldout_seed", "tasks[0].sede"]
     assert "Input should be a valid integer (got '32')" in lines[0]
-    assert "would give seeds below 10,000,000" in lines[1] and "unknown key" in lines[2]
+    assert "is not in the held-out seeds >= 10,000,000" in lines[1] and "unknown key" in lines[2]
 
 
 def test_yaml_12_floats_in_a_suite(tmp_path):
@@ -245,7 +245,7 @@ def test_duplicate_yaml_key_is_an_error(tmp_path):
 
 def test_seed_check_rejects_the_training_range():
     benchmark.check_seeds(10_000_000, 12, 32)
-    with pytest.raises(ValueError, match="held out"):
+    with pytest.raises(ValueError, match="is not in the held-out seeds >= 10,000,000; 100,000 is one of the training"):
         benchmark.check_seeds(100_000, 12, 32)
 
 

@@ -9,7 +9,7 @@ this number without touching the held-out seeds, so it lives here once instead o
 Seeds follow the leaderboard's rule with ``seed_offset`` in place of the suite's ``heldout_seed``: task ``k``
 (0-based position in the suite file) is reset with ``seed_offset + SEED_STRIDE k``, env ``i`` of its batch gets
 that plus ``i`` (:attr:`SuiteObjective.seeds`). Every seed must be ``>= 0`` and below
-:data:`~quad_env.benchmark.HELDOUT_MIN` (the held-out seeds are the leaderboard's only), and inside
+:data:`~quad_env.seeds.HELDOUT_MIN` (the held-out seeds are the leaderboard's only), and inside
 ``allowed_seeds`` when given (the project's ranges: tuning 0-99,999, training 100,000-899,999, validation
 900,000-999,999).
 
@@ -29,8 +29,9 @@ from typing import Any, ClassVar
 from quad_env.benchmark.backends import Backend, LocalBackend, evaluate_pairs
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
 from quad_env.benchmark.runner import evaluate_pair, evaluate_together
-from quad_env.benchmark.schema import HELDOUT_MIN, SEED_STRIDE, Entrant, LeaderboardError, Suite, TaskSpec
+from quad_env.benchmark.schema import SEED_STRIDE, Entrant, LeaderboardError, Suite, TaskSpec
 from quad_env.benchmark.scores import compute_scores
+from quad_env.seeds import seed_problem
 
 __all__ = ["SuiteObjective"]
 
@@ -113,11 +114,9 @@ class SuiteObjective:
         for t in tasks:
             first = seed_offset + SEED_STRIDE * t.index
             last = first + episodes - 1
-            if first < 0 or last >= HELDOUT_MIN:
-                raise self.Error(
-                    f"task {t.name!r} would use seeds {first}-{last}: seeds must lie in 0-{HELDOUT_MIN - 1:,} (seeds "
-                    f">= {HELDOUT_MIN:,} are held out for the leaderboard); choose another seed_offset"
-                )
+            problem = seed_problem(first, episodes, "open")
+            if problem is not None:
+                raise self.Error(f"task {t.name!r}: {problem}; choose another seed_offset")
             if allowed is not None and (first not in allowed or last not in allowed):
                 raise self.Error(
                     f"task {t.name!r} would use seeds {first}-{last}: outside the allowed seeds "

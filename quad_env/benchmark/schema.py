@@ -12,8 +12,7 @@ are strict, and every error names its key by dotted path (``tasks[2].env``), as 
 reports them.
 
 Seeds: task ``k`` (0-based, in suite order) is reset with ``heldout_seed + SEED_STRIDE k``, so env ``i`` of its
-batch gets ``heldout_seed + SEED_STRIDE k + i``; held-out seeds are ``>= HELDOUT_MIN`` (10,000,000), disjoint from
-the tuning, training and validation seeds (all below 1,000,000).
+batch gets ``heldout_seed + SEED_STRIDE k + i``; every one of them is a held-out seed (:mod:`quad_env.seeds`).
 
 The suites shipped with the package are package data in ``suites/`` beside this module (:data:`SUITES`), loadable
 by name (``load_suite("v1")``); the default one is :data:`DEFAULT_SUITE` (version 3), with its tuned gains in
@@ -41,6 +40,7 @@ from pydantic_core import PydanticCustomError
 from quad_env.core import TrackingCore
 from quad_env.env import make_core
 from quad_env.schema import ConfigError, StrictModel, load_yaml, validate
+from quad_env.seeds import HELDOUT_MIN, seed_problem
 from quad_env.tasks import get_task
 
 __all__ = [
@@ -72,9 +72,6 @@ DEFAULT_SUITE = SUITES / "v3.yaml"
 the oracle's row); its ``kwargs_file`` entries point into ``tuned_v3/`` beside it. ``v2.yaml`` and ``v1.yaml``
 (``load_suite("v2")``, ``load_suite("v1")``) are unranked."""
 
-HELDOUT_MIN = 10_000_000
-"""Seeds at or above this are held out for the leaderboard. Tuning 0-99,999, training 100,000-899,999 and
-validation 900,000-999,999 all lie below 1,000,000."""
 
 SEED_STRIDE = 1000
 """Task ``k`` uses seeds ``heldout_seed + SEED_STRIDE k + i``, ``i < episodes <= SEED_STRIDE``."""
@@ -93,13 +90,8 @@ def _problem(text: str) -> PydanticCustomError:
 
 
 def _held_out(heldout_seed: int) -> str | None:
-    """Why ``heldout_seed`` is not allowed, or None."""
-    if heldout_seed >= HELDOUT_MIN:
-        return None
-    return (
-        f"{heldout_seed} would give seeds below {HELDOUT_MIN:,}: seeds >= 10,000,000 are held out for the "
-        "leaderboard; tuning, training and validation use seeds < 1,000,000"
-    )
+    """Why ``heldout_seed`` is not allowed (:func:`quad_env.seeds.seed_problem`), or None."""
+    return seed_problem(heldout_seed, 1, "heldout")
 
 
 def check_seeds(heldout_seed: int, num_tasks: int, episodes: int) -> None:
