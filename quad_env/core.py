@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from quad_env import inertia
+from quad_env.events import EVENTS
 from quad_env.references import desired_body_rates, sum_of_sines
 from quad_env.schema import flag, real
 from quad_env.sim import layout, step
@@ -203,6 +204,7 @@ class TrackingCore:
         self.command_queue = np.zeros((_queue_slots(self.task), n, 3))
         self.queue_head = 0
         self.has_liquid = np.zeros(n, dtype=np.bool_)
+        self._event_time = np.full((len(EVENTS), n), np.inf)  # as drawn at the reset (the state's may be cleared)
         self._obs = np.zeros((n, self.obs_dim), dtype=np.float32)
         out, _, flags = self._results()
         self._scratch = (np.zeros((n, 3)), out, flags)  # what an observation without scores leaves as it was
@@ -346,6 +348,8 @@ class TrackingCore:
         self.command_queue[:, sel] = 0.0
         self.ref_terms[sel] = k
         self.has_liquid[sel] = self.liquid[sel, layout.LIQUID.mass] > 0
+        for k, event in enumerate(EVENTS):
+            self._event_time[k, sel] = event.time(self)[sel]
         self._draw_noise(idx)
         self._take_noise(idx)
         self._obs = self._obs.copy()  # never change an observation array already handed out
@@ -393,17 +397,10 @@ class TrackingCore:
         return self._obs.copy()
 
     def event_times(self) -> dict[str, np.ndarray]:
-        """When this episode's in-episode events happen (s; inf: not in this episode), ``(N,)`` by kind, as
-        ``"<kind>_time"``: ``gust_time`` (a step of the external torque, ``tasks.Disturbance``) and
-        ``rotor_fault_time`` (a rotor loses efficiency, ``tasks.ActuatorModel``), ``payload_time`` (the payload is
-        picked up or dropped, ``tasks.PayloadDist.change``), ``slosh_time`` (a liquid starts to slosh,
-        ``tasks.PayloadDist.slosh_start``; 0: from the start). A payload change, once done, reads inf."""
-        return {
-            "gust_time": self.disturbance[:, layout.DISTURBANCE.gust_start.start].copy(),
-            "rotor_fault_time": self.fault_time.copy(),
-            "payload_time": self.payload_time.copy(),
-            "slosh_time": np.where(self.has_liquid, self.liquid[:, layout.LIQUID.start], np.inf),
-        }
+        """When this episode's in-episode events happen (s; inf: not in this episode), ``(N,)`` each, by the keys
+        of :data:`quad_env.events.EVENT_KEYS` (``gust_time``, ``rotor_fault_time``, ``payload_time``,
+        ``slosh_time``; 0 for a slosh from the start): the times drawn at the reset, the same all episode long."""
+        return {event.key: self._event_time[k].copy() for k, event in enumerate(EVENTS)}
 
     @property
     def last_observation(self) -> np.ndarray:

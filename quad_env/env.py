@@ -111,7 +111,7 @@ class QuadSO3TrackEnv(CoreShell, gym.Env):
     ## Starting State
     Drawn from the task: ``R(0) = R_d(0) exp(hat(angle * axis))``, ``Omega(0)`` a random rate error (plus
     ``Omega_d(0)`` unless the task starts at rest, as the paper does). The reset's ``info`` gives the times (s) of
-    the episode's in-episode events (``gust_time``, ``rotor_fault_time``, ``payload_time``, ``slosh_time``; inf: none).
+    the episode's in-episode events (the keys of ``quad_env.events.EVENT_KEYS``; inf: none).
     There is no episode before the first ``reset()``: ``step()`` then raises Gymnasium's ``ResetNeeded``.
 
     ## Episode End

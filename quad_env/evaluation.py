@@ -16,8 +16,8 @@ never pays.
 
 Transient windows of an episode (``transient`` seconds, the suite's ``transient``): the control steps whose end time
 ``t`` (``Rollout.time``) has ``t <= transient`` (the start), and those with ``t_e < t <= t_e + transient`` after
-each of the episode's in-episode events at a finite time ``t_e`` (:data:`EVENTS`: a torque gust, a rotor fault, a
-payload pick-up or drop, a liquid starting to slosh; the env's reset info, recorded in ``Rollout.events``). Windows
+each of the episode's in-episode events at a finite time ``t_e`` (:data:`quad_env.events.EVENTS`; the env's reset
+info, recorded in ``Rollout.events``). Windows
 that overlap count once; a slosh from the start (``slosh_time`` 0) adds nothing to the first window. Times are
 compared to within 1 ns.
 """
@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from quad_env.events import EVENT_KEYS
 from quad_env.metrics import iae
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
@@ -61,9 +62,9 @@ METRICS = (
 )
 """Per-episode metrics, in reporting order (see the module docstring)."""
 
-EVENTS = ("gust_time", "rotor_fault_time", "payload_time", "slosh_time")
+EVENTS = EVENT_KEYS
 """The reset info's in-episode event times (s, ``(N,)``; inf: no such event in that episode) that
-:func:`rollout` records: see ``quad_env.core.TrackingCore.event_times``."""
+:func:`rollout` records: the keys of :data:`quad_env.events.EVENTS`."""
 
 _TIME_TOLERANCE = 1e-9
 """s: step end times and event times closer than this are equal."""

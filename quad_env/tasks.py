@@ -16,6 +16,7 @@ Modelling error (eq 71, ``P_control = 0.8 P_quadrotor``) is split in two fields:
 from __future__ import annotations
 
 import dataclasses
+import operator
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from quad_env import inertia, references
+from quad_env.events import EVENTS
 from quad_env.schema import flag, number, real
 from quad_env.sim import layout
 from quad_env.sim.layout import MAX_IMPULSES, MAX_TERMS
@@ -744,18 +746,10 @@ class Task:
 
     @property
     def event_windows(self) -> dict[str, tuple[float, float]]:
-        """The ranges (s) of the in-episode events this task has, by the field that sets each:
-        ``payload.change_time``, ``payload.slosh_start``, ``actuator.fault_time``, ``disturbance.gust_time``."""
-        windows = {}
-        if self.payload.change != "none":
-            windows["payload.change_time"] = self.payload.change_time
-        if self.payload.slosh_start[1] > 0:
-            windows["payload.slosh_start"] = self.payload.slosh_start
-        if self.actuator.faults:
-            windows["actuator.fault_time"] = self.actuator.fault_time
-        if self.disturbance.gust_magnitude[1] > 0:
-            windows["disturbance.gust_time"] = self.disturbance.gust_time
-        return windows
+        """The ranges (s) of the in-episode events this task has (:data:`quad_env.events.EVENTS`), by the field that
+        sets each (``disturbance.gust_time``, ``actuator.fault_time``, ``payload.change_time``,
+        ``payload.slosh_start``)."""
+        return {e.window: operator.attrgetter(e.window)(self) for e in EVENTS if e.on(self)}
 
     def replace(self, overrides: Mapping[str, Any]) -> Task:
         """A copy with (nested) fields overridden, e.g. ``{"payload": {"kind": "liquid"}}``."""

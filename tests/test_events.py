@@ -1,9 +1,14 @@
-"""Payload changes within an episode: the physics across the grasp or release, and the motion on either side."""
+"""In-episode events: the physics across a payload grasp or release and the motion on either side, a slosh's
+start, and the events' one declaration (``quad_env.events``) against what derives from it."""
+
+import operator
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from quad_env import dynamics, inertia, tasks
+from quad_env import dynamics, events, inertia, tasks
 from quad_env.env import QuadSO3TrackEnv
 
 
@@ -181,3 +186,38 @@ def test_a_slosh_start_needs_a_liquid():
     with pytest.raises(ValueError, match="payload.slosh_start needs a liquid payload"):
         tasks.PayloadDist("random_box", slosh_start=(1.0, 2.0))
     assert QuadSO3TrackEnv(task="liquid").reset(seed=1)[1]["slosh_time"] == 0.0
+
+
+# -- the declaration (quad_env.events) ---------------------------------------------------------------------------
+
+
+def test_an_event_s_time_is_what_the_reset_drew_all_episode_long():
+    """The reset's info and ``event_times`` give the drawn time before and after the change (the state clears
+    its own pending change); the keys are the declaration's."""
+    env = _env("drop", at=0.3)
+    _, info = env.reset(seed=1)
+    assert tuple(k for k in info if k.endswith("_time")) == events.EVENT_KEYS
+    assert info["payload_time"] == pytest.approx(0.3) and np.isinf(info["gust_time"])
+    for _ in range(50):
+        env.step(np.zeros(3))
+    assert np.isinf(env.core.payload_time[0])  # (done: the kernel will not change it again)
+    assert env.core.event_times()["payload_time"][0] == pytest.approx(0.3)
+
+
+def test_every_task_field_of_an_event_exists_and_a_task_lists_the_events_it_has():
+    """Each event's ``window`` is a range field of the task; ``event_windows`` lists exactly the events that are
+    on, with their fields' ranges."""
+    task = tasks.get_task("real")
+    for e in events.EVENTS:
+        low, high = operator.attrgetter(e.window)(task)
+        assert 0 <= low <= high
+    drop = tasks.Task(payload={"kind": "scenario", "scenario": "scenario3_printed", "change": "drop"})
+    assert drop.event_windows == {"payload.change_time": (1.0, 9.0)}
+    assert tasks.Task().event_windows == {}
+
+
+def test_the_docs_table_of_events_is_the_declaration():
+    """``docs/architecture.md``'s table lists every event with its key, task field and description, in order."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    rows = re.findall(r"^\| `(\w+_time)` \| `([\w.]+)` \| (.+?) \|$", text, flags=re.M)
+    assert rows == [(e.key, e.window, e.what) for e in events.EVENTS]

@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 
 from quad_env.benchmark.schema import load_suite
 from quad_env.core import OBS_LAYOUT, PRIVILEGED_LAYOUT
+from quad_env.events import EVENT_KEYS
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 from quad_env.wrappers import ResidualActionWrapper
 from train.envs import (
@@ -302,7 +303,7 @@ def test_critic_rotor_fault_efficiency_and_elapsed():
             want = eff[i] if after[i] else np.ones(4)
             np.testing.assert_allclose(_critic(obs, "rotor_efficiency")[i], want, rtol=1e-6)
             flags = _critic(obs, "event_flags")[i]
-            np.testing.assert_array_equal(flags, [0.0, float(after[i]), 0.0])  # no gust, no liquid in this task
+            np.testing.assert_array_equal(flags, [0.0, float(after[i]), 0.0, 0.0])  # no gust, payload change, liquid
             since = min(time - fault[i], 2.0) if after[i] else 2.0
             assert _critic(obs, "time_since_event")[i, 0] == pytest.approx(since, abs=1e-6)
         np.testing.assert_allclose(
@@ -310,6 +311,25 @@ def test_critic_rotor_fault_efficiency_and_elapsed():
         )
     assert seen_before and seen_after
     assert np.any(np.abs(_critic(obs, "rotor_speed") - 1.0) > 1e-3)  # the rotors moved off hover
+
+
+def test_critic_payload_flag_stays_on_after_the_change():
+    """A drop at 0.1-0.3 s: the payload flag (the declaration's third event) turns on at the change and stays on,
+    and ``time_since_event`` counts from it."""
+    task = {
+        "payload": {"kind": "scenario", "scenario": "scenario3_printed", "change": "drop", "change_time": [0.1, 0.3]}
+    }
+    env = CriticFeatures(ResidualActionWrapper(native(3, task=task, steps=None)))
+    env.reset(seed=4)
+    change = env.core.event_times()["payload_time"].copy()
+    slot = EVENT_KEYS.index("payload_time")
+    for t in range(1, 40):
+        obs, *_ = env.step(np.zeros((3, 3)))
+        on = t * DT >= change - 1e-12
+        np.testing.assert_array_equal(_critic(obs, "event_flags")[:, slot], on.astype(np.float32))
+        since = np.where(on, np.minimum(t * DT - change, 2.0), 2.0)
+        np.testing.assert_allclose(_critic(obs, "time_since_event")[:, 0], since, atol=1e-6)
+    assert np.all(np.isinf(env.core.payload_time))  # (every change done, the drawn time still read)
 
 
 def test_critic_gust_flag_and_disturbance():

@@ -35,6 +35,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from quad_env.core import MAX_REWARD_WEIGHT, PRIVILEGED_LAYOUT, RewardWeights
+from quad_env.events import EVENT_KEYS, EVENTS
 from quad_env.wrappers import base_reset_hook
 
 __all__ = [
@@ -511,7 +512,7 @@ CRITIC_FEATURES: list[tuple[str, int]] = [
     ("rotor_speed", 4),  # rad/s / the task's hover speed (1 without the rotor model)
     ("rotor_efficiency", 4),  # the efficiencies in effect now: 1 before the episode's fault_time
     ("disturbance_torque", 3),  # the last step's mean external torque / max_torque (0 after a reset)
-    ("event_flags", 3),  # gust started, rotor fault happened, slosh active (0 or 1)
+    ("event_flags", len(EVENTS)),  # each of quad_env.events.EVENTS has happened (0 or 1), in their order
     ("time_since_event", 1),  # s since the latest of those events, clipped to [0, 2] (2: none yet)
     ("elapsed", 1),  # steps / max_episode_steps (0 without a time limit)
 ]
@@ -573,7 +574,7 @@ def _capture(core: Any) -> dict[str, np.ndarray]:
         "rotor_speed": core.rotor_speed.copy(),
         "fault_time": core.fault_time.copy(),
         "rotor_efficiency": core.rotor_efficiency.copy(),
-        "events": np.stack([events["gust_time"], events["rotor_fault_time"], events["slosh_time"]], axis=1),
+        "events": np.stack([events[key] for key in EVENT_KEYS], axis=1),
     }
 
 
@@ -601,8 +602,8 @@ class CriticFeatures(VectorWrapper):
     * ``rotor_efficiency``: ``core.rotor_efficiency`` from ``core.fault_time`` on, 1 before; ``[0, 1]``;
     * ``disturbance_torque``: ``info["disturbance_torque"] / max_torque`` of the last step, 0 in an episode's first
       observation; clipped to ``[-DISTURBANCE_BOUND, DISTURBANCE_BOUND]``;
-    * ``event_flags``: ``time >= gust_time``, ``time >= rotor_fault_time``, ``time >= slosh_time`` (the liquid
-      sloshes; never without a liquid), from ``core.event_times()``; a payload change is not among them;
+    * ``event_flags``: ``time >= <event>_time`` for each of :data:`quad_env.events.EVENTS` in their order (a gust,
+      a rotor fault, a payload change, a slosh: never without a liquid), from ``core.event_times()``;
     * ``time_since_event``: ``time`` minus the latest of those event times that has passed, clipped to ``[0, 2]``
       s; 2 before any;
     * ``elapsed``: ``core.steps / core.max_episode_steps`` (0 without a time limit); ``[0, 1]``.
