@@ -13,6 +13,8 @@ import yaml
 from scipy import stats
 
 from baselines import tune as T
+from baselines.tune import cli, output, tuning
+from baselines.tune import objective as tune_objective
 from quad_env import benchmark
 from quad_env.benchmark import runner
 from quad_env.vector_env import QuadSO3TrackVectorEnv
@@ -115,7 +117,7 @@ def test_nelder_mead_respects_budget_and_bounds():
 
 def test_only_tuning_seeds_are_used(suite, monkeypatch):
     used = []
-    original = T.evaluate_pair
+    original = tune_objective.evaluate_pair
 
     def spy(run_suite, task, prepared, episodes):
         used.extend(range(run_suite.task_seed(task), run_suite.task_seed(task) + episodes))
@@ -123,7 +125,7 @@ def test_only_tuning_seeds_are_used(suite, monkeypatch):
         assert result["seed"] == run_suite.task_seed(task)
         return result
 
-    monkeypatch.setattr(T, "evaluate_pair", spy)
+    monkeypatch.setattr(tune_objective, "evaluate_pair", spy)
     tasks = [t for t in suite.tasks if t.name in TASKS]
     obj = T.TuningObjective(suite, tasks, episodes=EPISODES, steps=STEPS, seed_offset=500)
     r = T.tune("pd_compensator", obj, budget=2, log=QUIET)
@@ -194,8 +196,8 @@ def test_cli_writes_a_kwargs_file_the_leaderboard_can_use(tiny_suite, tmp_path, 
 
 def test_default_output_is_outside_the_package():
     assert T.DEFAULT_OUT == Path("results", "tuned") and not T.DEFAULT_OUT.is_absolute()
-    assert T._parser().parse_args([]).out == T.DEFAULT_OUT  # relative to the working directory
-    assert T._parser().parse_args([]).suite == benchmark.DEFAULT_SUITE
+    assert cli.build_parser().parse_args([]).out == T.DEFAULT_OUT  # relative to the working directory
+    assert cli.build_parser().parse_args([]).suite == benchmark.DEFAULT_SUITE
 
 
 def test_write_is_atomic(tmp_path, monkeypatch):
@@ -246,7 +248,7 @@ def test_bad_arguments_give_clean_errors(argv, message, capsys, tmp_path):
 
 @pytest.fixture
 def no_evaluation(monkeypatch):
-    monkeypatch.setattr(T, "evaluate_pair", lambda *a, **k: pytest.fail("evaluated despite bad input"))
+    monkeypatch.setattr(tune_objective, "evaluate_pair", lambda *a, **k: pytest.fail("evaluated despite bad input"))
 
 
 def test_out_that_cannot_be_written_is_refused_before_tuning(tmp_path, capsys, no_evaluation):
@@ -268,7 +270,7 @@ def test_cold_cache_note_and_a_failed_write_loses_no_tuning(tiny_suite, tmp_path
     def disk_full(path, text):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(T, "write_atomic", disk_full)
+    monkeypatch.setattr(output, "write_atomic", disk_full)
     argv = ["--suite", str(tiny_suite), "--controller", "pd_compensator", "--tasks", "nominal"]
     assert T.main([*argv, "--episodes", "2", "--steps", str(STEPS), "--budget", "1", "--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err
@@ -331,7 +333,7 @@ def test_the_bounds_start_from_the_published_entrant_and_step_wider():
     """The start point of pd_observer_filtered is its published entrant's (suite v3), bounds and cutoffs included;
     the initial simplex steps x4 on the roll-pitch bound and x2 on the yaw bound and the cutoffs."""
     suite = benchmark.load_suite("v3")
-    base, start = T._start_kwargs(T.CONTROLLERS["pd_observer_filtered"], suite)
+    base, start = tuning.start_kwargs(T.CONTROLLERS["pd_observer_filtered"], suite)
     assert start == {"eta": 8.0, "xi": 1.0, "observer_bandwidth": 4.0, "observer_bound_roll_pitch": 0.1,
                      "observer_bound_yaw": 0.01, "attitude_cutoff": 10.0, "rate_cutoff": 40.0}  # fmt: skip
     assert base["attitude_filter"] == {"attitude_cutoff": 10.0, "rate_cutoff": 40.0}
@@ -349,7 +351,7 @@ def test_ctrl_c_keeps_the_controllers_tuned_before_it(tiny_suite, tmp_path, caps
             raise KeyboardInterrupt
         return real_tune(name, *args, **kwargs)
 
-    monkeypatch.setattr(T, "tune", interrupted_at_geometric)
+    monkeypatch.setattr(cli, "tune", interrupted_at_geometric)
     argv = ["--suite", str(tiny_suite), "--controller", "pd_compensator", "geometric", "--tasks", "nominal"]
     out = tmp_path / "tuned"
     assert T.main([*argv, "--episodes", "2", "--steps", str(STEPS), "--budget", "1", "--out", str(out)]) == 130
