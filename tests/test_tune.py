@@ -15,7 +15,7 @@ from scipy import stats
 from baselines import tune as T
 from baselines.tune import cli, output, tuning
 from baselines.tune import objective as tune_objective
-from quad_env import benchmark
+from quad_env import benchmark, seeds
 from quad_env.benchmark import runner
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
@@ -142,6 +142,11 @@ def test_seeds_outside_the_tuning_range_are_rejected(suite):
     for offset in (100_000 - 11_007, -1, benchmark.HELDOUT_MIN):
         with pytest.raises(T.TuneError, match="tuning seeds"):
             T.tuning_seeds(suite.tasks, 8, offset)
+    with pytest.raises(T.TuneError) as err:  # the message is the seed policy's, naming the task
+        T.tuning_seeds(suite.tasks, 8, benchmark.HELDOUT_MIN)
+    problem = seeds.seed_problem(benchmark.HELDOUT_MIN, 8, "tuning")
+    assert str(err.value) == f"task 'nominal': {problem}; choose another --seed-offset"
+    assert "held-out seeds" in problem and T.TUNING_SEEDS is seeds.RANGES["tuning"]
     with pytest.raises(T.TuneError, match="episodes"):
         T.tuning_seeds(suite.tasks, 0, 0)
 

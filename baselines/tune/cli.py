@@ -15,11 +15,12 @@ from pathlib import Path
 
 from baselines.tune.errors import TuneError
 from baselines.tune.gains import CONTROLLERS
-from baselines.tune.objective import DEFAULT_EPISODES, DEFAULT_STEPS, TuningObjective
+from baselines.tune.objective import DEFAULT_EPISODES, DEFAULT_STEPS, TUNING_SEEDS, TuningObjective
 from baselines.tune.output import metadata, write_tuned
 from baselines.tune.tuning import DEFAULT_BUDGET, TuneResult, tune
 from quad_env.benchmark import (
     DEFAULT_SUITE,
+    SEED_STRIDE,
     LeaderboardError,
     Suite,
     TaskSpec,
@@ -81,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=0,
         metavar="S",
-        help="task k uses seeds S + 1000 k + i, all within 0-99,999 (default: %(default)s)",
+        help=f"task k uses seeds S + {SEED_STRIDE} k + i, all within {TUNING_SEEDS.start}-{TUNING_SEEDS.stop - 1:,} "
+        "(default: %(default)s)",
     )
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory (default: %(default)s)")
     add_backend_options(p, "each evaluation's task batches")

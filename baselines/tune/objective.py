@@ -10,9 +10,10 @@ from typing import Any
 
 from baselines.tune.errors import TuneError
 from quad_env.benchmark import SEED_STRIDE, Backend, Prepared, Suite, SuiteObjective, TaskSpec, evaluate_pair
+from quad_env.seeds import RANGES, seed_problem
 
-TUNING_SEEDS = range(0, 100_000)
-"""The project's seed range for tuning controller gains (the suite file's seed splits: tuning 0 - 99,999)."""
+TUNING_SEEDS = RANGES["tuning"]
+"""The project's seeds for tuning controller gains (:data:`quad_env.seeds.RANGES`)."""
 
 DEFAULT_EPISODES = 8
 DEFAULT_STEPS = 500  # 5 s at the default 10 ms control step
@@ -32,14 +33,10 @@ def tuning_seeds(tasks: Sequence[TaskSpec], episodes: int, seed_offset: int = 0)
     seeds = {}
     for t in tasks:
         first = seed_offset + SEED_STRIDE * t.index
-        last = first + episodes - 1
-        if first not in TUNING_SEEDS or last not in TUNING_SEEDS:
-            raise TuneError(
-                f"task {t.name!r} would use seeds {first}-{last}: tuning seeds must lie in "
-                f"{TUNING_SEEDS.start}-{TUNING_SEEDS.stop - 1:,} (held-out seeds >= 10,000,000 are for the leaderboard "
-                "only); choose another --seed-offset"
-            )
-        seeds[t.name] = [first, last]
+        problem = seed_problem(first, episodes, "tuning")
+        if problem is not None:
+            raise TuneError(f"task {t.name!r}: {problem}; choose another --seed-offset")
+        seeds[t.name] = [first, first + episodes - 1]
     return seeds
 
 
