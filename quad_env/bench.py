@@ -138,7 +138,7 @@ def controller_cost(entrant: str, suite: str, num_envs: int, seconds: float) -> 
     """Env steps/s of one control step of a suite entrant (``policy(obs)`` on a batch of ``num_envs`` observations of
     the suite's first task, as the leaderboard builds it; the env does not step), and the entrant's policy."""
     from quad_env.benchmark import effective_kwargs, load_suite, prepare
-    from quad_env.benchmark.runner import task_env
+    from quad_env.benchmark.pairs import task_env
 
     s = load_suite(suite)
     found = [e for e in s.entrants if e.name == entrant]

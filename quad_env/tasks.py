@@ -288,7 +288,9 @@ class PayloadDist:
                 ranges = (self.mass, self.liquid_r_max, self.liquid_tau, self.liquid_omega, (0, 2 * np.pi))
                 u = np.array([rng.random(5) for rng, wet in zip(rngs, with_liquid, strict=True) if wet])
                 params = _within(np.array(ranges).T, u)
-            liquid[with_liquid, :5], liquid[with_liquid, 5:7] = params, (liq.height, liq.radius)
+            L = layout.LIQUID
+            liquid[with_liquid, L.mass : L.phase + 1] = params
+            liquid[with_liquid, L.height : L.radius + 1] = (liq.height, liq.radius)
             centre[with_liquid] = (0.0, 0.0, liq.height)
         return dJ, liquid, centre
 

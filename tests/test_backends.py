@@ -120,7 +120,7 @@ def test_local_backend_is_the_default_evaluation(suite):
     entrant = next(e for e in suite.entrants if e.name == "pd_paper")
     doc, errors = runner.evaluate(suite, [entrant], suite.tasks[:1], 2, backend=benchmark.LocalBackend())
     assert errors == []
-    direct = runner.evaluate_pair(suite, suite.tasks[0], benchmark.prepare(entrant, dict(entrant.kwargs)), 2)
+    direct = benchmark.evaluate_pair(suite, suite.tasks[0], benchmark.prepare(entrant, dict(entrant.kwargs)), 2)
     result = doc["entrants"]["pd_paper"]["tasks"]["nominal"]
     assert {k: v for k, v in result.items() if k != "wall_time_s"} == json.loads(
         json.dumps({k: v for k, v in direct.items() if k != "wall_time_s"})

@@ -7,9 +7,11 @@
 - :mod:`~quad_env.benchmark.entrants`: ``"module:attr"`` names (:func:`resolve`), trained models of run
   directories (:func:`model_entrant`), kwargs with their ``kwargs_file`` (:func:`effective_kwargs`), building
   policies (:func:`prepare`);
-- :mod:`~quad_env.benchmark.runner`: the evaluation of entrant x task pairs (:func:`evaluate_pair`,
-  :func:`evaluate`) into a results document, and of one policy on several tasks in lockstep
-  (:func:`evaluate_together`, for a training run's validation);
+- :mod:`~quad_env.benchmark.pairs`: one entrant on one task (:func:`evaluate_pair`, :func:`task_env`), and one
+  policy on several tasks in lockstep (:func:`evaluate_together`, for a training run's validation); the leaf that
+  the runner, the backends and the objective import;
+- :mod:`~quad_env.benchmark.runner`: the leaderboard's run of every entrant x task pair (:func:`evaluate`) into a
+  results document;
 - :mod:`~quad_env.benchmark.backends`: where the pairs run: in this process, in order (:class:`LocalBackend`, the
   default), or as Ray tasks in parallel (:class:`RayBackend`, the ``scale`` extra); :func:`make_backend`,
   :func:`evaluate_pairs`;
@@ -42,7 +44,6 @@ from quad_env.benchmark.backends import (
     add_backend_options,
     check_backend_options,
     evaluate_pairs,
-    evaluate_rebuilt,
     make_backend,
 )
 from quad_env.benchmark.cli import DEFAULT_OUT, main
@@ -50,6 +51,7 @@ from quad_env.benchmark.entrants import Prepared, effective_kwargs, model_entran
 from quad_env.benchmark.html import render_html
 from quad_env.benchmark.markdown import render_markdown
 from quad_env.benchmark.objective import SuiteObjective
+from quad_env.benchmark.pairs import evaluate_pair, evaluate_rebuilt, evaluate_together, task_env
 from quad_env.benchmark.runner import (
     COLD_CACHE_NOTE,
     RESULTS_FILE,
@@ -58,8 +60,6 @@ from quad_env.benchmark.runner import (
     check_mergeable,
     cold_cache_note,
     evaluate,
-    evaluate_pair,
-    evaluate_together,
     machine_info,
     read_results,
     results_header,
@@ -127,6 +127,7 @@ __all__ = [
     "evaluate_pair",
     "evaluate_pairs",
     "evaluate_together",
+    "task_env",
     "evaluate_rebuilt",
     "load_suite",
     "locked",

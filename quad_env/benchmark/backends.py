@@ -9,8 +9,8 @@ writes does not depend on the backend, only its timing fields do.
 A policy's ``make`` (:class:`~quad_env.benchmark.Prepared`) is a closure that cannot be sent to another process, so
 :func:`evaluate_pairs` sends what rebuilds it instead: suite, task, entrant, kwargs and episodes, all picklable; the
 worker calls :func:`~quad_env.benchmark.prepare` and :func:`~quad_env.benchmark.evaluate_pair`
-(:func:`evaluate_rebuilt`). The in-process backend calls the caller's function on the prepared entrant, exactly as
-without a backend.
+(:func:`~quad_env.benchmark.pairs.evaluate_rebuilt`). The in-process backend calls the caller's function on the
+prepared entrant, exactly as without a backend.
 
 Ray is imported by :class:`RayBackend` only: ``import quad_env`` and the local backend work without it.
 """
@@ -24,8 +24,9 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from quad_env.benchmark.entrants import Prepared, prepare
-from quad_env.benchmark.schema import Entrant, LeaderboardError, Suite, TaskSpec
+from quad_env.benchmark.entrants import Prepared
+from quad_env.benchmark.pairs import evaluate_rebuilt
+from quad_env.benchmark.schema import LeaderboardError, Suite, TaskSpec
 
 __all__ = [
     "BACKENDS",
@@ -38,7 +39,6 @@ __all__ = [
     "evaluate_pairs",
     "add_backend_options",
     "check_backend_options",
-    "evaluate_rebuilt",
     "make_backend",
 ]
 
@@ -267,14 +267,6 @@ def make_backend(name: str = "local", address: str | None = None, num_cpus: int 
     if address is not None or num_cpus is not None:
         raise LeaderboardError("an address or num_cpus needs the Ray backend (--backend ray)")
     return LocalBackend()
-
-
-def evaluate_rebuilt(suite: Suite, task: TaskSpec, entrant: Entrant, kwargs: dict[str, Any], episodes: int) -> Any:
-    """What a worker runs for one pair: :func:`~quad_env.benchmark.prepare` the entrant here, then
-    :func:`~quad_env.benchmark.evaluate_pair`."""
-    from quad_env.benchmark.runner import evaluate_pair  # (runner imports this module)
-
-    return evaluate_pair(suite, task, prepare(entrant, kwargs), episodes)
 
 
 def evaluate_pairs(

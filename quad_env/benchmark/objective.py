@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 
 from quad_env.benchmark.backends import Backend, LocalBackend, evaluate_pairs
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
-from quad_env.benchmark.runner import evaluate_pair, evaluate_together
+from quad_env.benchmark.pairs import evaluate_pair, evaluate_together
 from quad_env.benchmark.schema import SEED_STRIDE, Entrant, LeaderboardError, Suite, TaskSpec
 from quad_env.benchmark.scores import compute_scores
 from quad_env.seeds import seed_problem

@@ -40,7 +40,8 @@ from typing import Any
 import numpy as np
 
 from quad_env.benchmark.entrants import prepare
-from quad_env.benchmark.runner import machine_info, task_env
+from quad_env.benchmark.pairs import task_env
+from quad_env.benchmark.runner import machine_info
 from quad_env.benchmark.schema import DEFAULT_SUITE, LeaderboardError, OracleSpec, PolicyEntrant, Suite, load_suite
 from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
 from quad_env.files import write_atomic

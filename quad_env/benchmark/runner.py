@@ -25,6 +25,7 @@ import numpy as np
 
 from quad_env.benchmark.backends import Backend, LocalBackend, evaluate_pairs
 from quad_env.benchmark.entrants import Prepared, effective_kwargs, prepare
+from quad_env.benchmark.pairs import evaluate_pair, task_env
 from quad_env.benchmark.schema import SEED_STRIDE, Entrant, LeaderboardError, ModelEntrant, Suite, TaskSpec, check_seeds
 from quad_env.benchmark.store import (
     HTML_FILE,
@@ -36,9 +37,7 @@ from quad_env.benchmark.store import (
     read_results,
     write_outputs,
 )
-from quad_env.evaluation import METRICS, Rollout, aggregate, episode_metrics, rollout, rollouts
 from quad_env.sim.step import cache_is_warm
-from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 __all__ = [
     "COLD_CACHE_NOTE",
@@ -50,13 +49,10 @@ __all__ = [
     "check_mergeable",
     "cold_cache_note",
     "evaluate",
-    "evaluate_pair",
-    "evaluate_together",
     "machine_info",
     "read_results",
     "results_header",
     "run_settings",
-    "task_env",
     "write_outputs",
 ]
 
@@ -77,18 +73,6 @@ class EvaluationInterrupted(KeyboardInterrupt):
     def __init__(self, doc: dict[str, Any], errors: list[str]):
         super().__init__("interrupted")
         self.doc, self.errors = doc, errors
-
-
-def task_env(suite: Suite, task: TaskSpec, privileged: bool, episodes: int) -> QuadSO3TrackVectorEnv:
-    """The vector env of a suite task as every entrant flies it: ``episodes`` envs, the suite's episode length, the
-    task's env kwargs, the privileged observation if ``privileged``."""
-    return QuadSO3TrackVectorEnv(
-        num_envs=episodes,
-        task=task.task,
-        max_episode_steps=suite.episode_steps,
-        privileged=privileged,
-        **task.env,
-    )
 
 
 def _now() -> str:
@@ -129,57 +113,6 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, float | np.floating):
         return float(x) if math.isfinite(x) else None
     return x
-
-
-def evaluate_pair(suite: Suite, task: TaskSpec, prepared: Prepared, episodes: int) -> dict[str, Any]:
-    """Run one entrant on one task: aggregates, per-episode metrics, the mean error function over time."""
-    start = time.perf_counter()
-    env = task_env(suite, task, prepared.entrant.privileged, episodes)
-    try:
-        policy = prepared.make(env)
-        seed = suite.task_seed(task)
-        r = rollout(env, policy, seed=seed)
-    finally:
-        env.close()
-    return _pair_result(suite, r, seed, time.perf_counter() - start)
-
-
-def evaluate_together(
-    suite: Suite, tasks: Sequence[TaskSpec], make: Callable[[list[QuadSO3TrackVectorEnv]], Any], episodes: int,
-    privileged: bool = False,
-) -> dict[str, dict[str, Any]]:  # fmt: skip
-    """:func:`evaluate_pair` of one entrant on several tasks at once, ``{task name: result}``: the tasks' envs (as
-    :func:`evaluate_pair` builds them, with the privileged observation if ``privileged``) run in lockstep
-    (:func:`~quad_env.evaluation.rollouts`) under one policy, ``make(envs)``, that acts on all their rows. For a
-    policy that acts on each row alone, the results are :func:`evaluate_pair`'s up to the round-off of batched
-    matrix products, in a fraction of the time on small batches. Each result's ``wall_time_s`` is its share of the
-    whole (the time over the number of tasks)."""
-    start = time.perf_counter()
-    envs = [task_env(suite, task, privileged, episodes) for task in tasks]
-    try:
-        seeds = [suite.task_seed(task) for task in tasks]
-        runs = rollouts(envs, make(envs), seeds)
-    finally:
-        for env in envs:
-            env.close()
-    share = (time.perf_counter() - start) / max(len(tasks), 1)
-    return {task.name: _pair_result(suite, r, seed, share) for task, r, seed in zip(tasks, runs, seeds, strict=True)}
-
-
-def _pair_result(suite: Suite, r: Rollout, seed: int, wall_time: float) -> dict[str, Any]:
-    """A pair's result from its rollout: aggregates, per-episode metrics, the mean error function over time."""
-    metrics = episode_metrics(r, transient=suite.transient)
-    # The curve uses episode_metrics' convention: e = 2 (its maximum) after an episode has failed.
-    e = np.where(r.alive, r.error_function, 2.0)
-    curve = [float(f"{v:.6g}") for v in np.mean(e, axis=1)]
-    return {
-        "seed": seed,
-        "dt": r.dt,
-        "aggregate": aggregate(metrics),
-        "episodes": {name: metrics[name].tolist() for name in METRICS},
-        "mean_error": curve,
-        "wall_time_s": round(wall_time, 3),
-    }
 
 
 def run_settings(suite: Suite, tasks: Sequence[TaskSpec], episodes: int) -> dict[str, Any]:
