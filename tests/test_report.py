@@ -44,6 +44,7 @@ def test_report_groups_seeds_and_judges_the_target():
         "other-seed7": {"nominal": 0.5, "payload": 0.47},  # CI top 0.517 > 0.5: not a win
     })  # fmt: skip
     text = report.report(results)
+    assert "| config | seeds: overall score | mean | best seed |" in text
     assert "| cfg | 1: 0.395, 2: 2 | 1.2 | cfg-seed1 (0.395) |" in text
     assert "| other | 7: 0.485 | 0.485 | other-seed7 (0.485) |" in text
     assert "`pd_tuned`" in text and "`adaptive`" in text and "`pd_true_inertia`" in text

@@ -23,6 +23,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from quad_env.benchmark.markdown import markdown_table
 from quad_env.files import write_atomic
 
 __all__ = ["report", "main"]
@@ -69,29 +70,34 @@ def report(results: Mapping[str, Any]) -> str:
     def agg(name: str, task: str) -> Mapping[str, Any]:
         return entrants[name]["tasks"][task]["aggregate"]
 
-    lines = ["## Trained agents by config", "", "| config | seeds: overall score | mean | best seed |",
-             "| --- | --- | ---: | --- |"]  # fmt: skip
+    rows = []
     for config, runs in sorted(trained.items()):
         seeds = ", ".join(f"{seed or name}: {overall[name]:.3g}" for seed, name in sorted(runs))
         mean = sum(overall[n] for _, n in runs) / len(runs)
-        lines.append(f"| {config} | {seeds} | {mean:.3g} | {best[config]} ({overall[best[config]]:.3g}) |")
+        rows.append([config, seeds, f"{mean:.3g}", f"{best[config]} ({overall[best[config]]:.3g})"])
+    header = ["config", "seeds: overall score", "mean", "best seed"]
+    lines = ["## Trained agents by config", "", *markdown_table(header, rows)]
+    header = ["task", *(f"`{n}`" for n in shown)]
     for phase, key in PHASES.items():
-        lines += ["", f"## IQM IAE [95% CI], {phase}", "", "| task | " + " | ".join(f"`{n}`" for n in shown) + " |",
-                  "| --- |" + " --- |" * len(shown)]  # fmt: skip
-        for task in tasks:
-            lines.append(f"| {task} | " + " | ".join(_cell(agg(n, task), key) for n in shown) + " |")
+        rows = [[task, *(_cell(agg(n, task), key) for n in shown)] for task in tasks]
+        lines += ["", f"## IQM IAE [95% CI], {phase}", "", *markdown_table(header, rows)]
     if best_tuned is not None:
         perturbed = [t for t in tasks if t != NOMINAL]
-        lines += ["", f"## Target: the best seed against `{best_tuned}` (best tuned classical controller)", "",
-                  f"| config | perturbed tasks won (CI below its IQM), of {len(perturbed)} | nominal IQM ratio | "
-                  f"target met (all won, nominal <= {NOMINAL_TOLERANCE}) |", "| --- | --- | ---: | --- |"]  # fmt: skip
+        header = [
+            "config",
+            f"perturbed tasks won (CI below its IQM), of {len(perturbed)}",
+            "nominal IQM ratio",
+            f"target met (all won, nominal <= {NOMINAL_TOLERANCE})",
+        ]
+        rows = []
         for config, name in best.items():
             won = [t for t in perturbed if agg(name, t)["iae_iqm_ci"][1] < agg(best_tuned, t)["iae_iqm"]]
             ratio = agg(name, NOMINAL)["iae_iqm"] / agg(best_tuned, NOMINAL)["iae_iqm"] if NOMINAL in tasks else None
             met = len(won) == len(perturbed) and ratio is not None and ratio <= NOMINAL_TOLERANCE
-            ratio_text = "-" if ratio is None else f"{ratio:.3g}"
-            lines.append(f"| {config} | {len(won)}{': ' + ', '.join(won) if won else ''} | {ratio_text} | "
-                         f"{'yes' if met else 'no'} |")  # fmt: skip
+            won_text = f"{len(won)}: {', '.join(won)}" if won else "0"
+            rows.append([config, won_text, "-" if ratio is None else f"{ratio:.3g}", "yes" if met else "no"])
+        title = f"## Target: the best seed against `{best_tuned}` (best tuned classical controller)"
+        lines += ["", title, "", *markdown_table(header, rows)]
     return "\n".join(lines) + "\n"
 
 
