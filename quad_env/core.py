@@ -12,6 +12,7 @@ is what makes a vector env equal to N single envs seeded ``seed, seed + 1, ...``
 from __future__ import annotations
 
 import dataclasses
+import inspect
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -27,7 +28,17 @@ from quad_env.sim.integrator import advance_exact
 from quad_env.sim.layout import COUNTERS, FLAGS, OBS, PARAMS, STATE, STEP_OUT, TORQUES, StepConfig
 from quad_env.tasks import MAX_TERMS, Task
 
-__all__ = ["TrackingCore", "RewardWeights", "as_action", "step_info", "OBS_LAYOUT", "PRIVILEGED_LAYOUT"]
+__all__ = [
+    "TrackingCore",
+    "RewardWeights",
+    "check_options",
+    "check_task",
+    "default_options",
+    "as_action",
+    "step_info",
+    "OBS_LAYOUT",
+    "PRIVILEGED_LAYOUT",
+]
 
 ZETA_BOUND = 3 * np.pi
 """Bound (rad) on each component of zeta and zeta_d in the observation (|zeta_d| < 2 pi, |zeta - zeta_d| <= pi)."""
@@ -131,6 +142,69 @@ def _queue_slots(task: Task) -> int:
 _OUT_ROWS, _TORQUE_ROWS, _FLAG_ROWS = len(STEP_OUT), len(TORQUES), len(FLAGS)
 
 
+def check_options(
+    *,
+    physics_dt: Any,
+    control_dt: Any,
+    max_torque: Any,
+    max_rate: Any,
+    max_error_angle: Any,
+    reward_weights: Any,
+    privileged: Any,
+    max_episode_steps: Any,
+) -> dict[str, Any]:
+    """:class:`TrackingCore`'s keyword arguments validated: a ``ValueError`` naming the option and its range, else
+    the values it uses (``max_torque`` per axis, ``reward_weights`` a :class:`RewardWeights`) and ``n_substeps``.
+    Builds nothing: a suite checks its env options with it (``check_options(**{**default_options(), **env})``)."""
+    physics_dt = real("physics_dt", physics_dt, 1e-5, 1e-2, "s")
+    control_dt = real("control_dt", control_dt, physics_dt, 1.0, "s")
+    n_sub = round(control_dt / physics_dt)
+    if abs(n_sub * physics_dt - control_dt) > 1e-9 * control_dt:
+        raise ValueError(f"control_dt must be a whole multiple (>= 1) of physics_dt = {physics_dt} s, got {control_dt}")
+    per_axis = list(np.ravel(np.asarray(max_torque, dtype=object))) if np.ndim(max_torque) else [max_torque] * 3
+    if len(per_axis) != 3:
+        raise ValueError(f"max_torque must be one number or three (N m per axis), got {max_torque!r}")
+    torque = np.array([real(f"max_torque[{k}]", t, 1e-6, MAX_TORQUE, "N m") for k, t in enumerate(per_axis)])
+    max_rate = real("max_rate", max_rate, 1e-3, 1e4, "rad/s")
+    if max_error_angle is not None:
+        max_error_angle = real("max_error_angle", max_error_angle, 1e-6, np.pi, "rad (or None)")
+    if max_episode_steps is not None and (
+        isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int | np.integer)
+        or max_episode_steps < 1
+    ):  # fmt: skip
+        raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+    if isinstance(reward_weights, Mapping):
+        reward_weights = RewardWeights.from_mapping(reward_weights)
+    if not isinstance(reward_weights, RewardWeights | None):
+        raise ValueError(f"reward_weights must be a RewardWeights or a mapping, got {type(reward_weights).__name__}")
+    return {
+        "physics_dt": physics_dt,
+        "control_dt": control_dt,
+        "n_substeps": n_sub,
+        "max_torque": torque,
+        "max_rate": max_rate,
+        "max_error_angle": max_error_angle,
+        "reward_weights": reward_weights if reward_weights is not None else RewardWeights(),
+        "privileged": flag("privileged", privileged),
+        "max_episode_steps": max_episode_steps,
+    }
+
+
+def default_options() -> dict[str, Any]:
+    """:class:`TrackingCore`'s keyword arguments and their defaults (from its signature)."""
+    params = inspect.signature(TrackingCore.__init__).parameters.values()
+    return {p.name: p.default for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
+def check_task(task: Task, max_error_angle: float | None) -> None:
+    """A ``ValueError`` if ``task``'s initial errors reach ``max_error_angle`` (rad; None: no such termination)."""
+    if max_error_angle is not None and task.initial.angle[1] >= max_error_angle:
+        raise ValueError(
+            f"task {task.name!r}: initial.angle up to {task.initial.angle[1]:.3g} rad reaches max_error_angle "
+            f"= {max_error_angle:.3g} rad; lower it or raise max_error_angle"
+        )
+
+
 class TrackingCore:
     """N attitude-tracking episodes advanced in lockstep. Arrays are float64; observations float32."""
 
@@ -150,41 +224,21 @@ class TrackingCore:
     ) -> None:
         if not (isinstance(num_envs, int | np.integer) and num_envs >= 1):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        physics_dt = real("physics_dt", physics_dt, 1e-5, 1e-2, "s")
-        control_dt = real("control_dt", control_dt, physics_dt, 1.0, "s")
-        n_sub = round(control_dt / physics_dt)
-        if abs(n_sub * physics_dt - control_dt) > 1e-9 * control_dt:
-            raise ValueError(
-                f"control_dt must be a whole multiple (>= 1) of physics_dt = {physics_dt} s, got {control_dt}"
-            )
-        per_axis = list(np.ravel(np.asarray(max_torque, dtype=object))) if np.ndim(max_torque) else [max_torque] * 3
-        if len(per_axis) != 3:
-            raise ValueError(f"max_torque must be one number or three (N m per axis), got {max_torque!r}")
-        torque = np.array([real(f"max_torque[{k}]", t, 1e-6, MAX_TORQUE, "N m") for k, t in enumerate(per_axis)])
-        max_rate = real("max_rate", max_rate, 1e-3, 1e4, "rad/s")
-        if max_error_angle is not None:
-            max_error_angle = real("max_error_angle", max_error_angle, 1e-6, np.pi, "rad (or None)")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
-        ):  # fmt: skip
-            raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {max_episode_steps!r}")
+        o = check_options(
+            physics_dt=physics_dt, control_dt=control_dt, max_torque=max_torque, max_rate=max_rate,
+            max_error_angle=max_error_angle, reward_weights=reward_weights, privileged=privileged,
+            max_episode_steps=max_episode_steps,
+        )  # fmt: skip
         self.num_envs = int(num_envs)
-        self.physics_dt, self.control_dt, self.n_substeps = physics_dt, control_dt, n_sub
-        self.max_torque = torque
-        self.max_rate = max_rate
-        self.max_error_angle = max_error_angle
+        self.physics_dt, self.control_dt, self.n_substeps = o["physics_dt"], o["control_dt"], o["n_substeps"]
+        self.max_torque = o["max_torque"]
+        self.max_rate = o["max_rate"]
+        self.max_error_angle = max_error_angle = o["max_error_angle"]
         self._max_error_angle = np.inf if max_error_angle is None else max_error_angle
-        if isinstance(reward_weights, Mapping):
-            reward_weights = RewardWeights.from_mapping(reward_weights)
-        if not isinstance(reward_weights, RewardWeights | None):
-            raise ValueError(
-                f"reward_weights must be a RewardWeights or a mapping, got {type(reward_weights).__name__}"
-            )
-        self.reward_weights = reward_weights if reward_weights is not None else RewardWeights()
-        self.privileged = flag("privileged", privileged)
-        self.max_episode_steps = max_episode_steps
-        self.obs_dim = OBS.disturbance.stop if privileged else OBS.J.start
+        self.reward_weights = o["reward_weights"]
+        self.privileged = o["privileged"]
+        self.max_episode_steps = o["max_episode_steps"]
+        self.obs_dim = OBS.disturbance.stop if self.privileged else OBS.J.start
         self.obs_low, self.obs_high = self._obs_bounds()
         self._weights = np.array([getattr(self.reward_weights, name) for name in layout.REWARD_WEIGHTS._fields])
         self.set_task(task)
@@ -237,11 +291,7 @@ class TrackingCore:
 
     def set_task(self, task: Task) -> None:
         """Use ``task`` for every episode sampled from now on; the nominal inertia follows the task."""
-        if self.max_error_angle is not None and task.initial.angle[1] >= self.max_error_angle:
-            raise ValueError(
-                f"task {task.name!r}: initial.angle up to {task.initial.angle[1]:.3g} rad reaches max_error_angle "
-                f"= {self.max_error_angle:.3g} rad; lower it or raise max_error_angle"
-            )
+        check_task(task, self.max_error_angle)
         if hasattr(self, "command_queue") and self.command_queue.shape[0] != _queue_slots(task):
             self.command_queue = np.zeros((_queue_slots(task), self.num_envs, 3))
             self.queue_head = 0

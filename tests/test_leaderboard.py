@@ -243,6 +243,22 @@ def test_duplicate_yaml_key_is_an_error(tmp_path):
         benchmark.load_suite(path)
 
 
+def test_reading_a_suite_builds_no_env(monkeypatch):
+    """Validation checks each task and its env options without building a core (nothing compiled, no helper
+    process), and still names a bad option with its range."""
+    from quad_env.core import TrackingCore
+
+    def forbidden(self):
+        raise AssertionError("a core was built while reading a suite")
+
+    monkeypatch.setattr(TrackingCore, "_make_views", forbidden)
+    suite = benchmark.load_suite("v3")
+    assert [t._control_dt for t in suite.tasks] == [0.01] * len(suite.tasks)
+    bad = {**TINY, "tasks": [{**TINY["tasks"][0], "env": {"max_rate": -1.0}}]}
+    with pytest.raises(ValueError, match=r"max_rate must lie in \[0.001, 10000\] rad/s"):
+        benchmark.parse_suite(bad)
+
+
 def test_seed_check_rejects_the_training_range():
     benchmark.check_seeds(10_000_000, 12, 32)
     with pytest.raises(ValueError, match="is not in the held-out seeds >= 10,000,000; 100,000 is one of the training"):

@@ -26,7 +26,6 @@ from __future__ import annotations
 import difflib
 import hashlib
 import importlib.resources
-import inspect
 import itertools
 import json
 import os
@@ -37,8 +36,7 @@ from typing import Annotated, Any, ClassVar
 import pydantic
 from pydantic_core import PydanticCustomError
 
-from quad_env.core import TrackingCore
-from quad_env.env import make_core
+from quad_env.core import check_options, check_task, default_options
 from quad_env.schema import ConfigError, StrictModel, load_yaml, validate
 from quad_env.seeds import HELDOUT_MIN, seed_problem
 from quad_env.tasks import get_task
@@ -175,8 +173,7 @@ def _unique(names: list[str], what: str) -> None:
 
 
 def _valid_env_keys() -> tuple[str, ...]:
-    params = inspect.signature(TrackingCore.__init__).parameters
-    return tuple(p for p in params if p not in ("self", *_RESERVED_ENV_KEYS))
+    return tuple(p for p in default_options() if p not in _RESERVED_ENV_KEYS)
 
 
 # -- tasks ------------------------------------------------------------------------------------------------------
@@ -185,8 +182,8 @@ def _valid_env_keys() -> tuple[str, ...]:
 class TaskSpec(StrictModel):
     """One task of the suite: ``task`` as written (preset name or mapping for ``get_task``) and env kwargs.
 
-    Validating a task builds its env core once, so a bad preset, override or env argument fails when the suite is
-    read, not an hour into a run."""
+    Validating a task resolves its task and checks its env options (:func:`quad_env.core.check_options`), so a bad
+    preset, override or env argument fails when the suite is read, not an hour into a run; it builds no env."""
 
     name: Name
     task: TaskValue  # what quad_env.tasks.get_task takes
@@ -218,10 +215,12 @@ class TaskSpec(StrictModel):
     @pydantic.model_validator(mode="after")
     def _builds(self) -> TaskSpec:
         try:
-            core = make_core(1, self.task if isinstance(self.task, str) else dict(self.task), **self.env)
+            task = get_task(self.task if isinstance(self.task, str) else dict(self.task))
+            options = check_options(**{**default_options(), **self.env})
+            check_task(task, options["max_error_angle"])
         except (ValueError, TypeError) as err:
             raise _problem(f"task {self.name!r}: {err}") from None
-        self._control_dt = float(core.control_dt)
+        self._control_dt = float(options["control_dt"])
         return self
 
 
