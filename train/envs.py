@@ -36,6 +36,7 @@ from gymnasium.vector.utils import batch_space
 
 from quad_env.core import MAX_REWARD_WEIGHT, PRIVILEGED_LAYOUT, RewardWeights
 from quad_env.events import EVENT_KEYS, EVENTS
+from quad_env.sim.layout import REWARD_WEIGHTS
 from quad_env.wrappers import base_reset_hook
 
 __all__ = [
@@ -741,8 +742,9 @@ class CriticFeatures(VectorWrapper):
 
 # -- the training reward -------------------------------------------------------------------------------------------
 
-REWARD_TERMS = ("tracking", "rate", "effort", "termination")
-"""The terms of :class:`TrainingReward`, each in ``info["train_reward_<term>"]``."""
+REWARD_TERMS = REWARD_WEIGHTS._fields
+"""The terms of :class:`TrainingReward`, each in ``info["train_reward_<term>"]``: the env's reward terms
+(``quad_env.sim.layout.REWARD_WEIGHTS``), each computed the training's way."""
 
 TRACKING_MODES = ("error", "log", "relative")
 EFFORT_MODES = ("action", "residual", "none")
