@@ -115,26 +115,23 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Controller, split_obs
+from quad_env.core import DEFAULT_MAX_TORQUE
+from quad_env.inertia import symmetric_entries, symmetric_matrix
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["AdaptiveGeometric", "regressor", "theta_from_inertia", "inertia_from_theta", "project_inertia"]
 
-_SYM = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))  # (xx, yy, zz, xy, xz, yz)
 _METRIC = np.array([1.0, 1.0, 1.0, 0.5, 0.5, 0.5])  # M: |J|_F^2 = theta^T M^-1 theta
 
 
 def theta_from_inertia(J: np.ndarray) -> np.ndarray:
     """The parameters ``(Jxx, Jyy, Jzz, Jxy, Jxz, Jyz)`` (kg m^2) of a symmetric ``J``. ``(..., 3, 3) -> (..., 6)``."""
-    return np.asarray(J, dtype=np.float64)[..., _SYM[0], _SYM[1]]
+    return symmetric_entries(J)
 
 
 def inertia_from_theta(theta: np.ndarray) -> np.ndarray:
     """The symmetric inertia matrix (kg m^2) of parameters ``theta``. ``(..., 6) -> (..., 3, 3)``."""
-    theta = np.asarray(theta, dtype=np.float64)
-    J = np.zeros(theta.shape[:-1] + (3, 3))
-    J[..., _SYM[0], _SYM[1]] = theta
-    J[..., _SYM[1], _SYM[0]] = theta
-    return J
+    return symmetric_matrix(theta)
 
 
 def _linear(a: np.ndarray) -> np.ndarray:
@@ -173,7 +170,7 @@ class AdaptiveGeometric(Controller):
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         c: float = 8.0,
         k_s: float = 8.0,

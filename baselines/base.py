@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from baselines.filters import AttitudeFilter
-from quad_env.core import OBS_LAYOUT
+from quad_env.core import DEFAULT_MAX_TORQUE, OBS_LAYOUT
 from quad_env.wrappers import base_reset_hook
 
 __all__ = ["Controller", "ControllerBlocks", "split_obs", "scaled_inertia", "check_multipliers", "nominal_parameters"]
@@ -141,7 +141,7 @@ class Controller:
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         attitude_filter: Mapping[str, Any] | None = None,
     ):

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Controller, split_obs
+from quad_env.core import DEFAULT_MAX_TORQUE
 from quad_env.so3 import exp
 
 REFERENCE_BRANCHES = ("principal", "small_roll")
@@ -155,7 +156,7 @@ class EulerPD(Controller):
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         eta: float = 8.0,
         xi: float = 1.0,

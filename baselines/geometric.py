@@ -37,6 +37,7 @@ import numpy as np
 
 from baselines import integral
 from baselines.base import Controller, scaled_inertia, split_obs
+from quad_env.core import DEFAULT_MAX_TORQUE
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["GeometricLee", "LEE_INERTIA", "LEE_K_R", "LEE_K_OMEGA"]
@@ -70,7 +71,7 @@ class GeometricLee(Controller):
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         k_R: float = LEE_K_R,
         k_Omega: float = LEE_K_OMEGA,

@@ -59,7 +59,7 @@ from scipy import signal
 
 from baselines.base import Controller, split_obs
 from baselines.pd_compensator import inertia_from_obs
-from quad_env.core import PRIVILEGED_LAYOUT
+from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["INDI", "ButterworthLowPass"]
@@ -166,7 +166,7 @@ class INDI(Controller):
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         eta: float = 8.0,
         xi: float = 1.0,

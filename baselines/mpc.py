@@ -60,7 +60,7 @@ from scipy import sparse
 from baselines.base import Controller, split_obs
 from baselines.integral import DisturbanceObserver
 from baselines.pd_compensator import inertia_from_obs
-from quad_env.core import PRIVILEGED_LAYOUT
+from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
 from quad_env.sim.jit import kernel
 from quad_env.so3 import hat, right_jacobian_inv
 
@@ -271,7 +271,7 @@ class MPC(Controller):
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         horizon: int = 10,
         eta: float = 8.0,

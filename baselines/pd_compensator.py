@@ -58,22 +58,16 @@ import numpy as np
 
 from baselines import integral
 from baselines.base import Controller, nominal_parameters, scaled_inertia, split_obs
-from quad_env.core import PRIVILEGED_LAYOUT
+from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
+from quad_env.inertia import symmetric_matrix
 from quad_env.so3 import hat, right_jacobian, right_jacobian_inv
 
 __all__ = ["PDCompensator", "gains", "linearized_closed_loop", "inertia_from_obs"]
 
-_SYM = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))  # (xx, yy, zz, xy, xz, yz)
-
 
 def inertia_from_obs(obs: np.ndarray) -> np.ndarray:
     """The true inertia ``(N, 3, 3)`` kg m^2 from privileged observations ``(N, >= 21)``."""
-    obs = np.asarray(obs, dtype=np.float64)
-    flat = obs[:, PRIVILEGED_LAYOUT["J"]]
-    J = np.zeros((obs.shape[0], 3, 3))
-    J[:, _SYM[0], _SYM[1]] = flat
-    J[:, _SYM[1], _SYM[0]] = flat
-    return J
+    return symmetric_matrix(np.asarray(obs, dtype=np.float64)[:, PRIVILEGED_LAYOUT["J"]])
 
 
 def gains(
@@ -156,7 +150,7 @@ class PDCompensator(Controller):
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         eta: float = 8.0,
         xi: float = 1.0,

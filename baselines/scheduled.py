@@ -82,6 +82,7 @@ import numpy as np
 from baselines.base import split_obs
 from baselines.filters import positive
 from baselines.pd_compensator import PDCompensator
+from quad_env.core import DEFAULT_MAX_TORQUE
 from quad_env.so3 import exp, log
 
 __all__ = ["ScheduledPD", "NoiseEstimator", "robust_std"]
@@ -187,7 +188,7 @@ class ScheduledPD(PDCompensator):
     def __init__(
         self,
         nominal_inertia: np.ndarray,
-        max_torque: float | np.ndarray = 2.0,
+        max_torque: float | np.ndarray = DEFAULT_MAX_TORQUE,
         dt: float = 0.01,
         eta_high: float = 24.0,
         eta_low: float = 6.0,

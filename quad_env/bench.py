@@ -28,6 +28,7 @@ import numpy as np
 
 import quad_env  # noqa: F401  (registers the environments)
 from quad_env import dynamics, inertia, so3
+from quad_env.core import DEFAULT_MAX_TORQUE
 from quad_env.sim import layout
 from quad_env.tasks import PRESETS
 from quad_env.vector_env import QuadSO3TrackVectorEnv
@@ -108,7 +109,7 @@ def physics_core(num_envs: int, seconds: float) -> float:
     bodies = layout.views(state, n, layout.STATE)
     bodies["R"][:], bodies["Omega"][:], bodies["J_static"][:] = _bodies(n)
     params = np.zeros(layout.size(layout.PARAMS))
-    params[layout.PARAMS.max_torque.start : layout.PARAMS.max_torque.stop] = 2.0
+    params[layout.PARAMS.max_torque.start : layout.PARAMS.max_torque.stop] = DEFAULT_MAX_TORQUE
     config = layout.StepConfig.plant_only(10, 1e-3)
     torques, flags = np.empty((len(layout.TORQUES), n, 3)), np.empty((len(layout.FLAGS), n), dtype=bool)
     args = (np.zeros((n, 3)), state, params, np.zeros(n, dtype=bool), np.zeros((0, n, 3)), 0, config, torques, flags)

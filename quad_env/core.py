@@ -26,11 +26,12 @@ from quad_env.schema import flag, real
 from quad_env.sim import layout, step
 from quad_env.sim.integrator import advance_exact
 from quad_env.sim.layout import COUNTERS, FLAGS, OBS, PARAMS, STATE, STEP_OUT, TORQUES, StepConfig
-from quad_env.tasks import MAX_TERMS, Task
+from quad_env.tasks import GRAVITY, MAX_TERMS, Task
 
 __all__ = [
     "TrackingCore",
     "RewardWeights",
+    "DEFAULT_MAX_TORQUE",
     "check_options",
     "check_task",
     "default_options",
@@ -68,7 +69,9 @@ the observation's time)."""
 NOISE_CHUNK = 128
 """White sensor noise is drawn per env in chunks of this many control steps (same draws for any batch size)."""
 
-GRAVITY = 9.81  # m/s^2
+
+DEFAULT_MAX_TORQUE = 2.0
+"""The torque limit (N m per axis) of an env that sets none, and of a controller that is told none."""
 
 MAX_TORQUE = 100.0
 """Largest torque limit (N m per axis) an env accepts: far above any quadrotor's (the default is 2 N m)."""
@@ -215,7 +218,7 @@ class TrackingCore:
         *,
         physics_dt: float = 1e-3,
         control_dt: float = 1e-2,
-        max_torque: float | tuple[float, float, float] = 2.0,
+        max_torque: float | tuple[float, float, float] = DEFAULT_MAX_TORQUE,
         max_rate: float = 30.0,
         max_error_angle: float | None = np.pi / 2,
         reward_weights: RewardWeights | None = None,

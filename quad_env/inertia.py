@@ -26,6 +26,7 @@ import numpy as np
 
 from quad_env.schema import real
 from quad_env.sim.inertia import liquid_inertia_batch, liquid_position_batch
+from quad_env.sim.layout import SYM_COLS, SYM_ROWS
 
 J0: np.ndarray = np.diag([0.082, 0.0845, 0.1377])  # kg m^2, nominal inertia (Sec. V)
 J0.flags.writeable = False
@@ -246,3 +247,18 @@ def check_physical(J: np.ndarray, tol: float = 1e-12) -> None:
         raise ValueError(f"J must be positive definite, eigenvalues {eig}")
     if eig[2] > eig[0] + eig[1] + tol:
         raise ValueError(f"J violates the triangle inequality on principal moments {eig}")
+
+
+def symmetric_entries(J: np.ndarray) -> np.ndarray:
+    """The six entries ``(xx, yy, zz, xy, xz, yz)`` of a symmetric ``J`` (the observation's order,
+    ``quad_env.sim.layout.SYM_ROWS``, ``SYM_COLS``). ``(..., 3, 3) -> (..., 6)``."""
+    return np.asarray(J, dtype=np.float64)[..., SYM_ROWS, SYM_COLS]
+
+
+def symmetric_matrix(entries: np.ndarray) -> np.ndarray:
+    """The symmetric 3 x 3 matrix of six entries ``(xx, yy, zz, xy, xz, yz)``. ``(..., 6) -> (..., 3, 3)``."""
+    entries = np.asarray(entries, dtype=np.float64)
+    J = np.zeros(entries.shape[:-1] + (3, 3))
+    J[..., SYM_ROWS, SYM_COLS] = entries
+    J[..., SYM_COLS, SYM_ROWS] = entries
+    return J

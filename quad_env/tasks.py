@@ -31,6 +31,7 @@ from quad_env.sim.layout import MAX_IMPULSES, MAX_TERMS
 from quad_env.sim.references import initial_state
 
 __all__ = [
+    "GRAVITY",
     "PayloadDist",
     "ReferenceDist",
     "InitialDist",
@@ -45,6 +46,9 @@ __all__ = [
     "MAX_TERMS",
     "MAX_REFERENCE_RATE",
 ]
+
+GRAVITY = 9.81
+"""m/s^2: the weight the rotors carry at hover is ``mass * GRAVITY``."""
 
 MAX_REFERENCE_RATE = 10.0
 """Upper bound on |dzeta_d/dt| (rad/s) that a task's reference may have."""
@@ -413,7 +417,7 @@ class ActuatorModel:
 
     The allocator is a flight controller's (PX4's sequential desaturation with its yaw torque low-pass): it works in
     thrust per rotor (``b v_i^2``), inverting the paper's mixing (eq 11), ``tau = [d b (v1^2 - v3^2), d b (v2^2 -
-    v4^2), k (v1^2 + v3^2 - v2^2 - v4^2)]`` at the hover thrust ``mass * 9.81`` N (``b sum v_i^2``):
+    v4^2), k (v1^2 + v3^2 - v2^2 - v4^2)]`` at the hover thrust ``mass * GRAVITY`` N (``b sum v_i^2``):
 
     1. the yaw torque command is low-passed first, a first-order filter of cutoff ``yaw_cutoff`` (Hz; PX4's
        ``MC_YAW_TQ_CUTOFF``, 2 Hz by default, :data:`YAW_CUTOFF`, which the presets ``realistic`` and ``real``
@@ -468,7 +472,7 @@ class ActuatorModel:
         lag = _level("actuator.time_constant", self.time_constant, 1e-4, 1.0, "s")
         object.__setattr__(self, "time_constant", lag)
         speeds = _range("actuator.speed_range", self.speed_range, 0.0, 1e4, "rad/s")
-        hover = np.sqrt(self.mass * 9.81 / (4 * self.thrust_coeff))
+        hover = self.hover_speed
         if not speeds[0] < hover < speeds[1]:
             raise ValueError(f"actuator.speed_range {speeds} rad/s must contain the hover speed {hover:.1f} rad/s")
         object.__setattr__(self, "speed_range", speeds)
@@ -476,7 +480,7 @@ class ActuatorModel:
     @property
     def hover_speed(self) -> float:
         """Rotor speed (rad/s) at which four rotors carry ``mass``."""
-        return float(np.sqrt(self.mass * 9.81 / (4 * self.thrust_coeff)))
+        return float(np.sqrt(self.mass * GRAVITY / (4 * self.thrust_coeff)))
 
     @property
     def faults(self) -> bool:

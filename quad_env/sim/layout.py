@@ -41,6 +41,8 @@ __all__ = [
     "PARAMS",
     "REWARD_WEIGHTS",
     "OBS",
+    "SYM_ROWS",
+    "SYM_COLS",
     "STEP_OUT",
     "TORQUES",
     "FLAGS",
@@ -170,6 +172,9 @@ OBS = fields(
     ],
 )
 """The observation vector; the entries from ``J`` on are there with ``privileged=True`` only."""
+
+SYM_ROWS, SYM_COLS = (0, 1, 2, 0, 0, 1), (0, 1, 2, 1, 2, 2)
+"""The entries (xx, yy, zz, xy, xz, yz) of a symmetric 3 x 3 matrix in six numbers (``OBS.J``, ``OBS.J_dot``)."""
 
 PARAMS = fields(
     "Params",

@@ -35,23 +35,18 @@ from quad_env.sim.jit import (
     parallel_kernel,
     prange,
 )
-from quad_env.sim.layout import COUNTERS, FLAGS, OBS, PARAMS, REWARD_WEIGHTS, STATE, STEP_OUT, view
+from quad_env.sim.layout import COUNTERS, FLAGS, OBS, PARAMS, REWARD_WEIGHTS, STATE, STEP_OUT, SYM_COLS, SYM_ROWS, view
 from quad_env.sim.metrics import error_function_of, geodesic_angle_of
 from quad_env.sim.references import desired_body_rates_into, sum_of_sines_into
 from quad_env.sim.so3 import exp_into, log_into
 
 __all__ = [
-    "SYM_ROWS",
-    "SYM_COLS",
     "control_step_kernel",
     "prepare_first_step",
     "observe",
     "is_lean",
     "cache_is_warm",
 ]
-
-SYM_ROWS, SYM_COLS = (0, 1, 2, 0, 0, 1), (0, 1, 2, 1, 2, 2)
-"""The entries (xx, yy, zz, xy, xz, yz) of a symmetric 3 x 3 matrix in the observation (``OBS.J``)."""
 
 _ALL_MODELS = True
 """Whether the evaluation is compiled with sensor noise and privileged observations; False in its ``lean`` twins
