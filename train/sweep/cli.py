@@ -19,8 +19,6 @@ from train.sweep.points import Sweep, check_state, load_sweep
 from train.sweep.summary import summarize
 from train.sweep.tuner import run_sweep
 
-__all__ = ["build_parser", "main"]
-
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(

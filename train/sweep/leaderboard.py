@@ -15,8 +15,6 @@ from typing import Any
 
 from train.sweep.points import Sweep
 
-__all__ = ["LeaderboardPlan", "plan_leaderboard", "run_leaderboard"]
-
 
 @dataclass(frozen=True)
 class LeaderboardPlan:

@@ -12,8 +12,6 @@ from typing import Any
 from quad_env.benchmark.markdown import markdown_table
 from quad_env.files import write_atomic_many
 
-__all__ = ["render_markdown", "value_text", "write_summary"]
-
 
 def value_text(value: Any) -> str:
     """A point's value as text: a float to 4 significant digits, anything else as JSON."""

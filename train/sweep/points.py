@@ -24,9 +24,6 @@ from train.artifacts import read_json
 from train.config import Config, load_config
 from train.sweep.schema import Distribution, SweepFile, dotted_key_problem
 
-__all__ = ["FORMAT", "Sweep", "Trial", "TrialSettings", "check_state", "load_sweep", "point_id"]
-
-
 FORMAT = 1
 """Version of sweep.json and summary.json."""
 

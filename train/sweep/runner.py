@@ -16,8 +16,6 @@ from quad_env.files import write_atomic
 from train.artifacts import read_json
 from train.sweep.points import Trial, TrialSettings
 
-__all__ = ["run_trial", "selection_key"]
-
 
 def selection_key(record: Mapping[str, Any]) -> str:
     """What a run's model selection minimizes: the suite score if the evaluation has one, else the IQM IAE."""

@@ -19,9 +19,6 @@ from quad_env.schema import StrictModel
 from quad_env.seeds import seed_problem
 from train.config import ALGORITHMS
 
-__all__ = ["KINDS", "RESERVED", "AshaConfig", "Distribution", "SchedulerConfig", "SweepFile", "dotted_key_problem"]
-
-
 KINDS = ("grid", "choice", "uniform", "loguniform", "randint")
 """The distributions of a ``space`` key."""
 

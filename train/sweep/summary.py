@@ -19,8 +19,6 @@ from train.artifacts import read_json
 from train.sweep.points import FORMAT, Sweep, Trial
 from train.sweep.runner import selection_key
 
-__all__ = ["summarize"]
-
 
 def _finite(x: Any) -> float | None:
     """``x`` as a float, None if it is not finite (summary.json has no NaN)."""

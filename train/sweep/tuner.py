@@ -14,8 +14,6 @@ from train.sweep.points import Sweep, TrialSettings, point_id
 from train.sweep.runner import run_trial
 from train.sweep.schema import Distribution
 
-__all__ = ["TUNE_DIR", "run_sweep"]
-
 
 def _trial_seed(config: Mapping[str, Any], seeds: Sequence[int]) -> int:
     """The seed of a Tune trial: its ``seed`` (grid, random) or the seed of its repeat index (optuna)."""
