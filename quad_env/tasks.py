@@ -108,6 +108,34 @@ def _within(pair: tuple[float, float], u: float | np.ndarray) -> float | np.ndar
     return lo + (hi - lo) * u
 
 
+def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
+    if value not in options:
+        raise ValueError(f"{name} must be one of {options}, got {value!r}")
+    return value
+
+
+_CHECKS = {"range": _range, "real": real, "level": _level, "flag": flag, "choice": _choice}
+"""The validations a field can declare (:func:`checked`): each takes the field's dotted name, its value and the
+declared arguments, and returns the value to keep (or raises a ValueError naming the field and its range)."""
+
+
+def checked(default: Any, kind: str, *args: Any) -> Any:
+    """A dataclass field with its validation: ``kind`` (a key of :data:`_CHECKS`: ``"range"`` a pair in ``[low,
+    high]``, ``"real"`` a number in ``[low, high]``, ``"level"`` either, ``"flag"`` a boolean, ``"choice"`` one
+    of ``options``) and its arguments (``low, high, unit`` or ``options``), run by :func:`_check_fields`."""
+    return field(default=default, metadata={"check": (kind, args)})
+
+
+def _check_fields(obj: Any, prefix: str) -> None:
+    """Validate every :func:`checked` field of the dataclass ``obj``, in declaration order, and keep the validated
+    values; the fields are named ``<prefix>.<field>`` in errors (``prefix`` empty: the field's name)."""
+    for f in dataclasses.fields(obj):
+        if "check" in f.metadata:
+            kind, args = f.metadata["check"]
+            name = f"{prefix}.{f.name}" if prefix else f.name
+            object.__setattr__(obj, f.name, _CHECKS[kind](name, getattr(obj, f.name), *args))
+
+
 def _uniform(rng: np.random.Generator, pair: tuple[float, float]) -> float:
     """``rng.uniform(*pair)``: the same draw, at a third of the cost of its argument handling (episodes are
     sampled at every reset)."""
@@ -187,28 +215,24 @@ class PayloadDist:
 
     __repr__ = _compact_repr
 
-    kind: str = "none"
-    scenario: str = "scenario1"
+    kind: str = checked("none", "choice", PAYLOAD_KINDS)
+    scenario: str = checked("scenario1", "choice", tuple(inertia.SCENARIOS))
     box: tuple = ((-0.05, 0.05), (-0.1, 0.1), (0.0, 0.2), 0.5)
-    mass: tuple[float, float] = inertia.MASS_RANGE  # kg
+    mass: tuple[float, float] = checked(inertia.MASS_RANGE, "range", *inertia.MASS_RANGE, "kg")
     size: tuple[float, float, float] = (0.2, 0.2, 0.2)  # m
     region: tuple = ((-0.5, 0.5), (-0.5, 0.5), (0.0, 0.2))  # m, the box lies inside
     liquid: inertia.LiquidPayload = inertia.SIM4_LIQUID
-    liquid_r_max: tuple[float, float] = (0.05, 0.2)  # m
-    liquid_tau: tuple[float, float] = (2.0, 8.0)  # s
-    liquid_omega: tuple[float, float] = (0.6, 3.0)  # rad/s
-    p_liquid: float = 0.5
-    change: str = "none"
-    change_time: tuple[float, float] = (1.0, 9.0)  # s
-    slosh_start: tuple[float, float] = (0.0, 0.0)  # s
+    liquid_r_max: tuple[float, float] = (0.05, 0.2)  # m; at most POSITION_LIMIT - the liquid's radius
+    liquid_tau: tuple[float, float] = checked((2.0, 8.0), "range", 1e-3, 1e3, "s")
+    liquid_omega: tuple[float, float] = checked((0.6, 3.0), "range", 0, 50, "rad/s")
+    p_liquid: float = checked(0.5, "real", 0.0, 1.0)
+    change: str = checked("none", "choice", PAYLOAD_CHANGES)
+    change_time: tuple[float, float] = checked((1.0, 9.0), "range", 0.0, 1e4, "s")
+    slosh_start: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 1e4, "s")
 
     def __post_init__(self) -> None:
-        if self.kind not in PAYLOAD_KINDS:
-            raise ValueError(f"payload.kind must be one of {PAYLOAD_KINDS}, got {self.kind!r}")
-        if self.scenario not in inertia.SCENARIOS:
-            raise ValueError(f"payload.scenario must be one of {tuple(inertia.SCENARIOS)}, got {self.scenario!r}")
+        _check_fields(self, "payload")
         lim = inertia.POSITION_LIMIT
-        object.__setattr__(self, "mass", _range("payload.mass", self.mass, *inertia.MASS_RANGE, "kg"))
         region = tuple(_range(f"payload.region[{i}]", r, -lim, lim, "m") for i, r in enumerate(self.region))
         object.__setattr__(self, "region", region)
         size = tuple(real(f"payload.size[{i}]", s, 0.0, 2 * lim, "m") for i, s in enumerate(self.size))
@@ -224,15 +248,8 @@ class PayloadDist:
             object.__setattr__(self, "liquid", inertia.LiquidPayload(**dict(self.liquid)))
         r_hi = lim - self.liquid.radius
         object.__setattr__(self, "liquid_r_max", _range("payload.liquid_r_max", self.liquid_r_max, 0.0, r_hi, "m"))
-        object.__setattr__(self, "liquid_tau", _range("payload.liquid_tau", self.liquid_tau, 1e-3, 1e3, "s"))
-        object.__setattr__(self, "liquid_omega", _range("payload.liquid_omega", self.liquid_omega, 0, 50, "rad/s"))
-        object.__setattr__(self, "p_liquid", real("payload.p_liquid", self.p_liquid, 0.0, 1.0))
-        if self.change not in PAYLOAD_CHANGES:
-            raise ValueError(f"payload.change must be one of {PAYLOAD_CHANGES}, got {self.change!r}")
         if self.change != "none" and self.kind not in ("scenario", "box", "random_box"):
             raise ValueError(f"payload.change {self.change!r} needs a box payload (scenario, box, random_box)")
-        object.__setattr__(self, "change_time", _range("payload.change_time", self.change_time, 0.0, 1e4, "s"))
-        object.__setattr__(self, "slosh_start", _range("payload.slosh_start", self.slosh_start, 0.0, 1e4, "s"))
         if self.slosh_start[1] > 0 and self.kind not in ("liquid", "random_liquid", "random"):
             raise ValueError(
                 f"payload.slosh_start needs a liquid payload (liquid, random_liquid, random), not {self.kind!r}"
@@ -313,15 +330,13 @@ class ReferenceDist:
 
     __repr__ = _compact_repr
 
-    kind: str = "paper"
+    kind: str = checked("paper", "choice", REFERENCE_KINDS)
     params: Mapping[str, Any] = field(default_factory=dict)
-    time_offset: tuple[float, float] = (0.0, 0.0)
+    time_offset: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 1e4, "s")
 
     def __post_init__(self) -> None:
-        if self.kind not in REFERENCE_KINDS:
-            raise ValueError(f"reference.kind must be one of {REFERENCE_KINDS}, got {self.kind!r}")
+        _check_fields(self, "reference")
         object.__setattr__(self, "params", dict(self.params))
-        object.__setattr__(self, "time_offset", _range("reference.time_offset", self.time_offset, 0.0, 1e4, "s"))
         # What sample() reuses, checked here: random_smooth's arguments, or the deterministic reference itself.
         cache = self._build()
         object.__setattr__(self, "_cache", cache)
@@ -391,14 +406,12 @@ class InitialDist:
 
     __repr__ = _compact_repr
 
-    angle: tuple[float, float] = (0.0, 0.0)
-    rate: tuple[float, float] = (0.0, 0.0)
-    at_rest: bool = True
+    angle: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, np.pi, "rad")
+    rate: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 20.0, "rad/s")
+    at_rest: bool = checked(True, "flag")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "angle", _range("initial.angle", self.angle, 0.0, np.pi, "rad"))
-        object.__setattr__(self, "rate", _range("initial.rate", self.rate, 0.0, 20.0, "rad/s"))
-        object.__setattr__(self, "at_rest", flag("initial.at_rest", self.at_rest))
+        _check_fields(self, "initial")
 
     def sample(self, rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
         """``(rotation, rate)`` from each generator, each ``(N, 3)``: ``angle * a`` (rad) and ``rate * b`` (rad/s).
@@ -444,38 +457,24 @@ class ActuatorModel:
 
     __repr__ = _compact_repr
 
-    enabled: bool = False
-    arm: float = 0.315  # m, d
-    thrust_coeff: float = 4.0e-5  # N / (rad/s)^2, b
-    drag_ratio: float = 8.004e-4  # m, k / b
-    mass: float = 4.34  # kg, the hover thrust carries this weight
-    speed_range: tuple[float, float] = (100.0, 730.0)  # rad/s
-    time_constant: float | tuple[float, float] = 0.02  # s, motor lag (a range: drawn per episode)
-    fault_loss: tuple[float, float] = (0.0, 0.0)  # fraction of one rotor's efficiency lost at the fault
-    fault_time: tuple[float, float] = (1.0, 9.0)  # s
-    yaw_cutoff: float = 0.0  # Hz, the yaw torque command's low-pass (0: none; the presets: YAW_CUTOFF)
+    enabled: bool = checked(False, "flag")
+    arm: float = checked(0.315, "real", 0.05, 2.0, "m")  # d
+    thrust_coeff: float = checked(4.0e-5, "real", 1e-8, 1e-2, "N/(rad/s)^2")  # b
+    drag_ratio: float = checked(8.004e-4, "real", 1e-5, 0.1, "m")  # k / b
+    mass: float = checked(4.34, "real", 0.1, 100.0, "kg")  # the hover thrust carries this weight
+    speed_range: tuple[float, float] = checked((100.0, 730.0), "range", 0.0, 1e4, "rad/s")  # holds the hover speed
+    time_constant: float | tuple[float, float] = checked(0.02, "level", 1e-4, 1.0, "s")  # motor lag (a range: drawn)
+    fault_loss: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 0.9, "")  # one rotor's efficiency lost
+    fault_time: tuple[float, float] = checked((1.0, 9.0), "range", 0.0, 1e4, "s")
+    yaw_cutoff: float = checked(0.0, "real", 0.0, 100.0, "Hz")  # the yaw command's low-pass (0: none)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "enabled", flag("actuator.enabled", self.enabled))
-        object.__setattr__(self, "yaw_cutoff", real("actuator.yaw_cutoff", self.yaw_cutoff, 0.0, 100.0, "Hz"))
-        object.__setattr__(self, "fault_loss", _range("actuator.fault_loss", self.fault_loss, 0.0, 0.9, ""))
-        object.__setattr__(self, "fault_time", _range("actuator.fault_time", self.fault_time, 0.0, 1e4, "s"))
+        _check_fields(self, "actuator")
         if self.faults and not self.enabled:
             raise ValueError("actuator.fault_loss needs the rotor model: set actuator.enabled")
-        for name, lo, hi, unit in (
-            ("arm", 0.05, 2.0, "m"),
-            ("thrust_coeff", 1e-8, 1e-2, "N/(rad/s)^2"),
-            ("drag_ratio", 1e-5, 0.1, "m"),
-            ("mass", 0.1, 100.0, "kg"),
-        ):
-            object.__setattr__(self, name, real(f"actuator.{name}", getattr(self, name), lo, hi, unit))
-        lag = _level("actuator.time_constant", self.time_constant, 1e-4, 1.0, "s")
-        object.__setattr__(self, "time_constant", lag)
-        speeds = _range("actuator.speed_range", self.speed_range, 0.0, 1e4, "rad/s")
-        hover = self.hover_speed
+        speeds, hover = self.speed_range, self.hover_speed
         if not speeds[0] < hover < speeds[1]:
             raise ValueError(f"actuator.speed_range {speeds} rad/s must contain the hover speed {hover:.1f} rad/s")
-        object.__setattr__(self, "speed_range", speeds)
 
     @property
     def hover_speed(self) -> float:
@@ -513,17 +512,13 @@ class SensorNoise:
 
     __repr__ = _compact_repr
 
-    attitude_std: float | tuple[float, float] = 0.0
-    rate_std: float | tuple[float, float] = 0.0
-    attitude_bias: float | tuple[float, float] = 0.0
-    rate_bias: float | tuple[float, float] = 0.0
+    attitude_std: float | tuple[float, float] = checked(0.0, "level", 0.0, 0.5, "rad")
+    rate_std: float | tuple[float, float] = checked(0.0, "level", 0.0, 5.0, "rad/s")
+    attitude_bias: float | tuple[float, float] = checked(0.0, "level", 0.0, 0.5, "rad")
+    rate_bias: float | tuple[float, float] = checked(0.0, "level", 0.0, 5.0, "rad/s")
 
     def __post_init__(self) -> None:
-        for name, hi, unit in (
-            ("attitude_std", 0.5, "rad"), ("rate_std", 5.0, "rad/s"), ("attitude_bias", 0.5, "rad"),
-            ("rate_bias", 5.0, "rad/s"),
-        ):  # fmt: skip
-            object.__setattr__(self, name, _level(f"noise.{name}", getattr(self, name), 0.0, hi, unit))
+        _check_fields(self, "noise")
         levels = tuple(_bounds(getattr(self, name)) for name in ("attitude_std", "rate_std", "attitude_bias",
                                                                   "rate_bias"))  # fmt: skip
         object.__setattr__(self, "_levels", levels)
@@ -554,17 +549,18 @@ class Disturbance:
 
     __repr__ = _compact_repr
 
-    constant: tuple[float, float] = (0.0, 0.0)
-    sine_amplitude: tuple[float, float] = (0.0, 0.0)
-    sine_omega: tuple[float, float] = (0.5, 5.0)
-    impulse_rate: float = 0.0
-    impulse_magnitude: tuple[float, float] = (0.0, 0.0)
-    impulse_duration: float = 0.02
-    gust_magnitude: tuple[float, float] = (0.0, 0.0)
-    gust_time: tuple[float, float] = (1.0, 9.0)
+    constant: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 10.0, "N m")
+    sine_amplitude: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 10.0, "N m")
+    sine_omega: tuple[float, float] = checked((0.5, 5.0), "range", 0.0, 100.0, "rad/s")
+    impulse_rate: float = checked(0.0, "real", 0.0, 10.0, "1/s")
+    impulse_magnitude: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 10.0, "N m")
+    impulse_duration: float = checked(0.02, "real", 1e-3, 1.0, "s")
+    gust_magnitude: tuple[float, float] = checked((0.0, 0.0), "range", 0.0, 10.0, "N m")
+    gust_time: tuple[float, float] = checked((1.0, 9.0), "range", 0.0, 1e4, "s")
     axis_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
+        _check_fields(self, "disturbance")
         try:
             scale = tuple(real(f"disturbance.axis_scale[{k}]", v, 0.0, 1.0) for k, v in enumerate(self.axis_scale))
         except TypeError:
@@ -572,16 +568,8 @@ class Disturbance:
         if len(scale) != 3:
             raise ValueError(f"disturbance.axis_scale must be three factors in [0, 1], got {self.axis_scale!r}")
         object.__setattr__(self, "axis_scale", scale)
-        if max(scale) == 0 and real("disturbance.gust_magnitude[1]", self.gust_magnitude[1]) > 0:
+        if max(scale) == 0 and self.gust_magnitude[1] > 0:
             raise ValueError("disturbance.gust_magnitude needs an axis_scale with a factor above 0, got (0, 0, 0)")
-        object.__setattr__(self, "gust_time", _range("disturbance.gust_time", self.gust_time, 0.0, 1e4, "s"))
-        for name in ("constant", "sine_amplitude", "impulse_magnitude", "gust_magnitude"):
-            object.__setattr__(self, name, _range(f"disturbance.{name}", getattr(self, name), 0.0, 10.0, "N m"))
-        object.__setattr__(self, "sine_omega", _range("disturbance.sine_omega", self.sine_omega, 0.0, 100.0, "rad/s"))
-        rate = real("disturbance.impulse_rate", self.impulse_rate, 0.0, 10.0, "1/s")
-        object.__setattr__(self, "impulse_rate", rate)
-        duration = real("disturbance.impulse_duration", self.impulse_duration, 1e-3, 1.0, "s")
-        object.__setattr__(self, "impulse_duration", duration)
 
     @property
     def enabled(self) -> bool:
@@ -703,8 +691,8 @@ class Task:
     payload: PayloadDist = field(default_factory=PayloadDist)
     reference: ReferenceDist = field(default_factory=ReferenceDist)
     initial: InitialDist = field(default_factory=InitialDist)
-    nominal_factor: float = 1.0
-    inertia_scale: tuple[float, float] = (1.0, 1.0)
+    nominal_factor: float = checked(1.0, "real", 0.5, 1.5)
+    inertia_scale: tuple[float, float] = checked((1.0, 1.0), "range", 0.5, 2.0, "")
     actuator: ActuatorModel = field(default_factory=ActuatorModel)
     noise: SensorNoise = field(default_factory=SensorNoise)
     disturbance: Disturbance = field(default_factory=Disturbance)
@@ -726,8 +714,7 @@ class Task:
                 object.__setattr__(self, name, _replace(cls(), value, name))
             elif not isinstance(value, cls):
                 raise ValueError(f"{name} must be a {cls.__name__} or a mapping, got {type(value).__name__}")
-        object.__setattr__(self, "nominal_factor", real("nominal_factor", self.nominal_factor, 0.5, 1.5))
-        object.__setattr__(self, "inertia_scale", _range("inertia_scale", self.inertia_scale, 0.5, 2.0, ""))
+        _check_fields(self, "")
         latency = self.latency
         pair = isinstance(latency, Sequence | np.ndarray) and not isinstance(latency, str)
         values = list(latency) if pair else [latency]
