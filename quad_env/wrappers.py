@@ -6,7 +6,10 @@ rl-zoo3's ``env_wrapper``); both run one :class:`ResidualTransform`. The base is
 ``base(obs (N, d)) -> normalized action (N, 3)`` on the raw observation (for example a ``baselines`` controller;
 this module imports neither ``baselines`` nor ``train``: the base is passed in, or named by a ``"module:attr"``
 string that :func:`make_base` imports when the wrapper is built). A stateful base may come with a
-``reset_envs(mask (N,) bool)`` hook, called with the envs whose episode starts. Two kinds of residual (``mode``):
+``reset_envs(mask (N,) bool)`` hook, called with the envs whose episode starts. The residual's options (``scale``,
+``include_base_action``, ``history``, ``include_base_state``, ``mode``, ``gain_range``, ``inertia_range``) are
+keyword arguments of all three, validated by :class:`quad_env.residual.ResidualOptions`, which declares their
+defaults and ranges (a bad or unknown one is a ``ValueError`` naming it). Two kinds of residual (``mode``):
 
 =================  ==============  =====================================================================
 ``mode``           action space    env action for the policy's output ``r``
@@ -18,9 +21,9 @@ string that :func:`make_base` imports when the wrapper is built). A stateful bas
 =================  ==============  =====================================================================
 
 Structured mode: the policy tunes the base's law instead of adding torque. ``gain_scale`` (in ``[1 / gain_range,
-gain_range]``, default ``gain_range = 2``) multiplies per axis the rows of the base's attitude gain (entries 0-2)
-and rate gain (3-5), so it acts on the error feedback only and changes nothing at zero tracking error;
-``inertia_scale`` (in ``[1 / inertia_range, inertia_range]``, default 1.5) changes the base's inertia model
+gain_range]``) multiplies per axis the rows of the base's attitude gain (entries 0-2) and rate gain (3-5), so it
+acts on the error feedback only and changes nothing at zero tracking error; ``inertia_scale`` (in
+``[1 / inertia_range, inertia_range]``) changes the base's inertia model
 ``J0 -> S J0 S``, ``S = diag(sqrt(inertia_scale))``, in its model terms (feedforward, gyroscopic) and gains
 (``baselines.base.Controller.structured``). ``r = 0`` gives the base's own action bit for bit. The base must say it
 supports this (``supports_structured = True``, a ``structured(obs, gain_scale, inertia_scale)`` method: the PD
@@ -71,7 +74,6 @@ can run on the unwrapped env (e.g. in :func:`quad_env.evaluation.rollout`) with 
 from __future__ import annotations
 
 import importlib
-import numbers
 import re
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -83,10 +85,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from quad_env.core import OBS_LAYOUT
+from quad_env.residual import ResidualOptions
 
 __all__ = [
     "BasePolicy",
-    "MODES",
     "ResidualActionWrapper",
     "ResidualTransform",
     "ResidualWrapper",
@@ -99,8 +101,6 @@ BasePolicy = Callable[[np.ndarray], np.ndarray]
 """``base(obs (N, d)) -> normalized action (N, 3)`` in [-1, 1]."""
 
 _ERR = 6  # entries per history step: zeta - zeta_d (3), Omega - Omega_d (3)
-MODES = ("torque", "structured")
-"""The residual modes (module docstring)."""
 STRUCTURED_DIM = 9  # gain multipliers (6: attitude gain rows, rate gain rows), inertia multipliers (3)
 
 
@@ -161,22 +161,18 @@ class ResidualTransform:
     """Per-env state of a residual policy on raw observations: base actions, history, action combination.
 
     :param base: ``base(obs (N, d)) -> (N, 3)`` normalized actions; ``None`` means a zero base action.
-    :param scale: residual scale (> 0): ``action = clip(base + scale * clip(residual, -1, 1), -1, 1)`` (torque
-        mode; unused in structured mode).
-    :param include_base_action: append the base action to the observation.
-    :param history: number of past error vectors appended (0: none; see the module docstring).
     :param reset_envs: hook ``reset_envs(mask (N,) bool)`` called when episodes start (stateful bases).
     :param stateful: whether ``base`` keeps state (default: in structured mode the base's own ``stateful``
         attribute if it has one, e.g. ``baselines.base.Controller.stateful``; else whether a ``reset_envs`` hook was
         given). A stateful base is called exactly once per step; a stateless one is
         also called on the final observations (SAME_STEP).
-    :param mode: ``"torque"`` (default) or ``"structured"`` (module docstring; the residual has :attr:`action_dim`
-        entries).
-    :param gain_range: structured mode: the gain multipliers lie in ``[1 / gain_range, gain_range]`` (> 1).
-    :param inertia_range: structured mode: the inertia multipliers lie in ``[1 / inertia_range, inertia_range]``
-        (> 1).
-    :param include_base_state: append the base's state (``base.state_features()``, ``base.state_dim`` entries in
-        [-1, 1]; ValueError for a base without any).
+    :param options: the residual's options (:class:`quad_env.residual.ResidualOptions`): ``scale`` (torque mode:
+        ``action = clip(base + scale * clip(residual, -1, 1), -1, 1)``), ``include_base_action`` (append the base
+        action to the observation), ``history`` (the number of past error vectors appended), ``mode``
+        (``"torque"`` or ``"structured"``, module docstring; the residual has :attr:`action_dim` entries),
+        ``gain_range`` and ``inertia_range`` (structured mode: the multipliers lie in ``[1 / range, range]``),
+        ``include_base_state`` (append the base's state, ``base.state_features()``, ``base.state_dim`` entries in
+        [-1, 1]; ValueError for a base without any). :attr:`options` holds them, validated.
 
     In torque mode :attr:`base_action` is the base action for the current observation. In structured mode it is
     that action at unit multipliers when ``include_base_action`` is set, else NaN (not computed: the base runs in
@@ -187,34 +183,18 @@ class ResidualTransform:
     def __init__(
         self,
         base: BasePolicy | None = None,
-        scale: float = 1.0,
-        include_base_action: bool = False,
-        history: int = 0,
+        *,
         reset_envs: Callable[[np.ndarray], None] | None = None,
         stateful: bool | None = None,
-        *,
-        mode: str = "torque",
-        gain_range: float = 2.0,
-        inertia_range: float = 1.5,
-        include_base_state: bool = False,
+        **options: Any,
     ):
-        scale = float(scale)
-        if not (np.isfinite(scale) and scale > 0):
-            raise ValueError(f"scale must be finite and > 0, got {scale}")
-        if isinstance(history, bool) or not isinstance(history, int | np.integer) or history < 0:
-            raise ValueError(f"history must be an int >= 0, got {history!r}")
-        if not isinstance(mode, str) or mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        self.gain_range = _range("gain_range", gain_range)
-        self.inertia_range = _range("inertia_range", inertia_range)
-        self.mode = mode
-        self.base = base
-        self.scale = scale
-        self.include_base_action = bool(include_base_action)
-        self.history = int(history)
+        self.options = opts = ResidualOptions.of(options)
+        self.base, self.mode, self.scale, self.history = base, opts.mode, opts.scale, opts.history
+        self.include_base_action = opts.include_base_action
+        self.gain_range, self.inertia_range = opts.gain_range, opts.inertia_range
         self.reset_hook = reset_envs
         self.stateful = reset_envs is not None if stateful is None else bool(stateful)
-        if mode == "structured":
+        if self.mode == "structured":
             if (
                 base is None
                 or not getattr(base, "supports_structured", False)
@@ -233,7 +213,7 @@ class ResidualTransform:
                     "on the same step, advancing the state of a stateful base (integral action, observer, filter)"
                 )
         self.state_dim = 0
-        if include_base_state:
+        if opts.include_base_state:
             self.state_dim = int(getattr(base, "state_dim", 0))
             if self.state_dim < 1 or not callable(getattr(base, "state_features", None)):
                 raise ValueError(
@@ -388,16 +368,6 @@ class ResidualTransform:
         return np.concatenate(parts, axis=1) if len(parts) > 1 else parts[0].copy()
 
 
-def _range(name: str, value: Any) -> float:
-    """A multiplier range: a finite number > 1; else a ValueError naming ``name``."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a finite number > 1, got {value!r} ({type(value).__name__})")
-    value = float(value)
-    if not (np.isfinite(value) and value > 1.0):
-        raise ValueError(f"{name} must be a finite number > 1, got {value!r}")
-    return value
-
-
 def _batch(obs: np.ndarray) -> np.ndarray:
     obs = np.asarray(obs)
     if obs.ndim != 2:
@@ -422,14 +392,10 @@ class ResidualActionWrapper(VectorWrapper):
 
     :param env: a :class:`quad_env.vector_env.QuadSO3TrackVectorEnv` (either autoreset mode).
     :param base: ``base(obs (N, d)) -> normalized action (N, 3)``; ``None``: zero (the residual is the action).
-    :param scale: residual scale (> 0).
-    :param include_base_action: append the base action to the observation (bounds [-1, 1]).
-    :param history: number of past ``(zeta - zeta_d, Omega - Omega_d)`` vectors appended (0: none).
     :param reset_envs: optional hook ``reset_envs(mask)`` of a stateful base, called on episode starts.
     :param stateful: see :class:`ResidualTransform`.
-    :param mode: ``"torque"`` (default) or ``"structured"``; ``gain_range``, ``inertia_range``: structured mode's
-        multiplier ranges (> 1); see :class:`ResidualTransform` and the module docstring.
-    :param include_base_state: append the base's state (:class:`ResidualTransform`).
+    :param options: the residual's options (:class:`quad_env.residual.ResidualOptions`; see
+        :class:`ResidualTransform` and the module docstring).
 
     The action space is ``Box(-1, 1, (3,))`` (the residual; ``(9,)`` in structured mode). ``last_action`` holds the
     env action applied on the last step and ``transform.base_action`` the base action for the current observation
@@ -440,16 +406,10 @@ class ResidualActionWrapper(VectorWrapper):
         self,
         env: VectorEnv,
         base: BasePolicy | None = None,
-        scale: float = 0.2,
-        include_base_action: bool = False,
-        history: int = 0,
+        *,
         reset_envs: Callable[[np.ndarray], None] | None = None,
         stateful: bool | None = None,
-        *,
-        mode: str = "torque",
-        gain_range: float = 2.0,
-        inertia_range: float = 1.5,
-        include_base_state: bool = False,
+        **options: Any,
     ):
         super().__init__(env)
         autoreset = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
@@ -458,18 +418,7 @@ class ResidualActionWrapper(VectorWrapper):
             raise ValueError(f"ResidualActionWrapper supports NEXT_STEP and SAME_STEP autoreset, got {autoreset!r}")
         if not isinstance(env.single_observation_space, spaces.Box):
             raise TypeError("ResidualActionWrapper needs a Box observation space")
-        self.transform = ResidualTransform(
-            base,
-            scale,
-            include_base_action,
-            history,
-            reset_envs,
-            stateful,
-            mode=mode,
-            gain_range=gain_range,
-            inertia_range=inertia_range,
-            include_base_state=include_base_state,
-        )
+        self.transform = ResidualTransform(base, reset_envs=reset_envs, stateful=stateful, **options)
         self.single_observation_space = self.transform.observation_space(env.single_observation_space)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.transform.action_dim,), np.float32)
@@ -522,12 +471,8 @@ class ResidualWrapper(gym.Wrapper):
         ``from_env(env, **base_kwargs)`` (built for ``env``) or a base policy ``base(obs (N, d)) -> (N, 3)``; see
         :func:`make_base`.
     :param base_kwargs: keyword arguments of ``from_env``.
-    :param scale: residual scale (> 0).
-    :param include_base_action: append the base action to the observation.
-    :param history: number of past ``(zeta - zeta_d, Omega - Omega_d)`` vectors appended (0: none).
-    :param mode: ``"torque"`` (default) or ``"structured"``; ``gain_range``, ``inertia_range``: structured mode's
-        multiplier ranges (> 1); see :class:`ResidualTransform` and the module docstring.
-    :param include_base_state: append the base's state (:class:`ResidualTransform`).
+    :param options: the residual's options (:class:`quad_env.residual.ResidualOptions`; see
+        :class:`ResidualTransform` and the module docstring).
 
     Episodes start at :meth:`reset` (the history is cleared and a stateful base re-initialized). The action space
     is ``Box(-1, 1, (3,))`` (the residual; ``(9,)`` in structured mode); ``last_action`` holds the env action
@@ -540,31 +485,14 @@ class ResidualWrapper(gym.Wrapper):
         env: gym.Env,
         base: Any = None,
         base_kwargs: Mapping[str, Any] | None = None,
-        scale: float = 0.2,
-        include_base_action: bool = False,
-        history: int = 0,
-        *,
-        mode: str = "torque",
-        gain_range: float = 2.0,
-        inertia_range: float = 1.5,
-        include_base_state: bool = False,
+        **options: Any,
     ):
         super().__init__(env)
         if not isinstance(env.observation_space, spaces.Box) or len(env.observation_space.shape) != 1:
             raise TypeError(f"ResidualWrapper needs a 1-d Box observation space, got {env.observation_space}")
         policy = make_base(base, env, base_kwargs)
         self.base = policy
-        self.transform = ResidualTransform(
-            policy,
-            scale,
-            include_base_action,
-            history,
-            base_reset_hook(policy),
-            mode=mode,
-            gain_range=gain_range,
-            inertia_range=inertia_range,
-            include_base_state=include_base_state,
-        )
+        self.transform = ResidualTransform(policy, reset_envs=base_reset_hook(policy), **options)
         self.observation_space = self.transform.observation_space(env.observation_space)
         self.action_space = spaces.Box(-1.0, 1.0, (self.transform.action_dim,), np.float32)
         self.last_action: np.ndarray | None = None

@@ -339,7 +339,7 @@ def test_bad_mode_is_refused():
 
 def test_torque_mode_is_the_default_and_unchanged():
     env = vector_env(2)
-    w = ResidualActionWrapper(env, PDCompensator.from_env(env), 0.2)
+    w = ResidualActionWrapper(env, PDCompensator.from_env(env), scale=0.2)
     assert w.transform.mode == "torque" and w.single_action_space.shape == (3,)
     obs, _ = w.reset(seed=0)
     r = np.full((2, 3), 0.5)

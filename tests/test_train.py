@@ -174,7 +174,8 @@ def test_wrapper_imports_no_baselines_or_train():
 def test_wrapper_spaces_and_action_combination():
     env = native(3, AutoresetMode.SAME_STEP)
     base_value = np.array([0.9, -0.5, 0.0])
-    w = ResidualActionWrapper(env, lambda obs: np.tile(base_value, (len(obs), 1)), 0.2, True, history=2)
+    w = ResidualActionWrapper(env, lambda obs: np.tile(base_value, (len(obs), 1)), scale=0.2, include_base_action=True,
+                              history=2)  # fmt: skip
     assert w.single_observation_space.shape == (15 + 3 + 12,) and w.observation_space.shape == (3, 30)
     assert w.single_action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
     space = w.single_observation_space
@@ -201,8 +202,8 @@ def test_wrapper_autoreset_modes_agree_and_history_restarts():
     """SAME_STEP and NEXT_STEP see the same extended observations (NEXT_STEP has one extra reset step per episode);
     the history holds the previous errors and is zero at every episode start."""
     steps, n, H = 12, 2, 3
-    same = ResidualActionWrapper(native(n, AutoresetMode.SAME_STEP, steps, "payload"), None, 1.0, history=H)
-    nxt = ResidualActionWrapper(native(n, AutoresetMode.NEXT_STEP, steps, "payload"), None, 1.0, history=H)
+    same = ResidualActionWrapper(native(n, AutoresetMode.SAME_STEP, steps, "payload"), None, scale=1.0, history=H)
+    nxt = ResidualActionWrapper(native(n, AutoresetMode.NEXT_STEP, steps, "payload"), None, scale=1.0, history=H)
     rng = np.random.default_rng(0)
     o_same, _ = same.reset(seed=7)
     o_next, _ = nxt.reset(seed=7)
@@ -249,7 +250,7 @@ def test_wrapper_stateful_base_reset_hook_called_on_episode_starts():
 
     for mode in (AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP):
         base = Counter()
-        w = ResidualActionWrapper(native(2, mode, 5), base, 0.5, reset_envs=base.reset_envs)
+        w = ResidualActionWrapper(native(2, mode, 5), base, scale=0.5, reset_envs=base.reset_envs)
         w.reset(seed=0)
         assert len(base.resets) == 1 and base.resets[0].all() and np.all(base.count == 1)
         for _ in range(5):
@@ -262,7 +263,7 @@ def test_wrapper_stateful_base_reset_hook_called_on_episode_starts():
 
 def test_sb3_adapter_over_the_wrapper_extends_terminal_observation():
     venv = native(3, AutoresetMode.SAME_STEP, 4)
-    w = ResidualActionWrapper(venv, PDCompensator.from_env(venv), 0.2, True, 1)
+    w = ResidualActionWrapper(venv, PDCompensator.from_env(venv), scale=0.2, include_base_action=True, history=1)
     env = SB3VecEnv(w)
     assert env.observation_space.shape == (15 + 3 + 6,)
     env.seed(1)
@@ -278,10 +279,16 @@ def test_single_env_wrapper_is_the_vector_wrapper_for_one_env():
     of one (same seed, same residuals), with the base named by a "module:attr" string; episodes restart at reset."""
     kwargs = {"task": "realistic", "max_episode_steps": 20}
     single = ResidualWrapper(
-        gym.make(REALISTIC, **kwargs), "baselines.pd_compensator:PDCompensator", {"eta": 8.0}, 0.3, True, history=2
+        gym.make(REALISTIC, **kwargs),
+        "baselines.pd_compensator:PDCompensator",
+        {"eta": 8.0},
+        scale=0.3,
+        include_base_action=True,
+        history=2,
     )
     venv = QuadSO3TrackVectorEnv(1, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
-    vector = ResidualActionWrapper(venv, PDCompensator.from_env(venv, eta=8.0), 0.3, True, history=2)
+    base = PDCompensator.from_env(venv, eta=8.0)
+    vector = ResidualActionWrapper(venv, base, scale=0.3, include_base_action=True, history=2)
     assert single.observation_space == vector.single_observation_space and single.observation_space.shape == (30,)
     assert single.action_space == vector.single_action_space
     rng = np.random.default_rng(3)

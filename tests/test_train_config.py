@@ -1,6 +1,8 @@
 """Config defaults against library defaults: a config section's fields are keyword arguments of the code that
-train.common passes them to, and what a config leaves out must default to what that code's own signature says,
-field by field (read with inspect), but for the differences named in DIFFERENT with their reasons."""
+the trainer passes them to, and what a config leaves out must default to what that code's own signature says,
+field by field (read with inspect), but for the differences named in DIFFERENT with their reasons. The residual's
+options are one model (quad_env.residual.ResidualOptions) that the config section extends and the wrappers
+validate their keyword arguments with: their defaults are the same by construction, and checked here too."""
 
 from __future__ import annotations
 
@@ -12,6 +14,8 @@ pytest.importorskip("stable_baselines3")
 
 from stable_baselines3.common.vec_env import VecNormalize  # noqa: E402
 
+from quad_env.residual import ResidualOptions  # noqa: E402
+from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import ResidualActionWrapper, ResidualTransform, ResidualWrapper  # noqa: E402
 from train.config import NormalizeConfig, ResidualConfig, RewardConfig  # noqa: E402
 from train.envs import TrainingReward  # noqa: E402
@@ -28,6 +32,11 @@ TARGETS = [
 NOT_KEYWORDS = {
     (ResidualConfig, "entrant"): "names a suite entrant, whose policy and kwargs fill base and base_kwargs",
     (ResidualConfig, "suite"): "the suite whose entrant `entrant` names",
+    **{
+        (ResidualConfig, name): "a residual option (quad_env.residual.ResidualOptions): a keyword of the wrappers' "
+        "**options, checked in test_the_residual_options_are_declared_once"
+        for name in ResidualOptions.model_fields
+    },
 }
 """Fields that are no keyword argument of any target, and what they are instead."""
 
@@ -41,11 +50,6 @@ DIFFERENT = {
     (ResidualConfig, "base", ResidualTransform): "as for ResidualActionWrapper: no base is a zero base action",
     (ResidualConfig, "base", ResidualWrapper): "as for ResidualActionWrapper: no base is a zero base action",
     (ResidualConfig, "base_kwargs", ResidualWrapper): "the default entrant's kwargs go with the default base",
-    (ResidualConfig, "scale", ResidualTransform): "1.0: the transform alone scales nothing (train.common passes "
-    "1.0 for plain RL, the config's scale otherwise)",
-    (ResidualConfig, "scale", ResidualActionWrapper): "0.2 in the wrappers, 0.5 in the config: the config's default "
-    "was raised for the training recipe (from 0.25), the wrappers' never followed; the shipped configs set it",
-    (ResidualConfig, "scale", ResidualWrapper): "as for ResidualActionWrapper (0.2 against the config's 0.5)",
     (NormalizeConfig, "gamma", VecNormalize): "None in the config is the algorithm's discount (the return that "
     "VecNormalize scales rewards by is the one the algorithm optimizes); VecNormalize's own default is 0.99",
 }
@@ -96,6 +100,17 @@ def test_every_field_of_the_sections_is_checked_or_named():
     assert {(s, f) for s, f, t, _ in PAIRS if t is TrainingReward} == {
         (RewardConfig, name) for name in ("tracking", "e0", "effort", "effort_weight", "paired")
     }
-    assert {f for s, f, t, _ in PAIRS if t is ResidualActionWrapper} == {
-        "base", "scale", "include_base_action", "history", "include_base_state", "mode", "gain_range", "inertia_range"
+    assert {f for s, f, t, _ in PAIRS if t is ResidualActionWrapper} == {"base"}
+
+
+def test_the_residual_options_are_declared_once():
+    """The config's residual section is ResidualOptions plus the base's fields, and a wrapper given no options has
+    ResidualOptions' defaults: a config that leaves an option out trains with what the wrappers default to."""
+    assert issubclass(ResidualConfig, ResidualOptions)
+    defaults = ResidualOptions()
+    assert ResidualConfig().option_values() == defaults.option_values()
+    assert ResidualTransform().options == defaults
+    assert ResidualActionWrapper(QuadSO3TrackVectorEnv(1)).transform.options == defaults
+    assert set(ResidualConfig.model_fields) - set(ResidualOptions.model_fields) == {
+        "base", "base_kwargs", "entrant", "suite"
     }  # fmt: skip

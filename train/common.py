@@ -180,24 +180,17 @@ def make_native_env(
 
 
 def _residual_args(config: Config, env: Any) -> dict[str, Any]:
-    """Arguments of ResidualActionWrapper / ResidualTransform for ``config`` (the base built for ``env``)."""
+    """Arguments of ResidualActionWrapper / ResidualTransform for ``config``: the base built for ``env``, its reset
+    hook if it keeps state, and the residual section's options; without a residual section, no base and
+    ``scale = 1`` (the env action is the policy's, clipped)."""
     from quad_env.wrappers import base_reset_hook
 
     res = config.residual
     if res is None:
-        return {"base": None, "scale": 1.0, "include_base_action": False, "history": 0}
+        return {"base": None, "scale": 1.0}
     base = _make_base(config, env)
-    return {
-        "base": base,
-        "scale": res.scale,
-        "include_base_action": res.include_base_action,
-        "history": res.history,
-        "reset_envs": base_reset_hook(base) if _is_stateful(base) else None,
-        "mode": res.mode,
-        "gain_range": res.gain_range,
-        "inertia_range": res.inertia_range,
-        "include_base_state": res.include_base_state,
-    }
+    reset_envs = base_reset_hook(base) if _is_stateful(base) else None
+    return {"base": base, "reset_envs": reset_envs, **res.option_values()}
 
 
 def _make_base(config: Config, env: Any) -> Any:

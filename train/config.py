@@ -10,7 +10,7 @@ A config file has these sections (each key is a field of the models below, which
     residual:                      # absent or null: plain RL (the policy's action is the env action)
       base: baselines.pd_compensator:PDCompensator   # "module:attr", built with Base.from_env(venv, **base_kwargs)
       base_kwargs: {eta: 8.0}      # (or entrant: <a suite entrant>; neither base nor entrant: pd_observer_tuned)
-      scale: 0.5
+      scale: 0.5                   # the residual's options (quad_env.residual.ResidualOptions)
       include_base_action: true
       history: 0
       mode: torque                 # or structured: multipliers of the base's gains and inertia estimate
@@ -73,12 +73,14 @@ from pydantic_core import PydanticCustomError
 
 import quad_env  # noqa: F401  (registers the env ids)
 from quad_env.benchmark import SEED_STRIDE  # (with a suite, task k is evaluated on seeds eval.seed + SEED_STRIDE k + i)
+from quad_env.residual import ResidualOptions
 from quad_env.schema import ConfigError, StrictModel, load_yaml, parse_yaml, validate
 from quad_env.wrappers import resolve_name  # ("module:attr", shared with the residual wrappers)
 
 __all__ = [
     "ALGORITHMS",
     "AlgoConfig",
+    "BaseController",
     "Config",
     "ConfigError",
     "EnvConfig",
@@ -166,7 +168,7 @@ def _check_seed(seed: int, kind: str, count: int) -> int:
 
 
 PositiveFloat = Annotated[pydantic.FiniteFloat, _range(0, lo_open=True)]
-UnitFloat = Annotated[pydantic.FiniteFloat, _range(0, 1, lo_open=True)]  # (0, 1]: discounts, scales
+UnitFloat = Annotated[pydantic.FiniteFloat, _range(0, 1, lo_open=True)]  # (0, 1]: discounts
 Layers = list[Annotated[int, _range(1)]]
 
 
@@ -550,25 +552,31 @@ class EnvConfig(StrictModel):
         return env_id
 
 
-class ResidualConfig(StrictModel):
-    """Residual RL on a base controller (:class:`quad_env.wrappers.ResidualActionWrapper`): the env action is
-    ``clip(base + scale * residual, -1, 1)``."""
+class BaseController(StrictModel):
+    """The residual's base controller: the fields of a residual section that name it (the section's first)."""
 
     # "module:attr" of a class with from_env(env, **base_kwargs); neither base nor entrant given: DEFAULT_ENTRANT's
     base: str = "baselines.pd_compensator:PDCompensator"
     # the base's constructor arguments but those that from_env takes from the env (nominal inertia, max torque, dt)
     base_kwargs: Annotated[dict[str, Any], _arguments_of("base", _base_arguments)] = {}
-    # in (0, 1]: the residual moves each normalized torque by at most `scale`
-    scale: UnitFloat = 0.5
-    include_base_action: bool = False  # append the base action to the observation
-    history: Annotated[int, _range(0, 100)] = 0  # append the last `history` (zeta - zeta_d, Omega - Omega_d) vectors
-    include_base_state: bool = False  # append the base's own state (its observer's estimate, its integral's state)
-    # "torque": the policy adds scale * r (3) to the base's normalized torque; "structured": it outputs 9 numbers,
-    # per-axis multipliers of the base's Kp and Kd (in [1/gain_range, gain_range]) and of its inertia estimate's
-    # axes (in [1/inertia_range, inertia_range]); see quad_env.wrappers (the base must support it)
-    mode: Literal["torque", "structured"] = "torque"
-    gain_range: Annotated[pydantic.FiniteFloat, _range(1, 10, lo_open=True)] = 2.0
-    inertia_range: Annotated[pydantic.FiniteFloat, _range(1, 10, lo_open=True)] = 1.5
+
+    @pydantic.field_validator("base")
+    @classmethod
+    def _importable_with_from_env(cls, base: str) -> str:
+        try:
+            obj = resolve_name(base)
+        except ValueError as err:
+            raise _error(str(err)) from None
+        if not callable(getattr(obj, "from_env", None)):
+            raise _error("has no from_env(env, **kwargs) classmethod")
+        return base
+
+
+class ResidualConfig(ResidualOptions, BaseController):
+    """Residual RL on a base controller (:class:`quad_env.wrappers.ResidualActionWrapper`): the base (``base``,
+    ``base_kwargs``, or a suite ``entrant``) and the residual's options (:class:`quad_env.residual.ResidualOptions`,
+    whose defaults and ranges these are); in torque mode the env action is ``clip(base + scale * residual, -1, 1)``."""
+
     # the base as a suite entrant: its policy and kwargs (kwargs_file included) fill `base` and `base_kwargs`
     entrant: str | None = None
     suite: str = "v2"  # the suite whose entrant `entrant` names
@@ -593,17 +601,6 @@ class ResidualConfig(StrictModel):
         if errors:
             raise _invalid("residual", errors)
         return {**data, "base": base, "base_kwargs": kwargs}
-
-    @pydantic.field_validator("base")
-    @classmethod
-    def _importable_with_from_env(cls, base: str) -> str:
-        try:
-            obj = resolve_name(base)
-        except ValueError as err:
-            raise _error(str(err)) from None
-        if not callable(getattr(obj, "from_env", None)):
-            raise _error("has no from_env(env, **kwargs) classmethod")
-        return base
 
 
 DEFAULT_ENTRANT = "pd_observer_tuned"
