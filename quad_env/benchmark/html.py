@@ -12,44 +12,30 @@ state); every entrant has its own colour and line style (:func:`entrant_styles`)
 from __future__ import annotations
 
 import base64
-import html
 import io
 import math
-import re
-import urllib.parse
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from jinja2 import Environment
+from markdown_it import MarkdownIt
+from markupsafe import Markup
 
 from quad_env.benchmark.scores import HEADLINES, privileged_names
 from quad_env.benchmark.tables import WIN_MARKS, footnote, reduced_note, tables
 
 __all__ = ["entrant_styles", "inline_markdown", "render_html"]
 
-_CODE = re.compile(r"(`[^`]+`)")
-_BOLD = re.compile(r"\*\*(.+?)\*\*")
-_LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
-_SCHEMES = ("", "http", "https", "mailto")  # a link to anything else (javascript:) stays text
+_INLINE = MarkdownIt("zero").enable(["backticks", "emphasis", "link"])
+"""markdown-it-py with inline code, emphasis and links only; raw HTML is escaped, and links to other schemes than
+http, https, mailto or a relative path (``javascript:``) stay text (markdown-it's ``validateLink``)."""
 
 
-def _link(match: re.Match) -> str:
-    text, url = match.groups()
-    if urllib.parse.urlsplit(html.unescape(url)).scheme.lower() not in _SCHEMES:
-        return match[0]
-    return f'<a href="{url}">{text}</a>'
-
-
-def inline_markdown(text: str) -> str:
-    """HTML of a text with inline Markdown: ```code```, ``**bold**`` and ``[links](url)`` (http, https, mailto or
-    relative); everything else is escaped, nothing inside code spans is interpreted."""
-    out = []
-    for i, part in enumerate(_CODE.split(text)):
-        if i % 2:
-            out.append(f"<code>{html.escape(part[1:-1])}</code>")
-        else:
-            out.append(_LINK.sub(_link, _BOLD.sub(r"<strong>\1</strong>", html.escape(part))))
-    return "".join(out)
+def inline_markdown(text: str) -> Markup:
+    """HTML of a text with inline Markdown (```code```, ``**bold**``, ``*emphasis*``, ``[links](url)``); everything
+    else is escaped, nothing inside code spans is interpreted."""
+    return Markup(_INLINE.renderInline(text))
 
 
 def entrant_styles(names: Sequence[str], privileged: Sequence[str] = ()) -> dict[str, tuple[Any, str]]:
@@ -235,47 +221,61 @@ document.querySelectorAll("table.sortable").forEach(function (table) {
 _VERDICT_CLASSES = {WIN_MARKS[-1]: "win", WIN_MARKS[1]: "loss", WIN_MARKS[0]: "tie"}
 
 
-def _verdict_class(cell: str) -> str:
+def _verdict_class(cell: str) -> Markup | str:
     """The class attribute of a pairwise-wins cell by its mark (``▲ 0.91 (3/0)``: win), else nothing."""
     cls = _VERDICT_CLASSES.get(cell[:1]) if cell[1:2] == " " else None
-    return f' class="{cls}"' if cls else ""
+    return Markup(' class="{}"').format(cls) if cls else ""
+
+
+_PAGE = Environment(autoescape=True, trim_blocks=True, lstrip_blocks=True).from_string(
+    """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<title>{{ title }}</title><style>{{ css }}</style></head><body>
+<h1>{{ title }}</h1>
+{% if description %}<p>{{ description }}</p>
+{% endif %}
+{% if reduced %}<p class="note">{{ reduced }}</p>
+{% endif %}
+{% for t in tables %}
+<h2>{{ t.title }}</h2><p class="explain">{{ t.explain }}</p>
+<div class="scroll"><table class="sortable"><thead><tr>
+{%- for h in t.header %}<th{{ t.classes[loop.index0] }}>{{ h }}</th>{% endfor %}</tr></thead>
+<tbody>
+{% for row in t.rows %}
+<tr>{% for c, cls in row %}<td{{ cls }}>{{ c }}</td>{% endfor %}</tr>
+{% endfor %}
+</tbody></table></div>
+{% endfor %}
+{% if plots %}<h2>Plots</h2>
+{% endif %}
+{% for caption, png in plots %}
+<figure><img alt="{{ caption }}" src="data:image/png;base64,{{ png }}">
+<figcaption class="explain">{{ caption }}</figcaption></figure>
+{% endfor %}
+<footer><ol>{% for line in notes %}<li>{{ line }}</li>{% endfor %}</ol></footer>
+<script>{{ script }}</script></body></html>
+"""
+)
+"""The page's template (Jinja2, every value escaped unless it is Markup: the texts rendered from Markdown)."""
 
 
 def render_html(doc: Mapping[str, Any]) -> str:
     """leaderboard.html: self-contained (inline CSS and script, plots as base64 PNG)."""
     s = doc["suite"]
-    esc = html.escape
-    title = f"Leaderboard: {s['name']}, version {s['version']}"
-    parts = [
-        "<!DOCTYPE html>",
-        '<html lang="en"><head><meta charset="utf-8">',
-        f"<title>{esc(title)}</title><style>{_CSS}</style></head><body>",
-        f"<h1>{esc(title)}</h1>",
-    ]
-    if s.get("description"):
-        parts.append(f"<p>{inline_markdown(s['description'])}</p>")
-    if doc["settings"]["reduced"]:
-        parts.append(f'<p class="note">{inline_markdown(reduced_note(doc))}</p>')
-    for table_title, explain, header, rows in tables(doc):
-        parts.append(f'<h2>{esc(table_title)}</h2><p class="explain">{inline_markdown(explain)}</p>')
-        parts.append('<div class="scroll"><table class="sortable"><thead><tr>')
-        name = [' class="name"' if h == "entrant" else "" for h in header]  # left-aligned like the first column
-        parts.append("".join(f"<th{a}>{esc(h)}</th>" for a, h in zip(name, header, strict=True)) + "</tr></thead>")
-        parts.append("<tbody>")
-        parts += [
-            "<tr>"
-            + "".join(f"<td{a or _verdict_class(c)}>{esc(c)}</td>" for a, c in zip(name, row, strict=True))
-            + "</tr>"
-            for row in rows
-        ]
-        parts.append("</tbody></table></div>")
-    plots = _plots(doc)
-    if plots:
-        parts.append("<h2>Plots</h2>")
-    for caption, png in plots:
-        parts.append(f'<figure><img alt="{esc(caption)}" src="data:image/png;base64,{png}">')
-        parts.append(f'<figcaption class="explain">{esc(caption)}</figcaption></figure>')
-    notes = "".join(f"<li>{inline_markdown(line)}</li>" for line in footnote(doc))
-    parts.append(f"<footer><ol>{notes}</ol></footer>")
-    parts.append(f"<script>{_SCRIPT}</script></body></html>")
-    return "\n".join(parts) + "\n"
+    rendered = []
+    for title, explain, header, rows in tables(doc):
+        name = [Markup(' class="name"') if h == "entrant" else "" for h in header]  # left-aligned, as the first
+        cells = [[(c, a or _verdict_class(c)) for a, c in zip(name, row, strict=True)] for row in rows]
+        rendered.append(
+            {"title": title, "explain": inline_markdown(explain), "header": header, "classes": name, "rows": cells}
+        )
+    return _PAGE.render(
+        title=f"Leaderboard: {s['name']}, version {s['version']}",
+        css=Markup(_CSS),
+        script=Markup(_SCRIPT),
+        description=inline_markdown(s["description"]) if s.get("description") else None,
+        reduced=inline_markdown(reduced_note(doc)) if doc["settings"]["reduced"] else None,
+        tables=rendered,
+        plots=_plots(doc),
+        notes=[inline_markdown(line) for line in footnote(doc)],
+    )

@@ -234,8 +234,8 @@ def tables(doc: Mapping[str, Any]) -> list[tuple[str, str, list[str], list[list[
         out.append(
             (
                 "Privileged entrants (not ranked)",
-                "These observe the plant's true inertia (privileged=True) or, the oracle, the outcome of every "
-                f"episode; scored like the others, never ranked.{oracle_note}",
+                "These observe the plant's true inertia and external torque (privileged=True) or, the oracle, the "
+                f"outcome of every episode; scored like the others, never ranked.{oracle_note}",
                 ["entrant", f"overall{ci_head}", f"transient{ci_head}", f"tracking{ci_head}", "failure rate"],
                 [[n, *_headline_cells(scores[n]), _failure_rate(ents[n], tasks)] for n in privileged],
             )
@@ -323,7 +323,7 @@ def terminal_ranking(doc: Mapping[str, Any], width: int = 100) -> list[str]:
         notes.append(reduced_note(doc))
     out = [wrapped for note in notes for wrapped in textwrap.wrap(note, width)] + [line(r) for r in [header, *rows]]
     if privileged:
-        out += textwrap.wrap("p: privileged (observes the true inertia, or the oracle), not ranked.", width)
+        out += textwrap.wrap("p: privileged (observes the true plant, or the oracle), not ranked.", width)
     if headroom:
         out += textwrap.wrap(
             "headroom: the share of the oracle's headroom captured overall, log(score) / log(score of the oracle).",
