@@ -29,13 +29,14 @@ from stable_baselines3 import PPO, SAC  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
 from baselines.pd_compensator import PDCompensator  # noqa: E402
+from quad_env import seeds  # noqa: E402
 from quad_env.evaluation import rollout  # noqa: E402
 from quad_env.schema import ConfigError, parse_yaml  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base, resolve_name  # noqa: E402
 from train import common  # noqa: E402
 from train.artifacts import Normalizer  # noqa: E402
-from train.config import SEED_RANGES, apply_overrides, dump_config, load_config, parse_config  # noqa: E402
+from train.config import apply_overrides, dump_config, load_config, parse_config  # noqa: E402
 from train.sb3_vec import SB3VecEnv  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -348,9 +349,8 @@ def test_every_shipped_config_loads(name):
     path = REPO / "configs" / f"{name}.yaml"
     cfg = load_config(path)
     assert cfg.algo.name == TRAIN_CONFIGS[path.stem] and cfg.name == path.stem
-    lo, hi = SEED_RANGES["training"]
-    assert lo <= cfg.seed <= hi - cfg.env.n_envs + 1
-    assert SEED_RANGES["validation"][0] <= cfg.eval.seed
+    assert seeds.seed_problem(cfg.seed, cfg.env.n_envs, "training") is None
+    assert cfg.eval.seed in seeds.RANGES["validation"]
     assert cfg.torch_threads <= 2  # (the machine this is made for has 2 cores)
     assert parse_config(parse_yaml(dump_config(cfg))) == cfg  # the resolved config round-trips
 
@@ -402,9 +402,13 @@ def test_every_training_config_is_tested():
         ("env.kwargs.num_envs=3", r"^env\.kwargs\.num_envs: set by the trainer"),
         ("algo.name=sac", r"^algo\.name: the config is for 'sac' but the trainer is 'ppo'"),
         # seed ranges (64 envs: seeds seed .. seed + 63)
-        ("seed=42", r"^seed: must lie in \[100000, 899936\]: the training seeds .*; 42 is a tuning seed"),
-        ("seed=950000", r"^seed: must lie in \[100000, 899936\].*; 950000 is a validation seed"),
-        ("seed=10000000", r"^seed: must lie in \[100000, 899936\].*leaderboard's held-out seeds, never used"),
+        (
+            "seed=42",
+            r"^seed: must lie in \[100000, 899936\]: seeds 42 to 105 are not all in the training seeds "
+            r"100,000-899,999; 42 is one of the tuning seeds 0-99,999 \(env i gets seed \+ i\)",
+        ),
+        ("seed=950000", r"^seed: must lie in \[100000, 899936\].*; 950,000 is one of the validation seeds"),
+        ("seed=10000000", r"^seed: must lie in .*; 10,000,000 is one of the held-out seeds .* only the leaderboard"),
         ("eval.seed=100000", r"^eval\.seed: must lie in \[900000, 999968\]"),
         ("eval.seed=999990", r"^eval\.seed: must lie in \[900000, 999968\]"),
         # env ids: registered quad_env ones only

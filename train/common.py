@@ -74,6 +74,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.utils import set_random_seed
 
+from quad_env import seeds
 from quad_env.files import write_atomic, write_atomic_many
 from quad_env.sim.jit import set_num_threads
 from train.artifacts import (
@@ -89,7 +90,6 @@ from train.artifacts import (
 )
 from train.config import (
     ALGORITHMS,
-    SEED_RANGES,
     Config,
     algorithm_class,
     dump_config,
@@ -818,9 +818,8 @@ def validation_objective(config: Config) -> Any:
         return None
     from quad_env.benchmark import SuiteObjective
 
-    lo, hi = SEED_RANGES["validation"]
     return SuiteObjective(suite, config.env.suite_tasks(), episodes=config.eval.episodes, seed_offset=config.eval.seed,
-                          allowed_seeds=range(lo, hi + 1))  # fmt: skip
+                          allowed_seeds=seeds.RANGES["validation"])  # fmt: skip
 
 
 def _plot_curve(records: list[dict[str, Any]], path: Path, config: Config) -> None:
@@ -1178,7 +1177,8 @@ def build_parser(algo: str) -> argparse.ArgumentParser:
         description=f"Train {ALGORITHMS[algo][1]} on a quad_env task from a YAML config (see train.config).",
     )
     p.add_argument("config", nargs="?", help="YAML config (optional with --resume: the run's config.yaml is used)")
-    p.add_argument("--seed", type=int, help="training seed base (100000-899999); overrides the config's seed")
+    first, stop = seeds.RANGES["training"].start, seeds.RANGES["training"].stop
+    p.add_argument("--seed", type=int, help=f"training seed base ({first}-{stop - 1}); overrides the config's seed")
     p.add_argument("--out", help="run directory (default: <output>/<name>-<algo>-seed<seed>-<timestamp>)")
     p.add_argument("--timesteps", type=int, help="total env steps, rounded up to whole rollouts; overrides n_timesteps")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override, e.g. algo.gamma=0.98")

@@ -45,8 +45,8 @@ sizes), ``residual.base_kwargs`` against the base controller's constructor, and 
 trainer sets (``env``, ``seed``, ``policy_kwargs``, ``device``, ...) and those that need Python objects (schedules,
 classes, action noise) are rejected. Parsing builds no env and no model: it has no side effects beyond imports.
 
-Seed ranges (shared with the leaderboard): tuning 0-99,999; training 100,000-899,999; validation
-900,000-999,999; the leaderboard's held-out seeds are >= 10,000,000 and never used here.
+Seeds follow the project's seed policy (:mod:`quad_env.seeds`): ``seed`` starts a block of training seeds, one per
+env; ``eval.seed`` a block of validation seeds; the leaderboard's held-out seeds are never used here.
 
 Overrides: ``--set section.key=value`` (:func:`apply_overrides`), the value read as YAML and validated as if it
 were in the file (``--set algo.learning_rate=1e-4 --set residual=null``).
@@ -72,6 +72,7 @@ import yaml
 from pydantic_core import PydanticCustomError
 
 import quad_env  # noqa: F401  (registers the env ids)
+from quad_env import seeds
 from quad_env.benchmark import SEED_STRIDE  # (with a suite, task k is evaluated on seeds eval.seed + SEED_STRIDE k + i)
 from quad_env.residual import ResidualOptions
 from quad_env.schema import ConfigError, StrictModel, load_yaml, parse_yaml, validate
@@ -88,7 +89,6 @@ __all__ = [
     "NormalizeConfig",
     "ResidualConfig",
     "RewardConfig",
-    "SEED_RANGES",
     "algorithm_class",
     "apply_overrides",
     "dump_config",
@@ -106,16 +106,6 @@ ALGORITHMS: dict[str, tuple[str, str, str]] = {
     "recurrent_ppo": ("sb3_contrib", "RecurrentPPO", "MlpLstmPolicy"),
 }
 """Algorithm name -> (module, class, default policy)."""
-
-SEED_RANGES: dict[str, tuple[int, int]] = {
-    "tuning": (0, 99_999),
-    "training": (100_000, 899_999),
-    "validation": (900_000, 999_999),
-}
-"""Inclusive seed ranges; the leaderboard's held-out seeds (>= ``LEADERBOARD_SEEDS``) are never used for training."""
-
-LEADERBOARD_SEEDS = 10_000_000
-"""The first of the leaderboard's held-out seeds."""
 
 ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 OPTIMIZERS = {"adam": "Adam", "adamw": "AdamW", "rmsprop": "RMSprop", "sgd": "SGD"}
@@ -154,17 +144,15 @@ def _range(lo: float | None = None, hi: float | None = None, *, lo_open: bool = 
     return pydantic.AfterValidator(lambda value: _check_range(value, lo, hi, lo_open, hi_open))
 
 
-def _check_seed(seed: int, kind: str, count: int) -> int:
-    """``seed`` if ``seed, ..., seed + count - 1`` all lie in the ``kind`` range of :data:`SEED_RANGES`."""
-    lo, hi = SEED_RANGES[kind]
-    try:
-        return _check_range(seed, lo, hi - count + 1)
-    except PydanticCustomError as err:
-        other = next((k for k, (a, b) in SEED_RANGES.items() if a <= seed <= b and k != kind), None)
-        note = f"; {seed} is a {other} seed" if other else ""
-        if seed >= LEADERBOARD_SEEDS:
-            note = f"; seeds >= {LEADERBOARD_SEEDS} are the leaderboard's held-out seeds, never used here"
-        raise _error(f"{err.message()}: the {kind} seeds {lo}-{hi}, one per env (seed + i){note}") from None
+def _check_seeds(first: int, count: int, kind: str, note: str = "") -> int:
+    """``first`` if the seeds ``first, ..., first + count - 1`` may be used as ``kind`` seeds
+    (:func:`quad_env.seeds.seed_problem`); else an error that gives the first seeds allowed for ``count``, then
+    ``seed_problem``'s message and the ``note``."""
+    problem = seeds.seed_problem(first, count, kind)
+    if problem is None:
+        return first
+    allowed = seeds.RANGES[kind]
+    raise _error(f"must lie in [{allowed.start}, {allowed.stop - count}]: {problem}{f' ({note})' if note else ''}")
 
 
 PositiveFloat = Annotated[pydantic.FiniteFloat, _range(0, lo_open=True)]
@@ -691,12 +679,12 @@ class EvalConfig(StrictModel):
 
     freq: Annotated[int, _range(1)] = 100_000  # env steps (summed over envs) between evaluations
     episodes: Annotated[int, _range(1)] = 32
-    seed: int = SEED_RANGES["validation"][0]
+    seed: int = seeds.RANGES["validation"].start
 
     @pydantic.field_validator("seed")
     @classmethod
     def _validation_seeds(cls, seed: int, info: pydantic.ValidationInfo) -> int:
-        return _check_seed(seed, "validation", info.data.get("episodes", 1))
+        return _check_seeds(seed, info.data.get("episodes", 1), "validation", "env i gets seed + i")
 
 
 def _policy_of(algo: AlgoConfig) -> type[_Arguments]:
@@ -722,7 +710,7 @@ class Config(StrictModel):
     critic_warmup_steps: Annotated[int, _range(0)] = 0  # env steps during which only the critic learns
     normalize: NormalizeConfig = pydantic.Field(default_factory=NormalizeConfig)
     n_timesteps: Annotated[int, _range(0)]
-    seed: int = SEED_RANGES["training"][0]  # env i of the training env gets seed + i
+    seed: int = seeds.RANGES["training"].start  # env i of the training env gets seed + i
     torch_threads: Annotated[int, _range(1, 256)] = 1
     numba_threads: Annotated[int, _range(1, 256)] = 1  # the env's kernels (capped at NUMBA_NUM_THREADS)
     eval: EvalConfig = pydantic.Field(default_factory=EvalConfig)
@@ -757,7 +745,7 @@ class Config(StrictModel):
     @classmethod
     def _training_seeds(cls, seed: int, info: pydantic.ValidationInfo) -> int:
         env = info.data.get("env")
-        return _check_seed(seed, "training", env.n_envs if env is not None else 1)
+        return _check_seeds(seed, env.n_envs if env is not None else 1, "training", "env i gets seed + i")
 
     @pydantic.model_validator(mode="after")
     def _consistent(self) -> Config:
@@ -784,7 +772,7 @@ class Config(StrictModel):
             count = SEED_STRIDE * (len(tasks) - 1) + ev.episodes
             try:
                 _check_range(ev.episodes, 1, SEED_STRIDE)
-                _check_seed(ev.seed, "validation", count)
+                _check_seeds(ev.seed, count, "validation")
             except PydanticCustomError as err:
                 errors.append((("eval", "seed"), f"{err.message()} (task k uses seed + {SEED_STRIDE} k + i)", ev.seed))
         if errors:
