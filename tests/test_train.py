@@ -34,9 +34,13 @@ from quad_env.evaluation import rollout  # noqa: E402
 from quad_env.schema import ConfigError, parse_yaml  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base, resolve_name  # noqa: E402
-from train import common  # noqa: E402
+from train import cli, training  # noqa: E402
 from train.artifacts import Normalizer  # noqa: E402
-from train.config import apply_overrides, dump_config, load_config, parse_config  # noqa: E402
+from train.config import apply_overrides, dump_config, load_config, parse_config, sb3_algo_kwargs  # noqa: E402
+from train.env_stack import make_training_env  # noqa: E402
+from train.loader import BaseOnlyPolicy, ResidualPolicy, load_policy  # noqa: E402
+from train.model import build_model  # noqa: E402
+from train.runs import model_files  # noqa: E402
 from train.sb3_vec import SB3VecEnv  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -152,7 +156,7 @@ def ppo_run(runs):
     argv = [str(REPO / "configs/residual_v1.yaml"), "--out", str(out), "--no-progress-bar", "--seed", "100000"]
     for item in PPO_TINY:
         argv += ["--set", item]
-    assert common.main("ppo", argv) == 0
+    assert cli.main("ppo", argv) == 0
     return out
 
 
@@ -452,7 +456,7 @@ def test_config_set_overrides_and_yaml_floats():
     with pytest.raises(ConfigError, match=r"--set algo\.gamma is not valid YAML"):
         apply_overrides({}, ["algo.gamma=[0.9"])
     sac = load_config(REPO / "configs/sac_residual.yaml")
-    assert common.sb3_algo_kwargs(sac)["train_freq"] == (1, "step")  # a tuple for SB3, a list in YAML
+    assert sb3_algo_kwargs(sac)["train_freq"] == (1, "step")  # a tuple for SB3, a list in YAML
     assert "train_freq: [1, step]" in dump_config(sac)
 
 
@@ -519,7 +523,7 @@ def test_parsing_builds_no_env_and_no_model(monkeypatch):
 
 def test_cli_reports_config_errors(capsys, tmp_path):
     argv = [str(REPO / "configs/residual_v1.yaml"), "--out", str(tmp_path / "x"), "--set", "algo.n_step=3"]
-    assert common.main("ppo", argv) == 2
+    assert cli.main("ppo", argv) == 2
     assert "algo.n_step: unknown key; valid keys: policy, learning_rate, n_steps" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 
@@ -562,16 +566,16 @@ def test_cli_refuses_foreign_env_ids_and_bad_devices_before_writing(ppo_run, tmp
         ([str(foreign), "--device", "bogus"], r"^error: --device 'bogus': not a torch device"),
     ]
     for argv, message in cases:
-        assert common.main("ppo", [*argv, "--set", f"output={runs_dir}"]) == 2, argv
+        assert cli.main("ppo", [*argv, "--set", f"output={runs_dir}"]) == 2, argv
         err = capsys.readouterr().err
         assert re.search(message, err) and err.count("\n") == 1, err  # one line
         assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.yaml"]  # no run directory, no output dir
     files = {p: p.read_bytes() for p in ppo_run.rglob("*") if p.is_file()}
-    assert common.main("ppo", ["--resume", str(ppo_run), "--device", "bogus"]) == 2
+    assert cli.main("ppo", ["--resume", str(ppo_run), "--device", "bogus"]) == 2
     assert "--device 'bogus': not a torch device" in capsys.readouterr().err
     assert {p: p.read_bytes() for p in ppo_run.rglob("*") if p.is_file()} == files  # the run untouched
     with pytest.raises(ValueError, match="not a torch device"):
-        common.train(tiny_config("residual_v1", PPO_TINY, runs_dir), out, device="bogus")
+        training.train(tiny_config("residual_v1", PPO_TINY, runs_dir), out, device="bogus")
     assert not out.exists()
 
 
@@ -579,9 +583,9 @@ def test_a_new_run_directory_appears_complete_or_not_at_all(tmp_path, monkeypatc
     def broken(config):
         raise OSError("disk full")
 
-    monkeypatch.setattr(common, "_policy_json", broken)
+    monkeypatch.setattr("train.runs.policy_json", broken)
     with pytest.raises(OSError, match="disk full"):
-        common.train(tiny_config("residual_v1", PPO_TINY, tmp_path), tmp_path / "run", progress_bar=False)
+        training.train(tiny_config("residual_v1", PPO_TINY, tmp_path), tmp_path / "run", progress_bar=False)
     assert list(tmp_path.iterdir()) == []  # neither the run directory nor its temporary twin
 
 
@@ -593,7 +597,7 @@ def test_a_run_stopped_before_its_first_checkpoint_blocks_nothing(runs, capsys):
         run_dir = runs / f"stopped-{how}"
         cfg = tiny_config("residual_v1", [*PPO_TINY, "n_timesteps=512"], runs)
         with pytest.raises(Crash):
-            common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(300)])  # checkpoint_freq 512
+            training.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(300)])  # checkpoint_freq 512
         assert (run_dir / "config.yaml").is_file() and (run_dir / "best_model.zip").is_file()
         assert not (run_dir / "checkpoints/latest.json").exists() and not (run_dir / "model.zip").exists()
         (run_dir / ".evaluations.json.x1y2.tmp").write_text("{")  # what a kill during an atomic write leaves
@@ -602,7 +606,7 @@ def test_a_run_stopped_before_its_first_checkpoint_blocks_nothing(runs, capsys):
             argv = [*tiny_argv(run_dir), "--timesteps", "300"]
         else:
             argv = ["--resume", str(run_dir), "--no-progress-bar"]
-        assert common.main("ppo", argv) == 0
+        assert cli.main("ppo", argv) == 0
         err = capsys.readouterr().err
         assert f"note: {run_dir} held a run that stopped before its first checkpoint; training it afresh" in err
         _check_run(run_dir, "ppo", [512])
@@ -613,26 +617,26 @@ def test_a_run_stopped_before_its_first_checkpoint_blocks_nothing(runs, capsys):
         assert any((run_dir / "tb/stopped-1/run_0").glob("events.out.tfevents.*"))
         if how == "rerun":
             assert "note: n_timesteps 300 rounded up to 512: SB3 trains whole rollouts of n_steps * env.n_envs" in err
-    assert common.main("ppo", tiny_argv(run_dir)) == 2
+    assert cli.main("ppo", tiny_argv(run_dir)) == 2
     assert capsys.readouterr().err == f"error: {run_dir} already holds a run; use --resume {run_dir} or another --out\n"
 
 
 def test_whole_rollouts_round_up_to_what_sb3_runs(tmp_path):
     ppo = tiny_config("residual_v1", [*PPO_TINY, "n_timesteps=300"], tmp_path)
-    assert common.rollout_size(ppo) == 64 * 4
-    rounded, note = common.whole_rollouts(ppo)
+    assert training.rollout_size(ppo) == 64 * 4
+    rounded, note = training.whole_rollouts(ppo)
     assert rounded.n_timesteps == 512 and rounded.replace(n_timesteps=300) == ppo and "300 rounded up to 512" in note
-    assert common.whole_rollouts(rounded) == (rounded, None)
+    assert training.whole_rollouts(rounded) == (rounded, None)
     sac = tiny_config("sac_residual", [*SAC_TINY, "n_timesteps=1001"], tmp_path)
-    assert common.rollout_size(sac) == 4 and common.whole_rollouts(sac)[0].n_timesteps == 1004
+    assert training.rollout_size(sac) == 4 and training.whole_rollouts(sac)[0].n_timesteps == 1004
     sac = sac.replace(**{"algo.train_freq": [2, "step"]})
-    assert common.rollout_size(sac) == 8 and common.whole_rollouts(sac)[0].n_timesteps == 1008
+    assert training.rollout_size(sac) == 8 and training.whole_rollouts(sac)[0].n_timesteps == 1008
     episodes = sac.replace(**{"algo.train_freq": [1, "episode"]})
-    assert common.rollout_size(episodes) is None and common.whole_rollouts(episodes) == (episodes, None)
+    assert training.rollout_size(episodes) is None and training.whole_rollouts(episodes) == (episodes, None)
     recurrent = tiny_config("residual_recurrent", [*RECURRENT_TINY, "n_timesteps=1"], tmp_path)
-    assert common.whole_rollouts(recurrent)[0].n_timesteps == 32 * 4
+    assert training.whole_rollouts(recurrent)[0].n_timesteps == 32 * 4
     zero = ppo.replace(n_timesteps=0)
-    assert common.whole_rollouts(zero) == (zero, None)
+    assert training.whole_rollouts(zero) == (zero, None)
 
 
 def test_config_records_the_steps_that_ran_when_they_cannot_be_known_ahead(runs):
@@ -640,8 +644,8 @@ def test_config_records_the_steps_that_ran_when_they_cannot_be_known_ahead(runs)
     and config.yaml records the count that ran."""
     tiny = [*SAC_TINY, "env.n_envs=1", "algo.train_freq=[1, episode]", "algo.learning_starts=50", "n_timesteps=120"]
     cfg = tiny_config("sac_residual", tiny, runs)
-    assert common.whole_rollouts(cfg) == (cfg, None)  # not known ahead
-    run_dir = common.train(cfg, runs / "sac-episodes", progress_bar=False)
+    assert training.whole_rollouts(cfg) == (cfg, None)  # not known ahead
+    run_dir = training.train(cfg, runs / "sac-episodes", progress_bar=False)
     ran = SAC.load(run_dir / "model.zip").num_timesteps
     assert ran == 150 and load_config(run_dir / "config.yaml").n_timesteps == ran
 
@@ -654,9 +658,9 @@ def test_config_records_the_steps_that_ran_when_they_cannot_be_known_ahead(runs)
 )
 def test_zero_init_residual_reproduces_the_base_controller(name, tiny, runs):
     cfg = tiny_config(name, [*tiny, "n_timesteps=0", "env.kwargs.max_episode_steps=100"], runs)
-    run_dir = common.train(cfg, runs / f"zero-{name}", progress_bar=False)
+    run_dir = training.train(cfg, runs / f"zero-{name}", progress_bar=False)
     env = QuadSO3TrackVectorEnv(4, task="realistic", max_episode_steps=100)
-    trained = rollout(env, common.load_policy(run_dir, env), seed=12_345)
+    trained = rollout(env, load_policy(run_dir, env), seed=12_345)
     pd = rollout(env, PDCompensator.from_env(env), seed=12_345)
     np.testing.assert_array_equal(trained.error_function, pd.error_function)
     np.testing.assert_array_equal(trained.action, pd.action)
@@ -685,10 +689,10 @@ def _check_run(run_dir: Path, algo: str, checkpoints: list[int]):
 
 def _evaluate_run(run_dir: Path):
     env = QuadSO3TrackVectorEnv(3, task="realistic", max_episode_steps=60)
-    r = rollout(env, common.load_policy(run_dir, env), seed=4_000)
+    r = rollout(env, load_policy(run_dir, env), seed=4_000)
     assert r.error_function.shape == (60, 3) and np.isfinite(r.error_function).all()
     single = gym.make(REALISTIC, max_episode_steps=20)  # a single env: the same actions as the leaderboard's policy
-    agent, reference = common.load_policy(run_dir, single), leaderboard_policy(run_dir, 1)
+    agent, reference = load_policy(run_dir, single), leaderboard_policy(run_dir, 1)
     obs, _ = single.reset(seed=4_001)
     state = reference_state = None
     for t in range(20):
@@ -732,7 +736,7 @@ def test_ppo_smoke_run(ppo_run):
     ],
 )
 def test_other_smoke_runs(name, algo, tiny, runs):
-    run_dir = common.train(tiny_config(name, tiny, runs), runs / name, progress_bar=False)
+    run_dir = training.train(tiny_config(name, tiny, runs), runs / name, progress_bar=False)
     _check_run(run_dir, algo, [500, 1000] if algo == "sac" else [512, 1024])
     if algo == "sac":
         assert (run_dir / "checkpoints/replay_buffer.npz").is_file()
@@ -743,18 +747,18 @@ def test_other_smoke_runs(name, algo, tiny, runs):
 
 def test_load_policy_loads_the_model_it_is_given(ppo_run):
     assert (ppo_run / "best_model.zip").is_file()  # what the run directory loads
-    assert common._model_files(ppo_run)[1:] == (ppo_run / "best_model.zip", ppo_run / "best_vecnormalize.npz")
+    assert model_files(ppo_run)[1:] == (ppo_run / "best_model.zip", ppo_run / "best_vecnormalize.npz")
     checkpoint = ppo_run / "checkpoints" / "model_512.zip"
-    assert common._model_files(checkpoint) == (ppo_run, checkpoint, ppo_run / "checkpoints" / "vecnormalize_512.npz")
+    assert model_files(checkpoint) == (ppo_run, checkpoint, ppo_run / "checkpoints" / "vecnormalize_512.npz")
     env = QuadSO3TrackVectorEnv(2, task="realistic")
     for path in (ppo_run / "model.zip", checkpoint):
-        loaded = common.load_policy(path, env).model.policy.state_dict()
+        loaded = load_policy(path, env).model.policy.state_dict()
         for key, value in PPO.load(path).policy.state_dict().items():
             torch.testing.assert_close(loaded[key], value, rtol=0, atol=0)
     first, final = PPO.load(checkpoint).policy.state_dict(), PPO.load(ppo_run / "model.zip").policy.state_dict()
     assert any(not torch.equal(first[k], final[k]) for k in first)  # the two are different models
     with pytest.raises(ValueError, match="a run's models are model.zip, best_model.zip"):
-        common.load_policy(ppo_run / "weights.zip", env)
+        load_policy(ppo_run / "weights.zip", env)
 
 
 def leaderboard_policy(path: Path, num_envs: int):
@@ -800,7 +804,7 @@ def test_load_policy_on_a_vector_env_in_a_plain_loop(ppo_run):
         autoreset_mode=AutoresetMode.SAME_STEP,
         max_episode_steps=50,
     )
-    agent, reference = common.load_policy(ppo_run, envs), leaderboard_policy(ppo_run, 3)
+    agent, reference = load_policy(ppo_run, envs), leaderboard_policy(ppo_run, 3)
     obs, _ = envs.reset(seed=4_000)
     state, starts, ends = None, np.ones(3, dtype=bool), 0
     for _ in range(120):
@@ -813,7 +817,7 @@ def test_load_policy_on_a_vector_env_in_a_plain_loop(ppo_run):
         ends += int(starts.sum())
     assert ends == 6
     with pytest.raises(ValueError, match=r"the model takes 30 inputs, the env gives 30 .*privileged"):
-        common.load_policy(ppo_run, gym.make(REALISTIC, privileged=True))
+        load_policy(ppo_run, gym.make(REALISTIC, privileged=True))
 
 
 def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):
@@ -829,12 +833,12 @@ def test_load_policy_acts_exactly_as_the_training_env(ppo_run, tmp_path):
     with torch.no_grad():
         model.policy.action_net.weight.normal_(0.0, 0.5)
     model.save(run / "model.zip")
-    stats = common.make_training_env(cfg)
+    stats = make_training_env(cfg)
     Normalizer.load(run / "vecnormalize.npz").apply_to(stats)
     stats.training = False
     wrapper = stats.venv.venv.venv
     assert isinstance(wrapper, ResidualActionWrapper)
-    policy = common.load_policy(run, QuadSO3TrackVectorEnv(4, task="realistic"))
+    policy = load_policy(run, QuadSO3TrackVectorEnv(4, task="realistic"))
     stats.seed(123_456)
     norm_obs = stats.reset()
     starts = np.ones(4, dtype=bool)
@@ -854,7 +858,7 @@ def test_same_seed_same_training(ppo_run, runs):
     argv = [str(REPO / "configs/residual_v1.yaml"), "--out", str(again), "--no-progress-bar"]
     for item in PPO_TINY:
         argv += ["--set", item]
-    assert common.main("ppo", argv) == 0
+    assert cli.main("ppo", argv) == 0
     first, second = PPO.load(ppo_run / "model.zip"), PPO.load(again / "model.zip")
     obs = np.random.default_rng(0).normal(size=(64, first.observation_space.shape[0])).astype(np.float32)
     a1, _ = first.predict(obs, deterministic=True)
@@ -874,11 +878,11 @@ def test_resume_continues_from_the_checkpoint_but_not_bit_for_bit(ppo_run, runs,
     cfg = tiny_config("residual_v1", PPO_TINY, runs)
     run_dir = runs / "ppo-resumed"
     with pytest.raises(Crash):
-        common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(1100)])  # after the 1024 checkpoint
+        training.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(1100)])  # after the 1024 checkpoint
     assert not (run_dir / "model.zip").exists()
     assert json.loads((run_dir / "checkpoints/latest.json").read_text())["steps"] == 1024
     seen = {}
-    original = common._train_and_close
+    original = training._train_and_close
 
     def spy(model, config, monitor, env, *rest):
         seen.update(
@@ -889,8 +893,8 @@ def test_resume_continues_from_the_checkpoint_but_not_bit_for_bit(ppo_run, runs,
         )
         return original(model, config, monitor, env, *rest)
 
-    monkeypatch.setattr(common, "_train_and_close", spy)
-    assert common.main("ppo", ["--resume", str(run_dir), "--no-progress-bar"]) == 0
+    monkeypatch.setattr(training, "_train_and_close", spy)
+    assert cli.main("ppo", ["--resume", str(run_dir), "--no-progress-bar"]) == 0
     checkpoint = PPO.load(run_dir / "checkpoints/model_1024.zip")
     same_run = PPO.load(ppo_run / "checkpoints/model_1024.zip")  # up to the checkpoint, the runs are one
     for key, value in checkpoint.policy.state_dict().items():
@@ -919,7 +923,7 @@ def test_resume_sac_restores_the_replay_buffer(runs):
     cfg = tiny_config("sac_residual", [*SAC_TINY, "n_timesteps=800", "checkpoint_freq=400"], runs)
     run_dir = runs / "sac-resumed"
     with pytest.raises(Crash):
-        common.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(600)])
+        training.train(cfg, run_dir, progress_bar=False, callbacks=[Interrupt(600)])
     sizes = []
 
     class BufferSize(BaseCallback):
@@ -929,16 +933,16 @@ def test_resume_sac_restores_the_replay_buffer(runs):
         def _on_training_end(self) -> None:
             sizes.append(self.model.replay_buffer.size())
 
-    common.resume(run_dir, progress_bar=False, callbacks=[BufferSize()])
+    training.resume(run_dir, progress_bar=False, callbacks=[BufferSize()])
     assert SAC.load(run_dir / "model.zip").num_timesteps == 800
     assert sizes == [800 // 4]  # the first 400 steps came back from the checkpoint (4 transitions per step)
 
 
 def test_critic_warmup_freezes_the_actor(runs):
     cfg = tiny_config("residual_v1", [*PPO_TINY, "critic_warmup_steps=100000", "n_timesteps=512"], runs)
-    run_dir = common.train(cfg, runs / "warmup", progress_bar=False)
+    run_dir = training.train(cfg, runs / "warmup", progress_bar=False)
     trained = PPO.load(run_dir / "model.zip").policy
-    fresh = common.build_model(cfg, common.make_training_env(cfg)).policy
+    fresh = build_model(cfg, make_training_env(cfg)).policy
     actor = ("mlp_extractor.policy_net", "action_net", "log_std")
     for name, p in fresh.state_dict().items():
         same = torch.equal(p, trained.state_dict()[name])
@@ -952,7 +956,7 @@ def test_a_base_with_a_stateful_option_is_reset_per_episode():
     from baselines.adaptive import AdaptiveGeometric
     from baselines.pd_compensator import PDCompensator
     from quad_env.inertia import J0
-    from train.common import _is_stateful
+    from train.env_stack import _is_stateful
 
     assert not _is_stateful(PDCompensator(J0))
     assert _is_stateful(PDCompensator(J0, ki=4.0))
@@ -973,15 +977,15 @@ def test_load_policy_has_one_interface_whether_the_run_kept_its_base(ppo_run, tm
     venv = QuadSO3TrackVectorEnv(3, task="realistic", max_episode_steps=50)
     obs, _ = venv.reset(seed=7)
     base = make_base(load_config(kept / "config.yaml").residual.base, venv)
-    for run, kind in ((ppo_run, common.ResidualPolicy), (kept, common.BaseOnlyPolicy)):
+    for run, kind in ((ppo_run, ResidualPolicy), (kept, BaseOnlyPolicy)):
         for env in (venv, gym.make(REALISTIC)):
-            policy = common.load_policy(run, env)
+            policy = load_policy(run, env)
             assert isinstance(policy, kind)
             batch, single = policy(obs), policy(obs[0])
             assert batch.shape == (3, 3) and single.shape == (3,)
             assert policy.predict(obs, episode_start=np.ones(3, bool))[0].shape == (3, 3)
             assert policy.predict(obs[1])[0].shape == (3,)
-    shipped = common.load_policy(kept, venv)
+    shipped = load_policy(kept, venv)
     np.testing.assert_array_equal(shipped(obs), base.predict(obs)[0])
     np.testing.assert_array_equal(shipped(obs[2]), base.predict(obs[2:])[0][0])
 
@@ -989,15 +993,15 @@ def test_load_policy_has_one_interface_whether_the_run_kept_its_base(ppo_run, tm
 def test_load_policy_names_its_bad_arguments(ppo_run, tmp_path):
     venv = QuadSO3TrackVectorEnv(3, task="realistic", max_episode_steps=50)
     with pytest.raises(FileNotFoundError, match=r"config\.yaml: neither a run directory nor a model \.zip; load_"):
-        common.load_policy(ppo_run / "config.yaml", venv)
+        load_policy(ppo_run / "config.yaml", venv)
     with pytest.raises(FileNotFoundError, match=r"nope: no such file or directory; load_policy takes a run dir"):
-        common.load_policy(ppo_run / "nope", venv)
+        load_policy(ppo_run / "nope", venv)
     with pytest.raises(FileNotFoundError, match=r"not in a run directory \(.*config\.yaml not found\)"):
-        common.load_policy(tmp_path, venv)
+        load_policy(tmp_path, venv)
     with pytest.raises(ValueError, match=r"env must be a quad_env env .*, got NoneType"):
-        common.load_policy(ppo_run, None)
+        load_policy(ppo_run, None)
     obs, _ = venv.reset(seed=0)
-    for policy in (common.load_policy(ppo_run, venv), common.load_policy(_kept_base(ppo_run, tmp_path), venv)):
+    for policy in (load_policy(ppo_run, venv), load_policy(_kept_base(ppo_run, tmp_path), venv)):
         with pytest.raises(ValueError, match=r"^predict: observation must have shape \(15,\) or \(N, 15\), got \(4,\)"):
             policy(np.zeros(4))
         with pytest.raises(ValueError, match=r"got \(2, 3, 15\)"):
@@ -1032,4 +1036,4 @@ def test_ctrl_c_in_training_ends_with_one_line_saying_how_to_resume(tmp_path):
         f"interrupted: python -m train.ppo --resume {out} continues the run from its latest checkpoint"
     ]
     steps = json.loads((out / "checkpoints" / "latest.json").read_text())["steps"]
-    assert common.main("ppo", ["--resume", str(out), "--timesteps", str(steps + 256), "--no-progress-bar"]) == 0
+    assert cli.main("ppo", ["--resume", str(out), "--timesteps", str(steps + 256), "--no-progress-bar"]) == 0

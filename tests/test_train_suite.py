@@ -22,8 +22,11 @@ from quad_env.schema import ConfigError  # noqa: E402
 from quad_env.tasks import get_task  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import make_base  # noqa: E402
-from train import common  # noqa: E402
+from train import env_stack, training  # noqa: E402
 from train.config import load_config, parse_config  # noqa: E402
+from train.loader import load_policy  # noqa: E402
+from train.monitor import validation_objective  # noqa: E402
+from train.runs import POLICY_LOADER, summary  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SUITE = load_suite("v2")
@@ -115,14 +118,14 @@ def test_options_that_need_another_are_refused():
 
 def test_the_training_env_is_the_task_mix_with_the_critics_entries():
     cfg = tiny(Path("runs"), "privileged_critic=true", "reward={tracking: log, e0: 0.001}")
-    env = common.make_training_env(cfg)
+    env = env_stack.make_training_env(cfg)
     try:
         mix = env.venv.venv.venv.unwrapped  # VecNormalize(VecMonitor(SB3VecEnv(wrappers over the mix)))
         assert [part.num_envs for part in mix.envs] == [2, 2]
         tasks = [part.unwrapped.core.task for part in mix.envs]
         assert tasks == [get_task(t.task) for t in cfg.env.suite_tasks()]
         dim = env.observation_space.shape[0]
-        assert dim == 15 + common.critic_dim(cfg)  # the actor's 15 raw entries, then the critic's
+        assert dim == 15 + env_stack.critic_dim(cfg)  # the actor's 15 raw entries, then the critic's
         env.seed(cfg.seed)
         obs = env.reset()
         assert obs.shape == (4, dim)
@@ -132,12 +135,12 @@ def test_the_training_env_is_the_task_mix_with_the_critics_entries():
 
 def test_the_base_state_reaches_the_actor_before_the_critics_entries():
     cfg = tiny(Path("runs"), "privileged_critic=true", "residual.include_base_state=true")
-    env = common.make_training_env(cfg)
+    env = env_stack.make_training_env(cfg)
     try:
         top = env.venv.venv.venv  # the gymnasium vector stack under SB3VecEnv
         base = top.env.env.transform.base  # TrainingReward(CriticFeatures(ResidualActionWrapper(...)))
         assert base.state_dim == 3  # pd_observer_tuned: the disturbance observer's estimate
-        assert top.observation_space.shape[1] == 15 + 3 + common.critic_dim(cfg)
+        assert top.observation_space.shape[1] == 15 + 3 + env_stack.critic_dim(cfg)
         obs, _ = top.reset(seed=3)
         np.testing.assert_array_equal(obs[:, 15:18], 0.0)
         rng = np.random.default_rng(1)
@@ -161,9 +164,9 @@ def _per_task_stacks(cfg):
     parts = []
     tasks = cfg.env.suite_tasks()
     for task, n in zip(tasks, split_envs(cfg.env.n_envs, len(tasks)), strict=True):
-        venv = common.make_native_env(cfg, n, AutoresetMode.SAME_STEP, task, privileged=True)
+        venv = env_stack.make_native_env(cfg, n, AutoresetMode.SAME_STEP, task, privileged=True)
         core = venv.unwrapped.core
-        venv = CriticFeatures(ResidualActionWrapper(venv, **common._residual_args(cfg, venv)), move_privileged=True)
+        venv = CriticFeatures(ResidualActionWrapper(venv, **env_stack.residual_args(cfg, venv)), move_privileged=True)
         rw = cfg.reward
         parts.append(TrainingReward(venv, tracking=rw.tracking, effort=rw.effort, weights=core.reward_weights))
     return TaskMixVectorEnv(parts)
@@ -176,7 +179,7 @@ def test_the_training_env_runs_each_wrapper_once_and_equals_the_per_task_stacks(
     cfg = tiny(Path("runs"), "env.tasks=[slosh, torque_limited, rotor_fault]", "env.n_envs=7", "algo.batch_size=32",
                "env.stagger=false", f"residual.entrant={entrant}", "residual.history=2", "privileged_critic=true",
                "reward={tracking: relative, effort: residual}")  # fmt: skip
-    env = common.make_training_env(cfg)
+    env = env_stack.make_training_env(cfg)
     fast = env.venv.venv.venv  # the gymnasium vector env under SB3VecEnv
     slow = _per_task_stacks(cfg)
     assert fast.unwrapped.sizes == [3, 2, 2] and fast.observation_space == slow.observation_space
@@ -208,7 +211,7 @@ def test_a_paired_reward_is_zero_for_the_base_on_every_episode():
     # the two fly the same, through staggered cuts, time limits and events, and the paired term is exactly 0.
     cfg = tiny(Path("runs"), "env.tasks=[rotor_fault, gust, slosh]", "env.n_envs=6", "algo.batch_size=32",
                "privileged_critic=true", "reward={tracking: relative, effort: residual, paired: true}")  # fmt: skip
-    env = common.make_training_env(cfg)
+    env = env_stack.make_training_env(cfg)
     top = env.venv.venv.venv  # TrainingReward(CriticFeatures(ResidualActionWrapper(StaggeredStarts(BaseShadow))))
     shadow = top.env.env.env.env
     assert type(shadow).__name__ == "BaseShadow" and top.paired
@@ -235,11 +238,11 @@ def _shadow(cfg, overlap):
     from train.envs import BaseShadow, TaskMixVectorEnv
 
     def mix():
-        parts = [common.make_native_env(cfg, 2, AutoresetMode.SAME_STEP, t) for t in cfg.env.suite_tasks()]
-        return TaskMixVectorEnv(parts, info_keys=common.TRAINING_INFO_KEYS)
+        parts = [env_stack.make_native_env(cfg, 2, AutoresetMode.SAME_STEP, t) for t in cfg.env.suite_tasks()]
+        return TaskMixVectorEnv(parts, info_keys=env_stack.TRAINING_INFO_KEYS)
 
     twin = mix()
-    return BaseShadow(mix(), twin, common._make_base(cfg, twin), overlap=overlap)
+    return BaseShadow(mix(), twin, env_stack.make_residual_base(cfg, twin), overlap=overlap)
 
 
 def test_the_twin_in_a_second_thread_flies_as_in_one():
@@ -287,7 +290,7 @@ def test_a_paired_reward_needs_a_residual():
 
 def test_validation_objective_uses_validation_seeds_per_task():
     cfg = tiny(Path("runs"))
-    objective = common.validation_objective(cfg)
+    objective = validation_objective(cfg)
     assert isinstance(objective, SuiteObjective)
     k = {t.name: t.index for t in SUITE.tasks}
     assert objective.seeds == {
@@ -303,7 +306,7 @@ def test_validation_objective_uses_validation_seeds_per_task():
 def suite_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("suite-run")
     cfg = tiny(tmp, "privileged_critic=true", "reward={tracking: log}")
-    return common.train(cfg, tmp / "run", progress_bar=False)
+    return training.train(cfg, tmp / "run", progress_bar=False)
 
 
 def test_a_suite_run_records_scores_and_its_base(suite_run):
@@ -323,9 +326,9 @@ def test_a_suite_run_records_scores_and_its_base(suite_run):
 def test_the_validation_in_lockstep_scores_as_the_per_task_batches(suite_run):
     """A run's validation runs every task's episodes in lockstep (one policy call per step); the leaderboard's
     per-task batches give the last evaluation's scores for the final model."""
-    objective = common.validation_objective(load_config(suite_run / "config.yaml"))
-    prepared = Prepared(Entrant(name="final", policy=common.POLICY_LOADER), {},
-                        lambda env: common.load_policy(suite_run / "model.zip", env))  # fmt: skip
+    objective = validation_objective(load_config(suite_run / "config.yaml"))
+    prepared = Prepared(Entrant(name="final", policy=POLICY_LOADER), {},
+                        lambda env: load_policy(suite_run / "model.zip", env))  # fmt: skip
     overall, tasks = objective.score(objective.run_prepared(prepared))
     last = json.loads((suite_run / "evaluations.json").read_text())["evaluations"][-1]
     assert last["score"] == pytest.approx(overall, rel=1e-6)  # (batched matrix products: round-off at most)
@@ -334,8 +337,8 @@ def test_the_validation_in_lockstep_scores_as_the_per_task_batches(suite_run):
 
 def test_a_suite_run_loads_as_the_leaderboard_would(suite_run):
     env = QuadSO3TrackVectorEnv(3, task="nominal", max_episode_steps=30)
-    policy = common.load_policy(suite_run / "best_model.zip", env)  # the model itself, whatever was selected
-    assert policy.critic_dim == common.critic_dim(load_config(suite_run / "config.yaml"))
+    policy = load_policy(suite_run / "best_model.zip", env)  # the model itself, whatever was selected
+    assert policy.critic_dim == env_stack.critic_dim(load_config(suite_run / "config.yaml"))
     r = rollout(env, policy, seed=910_000)
     assert np.isfinite(r.error_function).all()
 
@@ -348,11 +351,11 @@ def test_a_run_whose_model_selection_kept_the_base_ships_the_base(suite_run, tmp
     (tmp_path / "run" / "evaluations.json").write_text(json.dumps({**evals, "selected": "base"}))
     gust = next(t for t in SUITE.tasks if t.name == "gust")
     env = QuadSO3TrackVectorEnv(3, task=gust.task, max_episode_steps=30, **gust.env)
-    shipped = common.load_policy(tmp_path / "run", env)
+    shipped = load_policy(tmp_path / "run", env)
     base = make_base(ENTRANT.policy, env, load_config(suite_run / "config.yaml").residual.base_kwargs)
     a, b = rollout(env, shipped, seed=920_000), rollout(env, base, seed=920_000)
     np.testing.assert_array_equal(a.action, b.action)
-    assert "the run's policy is the base" in common.summary(tmp_path / "run")
+    assert "the run's policy is the base" in summary(tmp_path / "run")
 
 
 def test_train_bench_times_a_config(capsys, monkeypatch):
@@ -410,7 +413,7 @@ def test_a_suite_run_resumes_with_its_base_score_and_critic(suite_run, tmp_path)
             target.parent.mkdir(parents=True, exist_ok=True)
             target.write_bytes(path.read_bytes())
     before = json.loads((run_dir / "evaluations.json").read_text())
-    common.resume(run_dir, n_timesteps=384, progress_bar=False)
+    training.resume(run_dir, n_timesteps=384, progress_bar=False)
     after = json.loads((run_dir / "evaluations.json").read_text())
     assert [e["steps"] for e in after["evaluations"]] == [0, 128, 256, 384]
     assert {e["base_score"] for e in after["evaluations"]} == {before["base"]["score"]}

@@ -1,12 +1,12 @@
 """``python -m train.recurrent_ppo CONFIG [--seed N] [--out DIR] [--timesteps N] [--set key=value ...]
 [--resume RUN_DIR] [--device cpu]``: train RecurrentPPO (sb3-contrib) from a YAML config
-(see :mod:`train.config` and :mod:`train.common`)."""
+(see :mod:`train.config` and :mod:`train.cli`)."""
 
 from __future__ import annotations
 
 import sys
 
-from train.common import main
+from train.cli import main
 
 if __name__ == "__main__":
     sys.exit(main("recurrent_ppo"))

@@ -1,0 +1,259 @@
+"""The training monitor: periodic evaluation on validation seeds, the best model, checkpoints, the critic warm-up.
+
+:class:`TrainingMonitor` is an SB3 callback. Evaluation runs :func:`quad_env.evaluation.rollout` on a native env of
+``eval.episodes`` envs (validation seeds) with :class:`train.loader.ResidualPolicy`, the object
+:func:`train.loader.load_policy` returns, so the learning curve measures exactly what the leaderboard will; with
+``env.suite`` it is the leaderboard's score on the suite's tasks (:func:`validation_objective`), and the residual
+base's once. The best evaluation's model and statistics are kept, the curve is written (evaluations.json,
+learning_curve.png) and checkpoints are taken, all at the start of a rollout (right after a policy update).
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from quad_env import seeds
+from quad_env.files import write_atomic
+from train.artifacts import NORMALIZER_SUFFIX, save_replay_buffer
+from train.config import Config
+from train.env_stack import critic_dim, make_native_env, make_residual_transform
+from train.loader import ResidualPolicy
+from train.model import actor_parameters
+from train.runs import BEST_STATS, CHECKPOINTS, save_model, save_normalizer, write_json
+
+__all__ = ["TrainingMonitor", "validation_objective"]
+
+
+class TrainingMonitor(BaseCallback):
+    """Evaluates every ``eval.freq`` env steps (and at the start and the end), saves the best model, writes
+    checkpoints every ``checkpoint_freq`` steps, and freezes the actor for the first ``critic_warmup_steps``.
+
+    Evaluations and checkpoints happen at the start of a rollout, i.e. right after a policy update.
+    ``on_evaluation(record, best)``, if given, is called after each evaluation is recorded and written (the new
+    record, and the best so far, restored ones included): how a sweep reports to its scheduler.
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        run_dir: Path,
+        state: dict[str, Any] | None = None,
+        on_evaluation: Callable[[dict[str, Any], dict[str, Any] | None], None] | None = None,
+    ):
+        super().__init__(verbose=0)
+        self.config = config
+        self.run_dir = run_dir
+        self.on_evaluation = on_evaluation  # (record, best so far), after each evaluation is recorded
+        state = state or {}
+        self.records: list[dict[str, Any]] = list(state.get("records", []))
+        self.best: dict[str, Any] | None = state.get("best")
+        self.last_eval = int(state.get("last_eval", -1))
+        self.last_checkpoint = int(state.get("last_checkpoint", 0))
+        self.frozen = False
+        self.base_score: dict[str, Any] | None = state.get("base")
+        self._base_results: dict[str, Any] | None = None  # the base's validation results (evaluated once)
+        self.objective = validation_objective(config)
+        self.eval_env = None if self.objective is not None else make_native_env(config, config.eval.episodes)
+        self.wall_start = time.time() - float(state.get("wall_time", 0.0))
+
+    # callbacks
+
+    def _on_training_start(self) -> None:
+        self._update_warmup()
+
+    def _on_rollout_start(self) -> None:
+        self._update_warmup()
+        steps = self.num_timesteps
+        if steps // self.config.eval.freq > self.last_eval // self.config.eval.freq:
+            self.evaluate()
+        if steps > 0 and steps // self.config.checkpoint_freq > self.last_checkpoint // self.config.checkpoint_freq:
+            self.checkpoint()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.last_eval != self.num_timesteps:
+            self.evaluate()
+
+    # warm-up
+
+    def _update_warmup(self) -> None:
+        freeze = self.num_timesteps < self.config.critic_warmup_steps
+        if freeze != self.frozen:
+            for p in actor_parameters(self.model):
+                p.requires_grad_(not freeze)
+            self.frozen = freeze
+
+    # evaluation
+
+    def evaluate(self) -> dict[str, Any]:
+        """Evaluate the current policy on the validation episodes; record, log, save the best model.
+
+        With a suite (``env.suite``), the policy runs on every training task with validation seeds, all tasks in
+        lockstep (:meth:`quad_env.benchmark.SuiteObjective.run_together`, one policy over a
+        :class:`train.envs.TaskMixVectorEnv` of the tasks' envs), and is scored by the leaderboard's score
+        (:class:`quad_env.benchmark.SuiteObjective`), and so is the residual's base once; the best model is the
+        lowest score. Without one, the lowest IQM of the IAE on the training task."""
+        record = self._evaluate_suite() if self.objective is not None else self._evaluate_task()
+        record["wall_time"] = time.time() - self.wall_start
+        self.records.append(record)
+        self.last_eval = record["steps"]
+        key = _selection_key(record)
+        for name, value in record.items():
+            if isinstance(value, float):
+                self.logger.record(f"eval/{name}", value)
+        if self.best is None or record[key] < self.best[key]:
+            self.best = {"steps": record["steps"], key: record[key]}
+            save_model(self.model, self.run_dir / "best_model.zip")
+            save_normalizer(self.model.get_vec_normalize_env(), self.run_dir / BEST_STATS)
+        self.write_curve()
+        if self.on_evaluation is not None:
+            self.on_evaluation(record, self.best)
+        return record
+
+    def _policy_for(self, env: Any) -> ResidualPolicy:
+        transform = make_residual_transform(self.config, env)
+        return ResidualPolicy(self.model, self.model.get_vec_normalize_env(), transform, critic_dim(self.config))
+
+    def _evaluate_task(self) -> dict[str, Any]:
+        from quad_env.evaluation import aggregate, episode_metrics, rollout
+
+        r = rollout(self.eval_env, self._policy_for(self.eval_env), seed=self.config.eval.seed)
+        summary = aggregate(episode_metrics(r, transient=min(1.0, 0.5 * float(r.time[-1]))))
+        return {
+            "steps": int(self.num_timesteps),
+            "iae_iqm": summary["iae_iqm"],
+            "iae_mean": summary["iae_mean"],
+            "mean_reward": float(np.mean(np.sum(np.where(r.alive, r.reward, 0.0), axis=0))),
+            "failure_rate": summary["failure_rate"],
+        }
+
+    def _evaluate_suite(self) -> dict[str, Any]:
+        from train.envs import TaskMixVectorEnv
+
+        objective = self.objective
+        results = {"agent": objective.run_together(lambda envs: self._policy_for(TaskMixVectorEnv(envs)))}
+        res = self.config.residual
+        if res is not None:
+            if self._base_results is None:
+                self._base_results = objective.run(res.base, res.base_kwargs, "base")
+            results["base"] = self._base_results
+        scores = objective.scores(results, intervals=False)["scores"]
+        record = {
+            "steps": int(self.num_timesteps),
+            "score": float(scores["agent"]["overall"]),
+            "tasks": {t: float(v) for t, v in scores["agent"]["tasks"].items()},
+            "failure_rate": float(np.mean([r["aggregate"]["failure_rate"] for r in results["agent"].values()])),
+        }
+        if res is not None:
+            record["base_score"] = float(scores["base"]["overall"])
+            self.base_score = {"score": record["base_score"], "tasks": scores["base"]["tasks"]}
+        return record
+
+    def write_curve(self) -> None:
+        write_json(self.run_dir / "evaluations.json", self.evaluations())
+        _plot_curve(self.records, self.run_dir / "learning_curve.png", self.config)
+
+    def evaluations(self) -> dict[str, Any]:
+        ev = self.config.eval
+        out = {"seed": ev.seed, "episodes": ev.episodes, "best": self.best, "evaluations": self.records}
+        if self.objective is not None:
+            out["suite"] = self.objective.suite.suite
+            out["reference"] = self.objective.suite.reference
+            out["base"] = self.base_score
+            out["selected"] = self.selection()
+        return out
+
+    def selection(self) -> str:
+        """``"base"`` when a residual run's best evaluation does not beat its base's score (then the run's
+        policy is the base controller: :func:`train.loader.load_policy`), else ``"model"``."""
+        if self.best is None or self.base_score is None or "score" not in self.best:
+            return "model"
+        return "model" if self.best["score"] < self.base_score["score"] else "base"
+
+    # checkpoints
+
+    def checkpoint(self) -> None:
+        steps = int(self.num_timesteps)
+        ckpt = self.run_dir / CHECKPOINTS
+        model, stats = f"model_{steps}.zip", f"vecnormalize_{steps}{NORMALIZER_SUFFIX}"
+        save_model(self.model, ckpt / model)
+        save_normalizer(self.model.get_vec_normalize_env(), ckpt / stats)
+        latest: dict[str, Any] = {
+            "steps": steps,
+            "model": model,
+            "vecnormalize": stats,
+            "replay_buffer": None,
+            "records": self.records,
+            "best": self.best,
+            "base": self.base_score,
+            "last_eval": self.last_eval,
+            "wall_time": time.time() - self.wall_start,
+        }
+        if getattr(self.model, "replay_buffer", None) is not None:
+            latest["replay_buffer"] = "replay_buffer.npz"
+            save_replay_buffer(self.model.replay_buffer, ckpt / "replay_buffer.npz")
+        if self.best is not None:
+            for name in ("best_model.zip", BEST_STATS):
+                write_atomic(ckpt / name, (self.run_dir / name).read_bytes())
+        self.last_checkpoint = steps
+        write_json(ckpt / "latest.json", latest)
+
+
+def _selection_key(record: Mapping[str, Any]) -> str:
+    """What model selection minimizes: the suite score if the evaluation has one, else the IQM of the IAE."""
+    return "score" if "score" in record else "iae_iqm"
+
+
+def validation_objective(config: Config) -> Any:
+    """The leaderboard's score on the training suite's tasks with the validation seeds (None without a suite):
+    :class:`quad_env.benchmark.SuiteObjective` with ``eval.episodes`` per task, task ``k`` seeded
+    ``eval.seed + SEED_STRIDE k + i``."""
+    suite = config.env.loaded_suite()
+    if suite is None:
+        return None
+    from quad_env.benchmark import SuiteObjective
+
+    return SuiteObjective(suite, config.env.suite_tasks(), episodes=config.eval.episodes, seed_offset=config.eval.seed,
+                          allowed_seeds=seeds.RANGES["validation"])  # fmt: skip
+
+
+def _plot_curve(records: list[dict[str, Any]], path: Path, config: Config) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    steps = [r["steps"] for r in records]
+    fig = Figure(figsize=(8, 3.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax1, ax2 = fig.subplots(1, 2)
+    if records and "score" in records[0]:
+        ax1.plot(steps, [r["score"] for r in records], "o-", label="agent")
+        if "base_score" in records[-1]:
+            ax1.axhline(records[-1]["base_score"], color="k", ls="--", lw=1, label="base")
+        ax1.set(xlabel="env steps", ylabel="score (reference = 1)", title=f"{config.name}: validation score")
+        ax1.legend()
+        for task in records[0]["tasks"]:
+            ax2.plot(steps, [r["tasks"][task] for r in records], ".-", label=task)
+        ax2.set(xlabel="env steps", ylabel="task score", title=f"{config.eval.episodes} episodes per task")
+        ax2.set_yscale("log")
+        ax2.legend(fontsize=6, ncol=2)
+    else:
+        ax1.plot(steps, [r["iae_iqm"] for r in records], "o-", label="IQM")
+        ax1.plot(steps, [r["iae_mean"] for r in records], "s--", alpha=0.6, label="mean")
+        if all(r["iae_iqm"] > 0 and r["iae_mean"] > 0 for r in records):
+            ax1.set_yscale("log")
+        ax1.set(xlabel="env steps", ylabel="IAE of e(R_d, R) (s)", title=f"{config.name} ({config.algo.name})")
+        ax1.legend()
+        ax2.plot(steps, [r["mean_reward"] for r in records], "o-")
+        ax2.set(xlabel="env steps", ylabel="mean episode reward", title=f"{config.eval.episodes} validation episodes")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    write_atomic(path, buf.getvalue())
