@@ -36,10 +36,10 @@ from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base, resolve_name  # noqa: E402
 from train import cli, training  # noqa: E402
 from train.artifacts import Normalizer  # noqa: E402
-from train.config import apply_overrides, dump_config, load_config, parse_config, sb3_algo_kwargs  # noqa: E402
+from train.config import apply_overrides, dump_config, load_config, parse_config  # noqa: E402
 from train.env_stack import make_training_env  # noqa: E402
 from train.loader import BaseOnlyPolicy, ResidualPolicy, load_policy  # noqa: E402
-from train.model import build_model  # noqa: E402
+from train.model import build_model, sb3_algo_kwargs  # noqa: E402
 from train.runs import model_files  # noqa: E402
 from train.sb3_vec import SB3VecEnv  # noqa: E402
 
@@ -496,7 +496,7 @@ def test_parsing_builds_no_env_and_no_model(monkeypatch):
 
     import quad_env.core
     import quad_env.env
-    from train import config
+    from train import callees
 
     def refuse(original):
         @functools.wraps(original)
@@ -510,7 +510,7 @@ def test_parsing_builds_no_env_and_no_model(monkeypatch):
     owners += [(cls, "__init__") for cls in (quad_env.core.TrackingCore, PDCompensator, PPO, SAC, RecurrentPPO)]
     for owner, name in owners:
         monkeypatch.setattr(owner, name, refuse(getattr(owner, name)))
-    for cached in (config._env_arguments, config._algo_arguments, config._policy_arguments, config._base_arguments):
+    for cached in (callees.env_arguments, callees.algo_arguments, callees.policy_arguments, callees.base_arguments):
         cached.cache_clear()  # (so that these are read afresh, under the patches)
     for name, algo in TRAIN_CONFIGS.items():
         cfg = load_config(REPO / "configs" / f"{name}.yaml", algo=algo, overrides=["env.kwargs={task: payload}"])

@@ -21,8 +21,8 @@ from train.config import NormalizeConfig, ResidualConfig, RewardConfig  # noqa: 
 from train.envs import TrainingReward  # noqa: E402
 
 TARGETS = [
-    (RewardConfig, TrainingReward, {}),  # the training reward (train.common._training_stack)
-    (ResidualConfig, ResidualActionWrapper, {}),  # the training env's residual (train.common._residual_args)
+    (RewardConfig, TrainingReward, {}),  # the training reward (train.env_stack's training stack)
+    (ResidualConfig, ResidualActionWrapper, {}),  # the training env's residual (train.env_stack.residual_args)
     (ResidualConfig, ResidualTransform, {}),  # a run's policy on raw observations (make_residual_transform)
     (ResidualConfig, ResidualWrapper, {}),  # the single-env residual wrapper (rl-zoo3's env_wrapper)
     (NormalizeConfig, VecNormalize, {"obs": "norm_obs", "reward": "norm_reward"}),  # (make_training_env)
@@ -46,7 +46,7 @@ DIFFERENT = {
     "the policy's share of the torque, not on the base's",
     (ResidualConfig, "base", ResidualActionWrapper): "no base in the library is a zero base action (the residual is "
     "the action); a config's residual section without base or entrant flies the default suite's best classical "
-    "entrant (train.config.DEFAULT_ENTRANT)",
+    "entrant (train.sections.DEFAULT_ENTRANT)",
     (ResidualConfig, "base", ResidualTransform): "as for ResidualActionWrapper: no base is a zero base action",
     (ResidualConfig, "base", ResidualWrapper): "as for ResidualActionWrapper: no base is a zero base action",
     (ResidualConfig, "base_kwargs", ResidualWrapper): "the default entrant's kwargs go with the default base",

@@ -16,7 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from quad_env import seeds
-from train.config import ALGORITHMS, load_config
+from train.callees import ALGORITHMS
+from train.config import load_config
 from train.model import check_device
 from train.runs import new_run_dir, summary
 from train.training import resume, set_threads, train

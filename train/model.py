@@ -1,25 +1,33 @@
-"""The SB3 model of a config: building and initializing it, loading a run's, its device.
+"""The SB3 model of a config: its keyword arguments, building and initializing it, loading a run's, its device.
 
 :func:`build_model` builds the algorithm of ``algo.name`` with ``policy_kwargs`` (names resolved to torch classes:
-:func:`train.config.sb3_policy_kwargs`), ``log_std_init`` and ``zero_init_residual`` applied, and with
-``privileged_critic`` :class:`train.policies.AsymmetricActorCriticPolicy`. :func:`load_run_model` loads one of a
-run's model files with its pickled entries rebuilt from the config (:func:`train.artifacts.load_model`).
-:func:`actor_parameters` are what the critic warm-up freezes. :func:`check_device` refuses a device torch cannot
-use here.
+:func:`sb3_policy_kwargs`), ``log_std_init`` and ``zero_init_residual`` applied, and with ``privileged_critic``
+:class:`train.policies.AsymmetricActorCriticPolicy`. :func:`load_run_model` loads one of a run's model files with
+its pickled entries rebuilt from the config (:func:`train.artifacts.load_model`). :func:`actor_parameters` are
+what the critic warm-up freezes. :func:`check_device` refuses a device torch cannot use here.
 """
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from train.artifacts import load_model
-from train.config import Config, algorithm_class, sb3_algo_kwargs, sb3_policy_kwargs
+from train.callees import ACTIVATIONS, OPTIMIZERS, algorithm_class
+from train.config import Config
 from train.env_stack import critic_dim
 
-__all__ = ["actor_parameters", "build_model", "check_device", "load_run_model"]
+__all__ = [
+    "actor_parameters",
+    "build_model",
+    "check_device",
+    "load_run_model",
+    "sb3_algo_kwargs",
+    "sb3_policy_kwargs",
+]
 
 
 def build_model(config: Config, env: Any, tensorboard_log: str | None = None, device: str = "cpu") -> Any:
@@ -119,3 +127,22 @@ def check_device(device: str) -> str:
     if dev.type not in ("cpu", "cuda", "mps"):
         raise ValueError(f"--device {device!r}: the trainer runs on cpu, cuda or mps")
     return device
+
+
+def sb3_policy_kwargs(config: Config) -> dict[str, Any]:
+    """``policy_kwargs`` for the SB3 constructor: names resolved to torch classes, ``log_std_init`` added (for
+    the Gaussian policies of PPO and RecurrentPPO, and for SAC with gSDE; SAC's state-dependent std is
+    initialized by the trainer)."""
+    kw = copy.deepcopy(config.policy_kwargs)
+    if "activation_fn" in kw:
+        kw["activation_fn"] = getattr(torch.nn, ACTIVATIONS[kw["activation_fn"]])
+    if "optimizer_class" in kw:
+        kw["optimizer_class"] = getattr(torch.optim, OPTIMIZERS[kw["optimizer_class"]])
+    if config.log_std_init is not None and (config.algo.name != "sac" or config.algo.get("use_sde")):
+        kw["log_std_init"] = config.log_std_init
+    return kw
+
+
+def sb3_algo_kwargs(config: Config) -> dict[str, Any]:
+    """The algorithm's constructor keyword arguments (without ``policy``), as SB3 expects them (tuples kept)."""
+    return {key: value for key, value in config.algo.kwargs.items() if key != "policy"}
