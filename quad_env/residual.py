@@ -20,11 +20,18 @@ from pydantic_core import PydanticCustomError
 
 from quad_env.schema import StrictModel, validate
 
-__all__ = ["MODES", "ResidualOptions"]
+__all__ = ["MODES", "ResidualOptions", "STRUCTURED_LAYOUT", "STRUCTURED_DIM"]
 
 Mode = Literal["torque", "structured"]
 MODES: tuple[str, ...] = typing.get_args(Mode)
 """The residual modes (:mod:`quad_env.wrappers`)."""
+
+STRUCTURED_LAYOUT: dict[str, slice] = {"gain_scale": slice(0, 6), "inertia_scale": slice(6, 9)}
+"""Where each multiplier sits in a structured residual: the gains' (6: the attitude gain's rows, then the rate
+gain's) and the inertia model's (3), as ``baselines.base.Controller.structured`` takes them."""
+
+STRUCTURED_DIM = STRUCTURED_LAYOUT["inertia_scale"].stop
+"""Entries of a structured residual."""
 
 
 def _python_scalar(value: Any) -> Any:

@@ -12,10 +12,12 @@ Training configs (``train.config``) and benchmark suites (``quad_env.benchmark``
 
 from __future__ import annotations
 
+import difflib
+import importlib
 import math
 import numbers
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -23,7 +25,20 @@ import numpy as np
 import pydantic
 import yaml
 
-__all__ = ["ConfigError", "StrictModel", "load_yaml", "parse_yaml", "validate", "number", "real", "flag"]
+__all__ = [
+    "ConfigError",
+    "StrictModel",
+    "load_yaml",
+    "parse_yaml",
+    "validate",
+    "number",
+    "real",
+    "flag",
+    "TARGET_FORMAT",
+    "split_target",
+    "unknown_names",
+    "resolve_target",
+]
 
 
 class ConfigError(ValueError):
@@ -179,3 +194,48 @@ def load_yaml(path: str | Path, what: str = "file") -> Any:
     except OSError as err:
         raise ConfigError(f"cannot read {what} {path}: {err.strerror or err}") from None
     return parse_yaml(text, f"{what} {path}")
+
+
+# -- "module:attr" names -------------------------------------------------------------------------------------------
+
+TARGET_FORMAT = "expected 'module:attr' (e.g. baselines.geometric:GeometricLee)"
+
+
+def split_target(target: str) -> tuple[str, str]:
+    """``"module:attr"`` -> ``("module", "attr")`` (both dotted identifiers), else a ValueError."""
+    module, sep, attr = target.partition(":") if isinstance(target, str) else ("", "", "")
+    if not sep or not all(p.isidentifier() for p in [*module.split("."), *attr.split(".")]):
+        raise ValueError(f"{TARGET_FORMAT}, got {target!r}")
+    return module, attr
+
+
+def unknown_names(what: str, given: Sequence[str], valid: Sequence[str], valid_are: str) -> str | None:
+    """The message for the names of ``given`` not in ``valid``, with the nearest valid name of each typo and the
+    valid ones (the first 20), or None if all are valid: ``unknown_names("task", ["nominl"], names, "the suite's
+    tasks")`` is ``unknown task 'nominl' (did you mean 'nominal'?); the suite's tasks: nominal, ...``."""
+    unknown = [n for n in dict.fromkeys(given) if n not in valid]
+    if not unknown:
+        return None
+    guesses = [m for n in unknown for m in difflib.get_close_matches(n, valid, n=1)]
+    guess = f" (did you mean {', '.join(map(repr, guesses))}?)" if guesses else ""
+    listing = ", ".join(valid[:20]) + (f" and {len(valid) - 20} more" if len(valid) > 20 else "")
+    return f"unknown {what} {', '.join(map(repr, unknown))}{guess}; {valid_are}: {listing or '(none)'}"
+
+
+def resolve_target(target: str) -> Any:
+    """Import ``"module:attr"`` (``attr`` may be dotted), as Gymnasium resolves entry points; a ValueError names
+    what failed: the format, the module's import (with its error), or the attribute (with the module's public
+    callables, the nearest first)."""
+    module_name, attr = split_target(target)
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as err:  # any failure while importing the named module
+        raise ValueError(f"cannot import module {module_name!r} ({type(err).__name__}: {err})") from None
+    obj: Any = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            names = sorted(n for n in vars(module) if not n.startswith("_") and callable(vars(module)[n]))
+            valid_are = f"the public callables of module {module_name!r}"
+            raise ValueError(unknown_names("attribute", [attr], names, valid_are))
+        obj = getattr(obj, part)
+    return obj

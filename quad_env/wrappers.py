@@ -18,6 +18,7 @@ defaults and ranges (a bad or unknown one is a ``ValueError`` naming it). Two ki
 ``"structured"``   ``[-1, 1]^9``   ``base.structured(obs, gain_scale, inertia_scale)``, with ``r = clip(r, -1, 1)``,
                                    ``gain_scale = exp(ln(gain_range) r[:, :6])``,
                                    ``inertia_scale = exp(ln(inertia_range) r[:, 6:9])``
+                                   (``quad_env.residual.STRUCTURED_LAYOUT``)
 =================  ==============  =====================================================================
 
 Structured mode: the policy tunes the base's law instead of adding torque. ``gain_scale`` (in ``[1 / gain_range,
@@ -73,8 +74,6 @@ can run on the unwrapped env (e.g. in :func:`quad_env.evaluation.rollout`) with 
 
 from __future__ import annotations
 
-import importlib
-import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -85,7 +84,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from quad_env.core import OBS_LAYOUT
-from quad_env.residual import ResidualOptions
+from quad_env.residual import STRUCTURED_DIM, STRUCTURED_LAYOUT, ResidualOptions
+from quad_env.schema import resolve_target
 
 __all__ = [
     "BasePolicy",
@@ -94,41 +94,23 @@ __all__ = [
     "ResidualWrapper",
     "base_reset_hook",
     "make_base",
-    "resolve_name",
 ]
 
 BasePolicy = Callable[[np.ndarray], np.ndarray]
 """``base(obs (N, d)) -> normalized action (N, 3)`` in [-1, 1]."""
 
 _ERR = 6  # entries per history step: zeta - zeta_d (3), Omega - Omega_d (3)
-STRUCTURED_DIM = 9  # gain multipliers (6: attitude gain rows, rate gain rows), inertia multipliers (3)
-
-
-def resolve_name(spec: str) -> Any:
-    """Import ``"module:attr"`` (``attr`` may be dotted), as Gymnasium resolves entry points."""
-    if not isinstance(spec, str) or not re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_][\w.]*", spec):
-        raise ValueError(f"expected 'module:attr', got {spec!r}")
-    module_name, attr = spec.split(":")
-    try:
-        obj: Any = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise ValueError(f"cannot import module {module_name!r}: {exc}") from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"module {module_name!r} has no attribute {attr!r}")
-        obj = getattr(obj, part)
-    return obj
 
 
 def make_base(base: Any, env: Any, base_kwargs: Mapping[str, Any] | None = None) -> BasePolicy | None:
     """The base policy for ``env``: ``base`` is ``None`` (zero base action), a ``"module:attr"`` string (imported
-    with :func:`resolve_name`) or an object. A class (a ``baselines`` controller), or any other non-callable object
-    with ``from_env``, is built ``base.from_env(env, **base_kwargs)`` (the env's nominal inertia, torque limit and
-    control step); a callable (e.g. a controller already built) is the base policy itself,
+    with :func:`quad_env.schema.resolve_target`) or an object. A class (a ``baselines`` controller), or any other
+    non-callable object with ``from_env``, is built ``base.from_env(env, **base_kwargs)`` (the env's nominal
+    inertia, torque limit and control step); a callable (e.g. a controller already built) is the base policy itself,
     ``base(obs (N, d)) -> (N, 3)``, and takes no ``base_kwargs``."""
     kwargs = dict(base_kwargs or {})
     if isinstance(base, str):
-        base = resolve_name(base)
+        base = resolve_target(base)
     builder = getattr(base, "from_env", None)
     if isinstance(base, type) or (callable(builder) and not callable(base)):
         if not callable(builder):
@@ -319,7 +301,8 @@ class ResidualTransform:
         """Structured mode: ``(gain_scale (N, 6), inertia_scale (N, 3))`` for ``residual`` ``(N, 9)``,
         ``exp(ln(gain_range) r[:, :6])`` and ``exp(ln(inertia_range) r[:, 6:])`` with ``r = clip(residual, -1, 1)``."""
         r = np.clip(np.asarray(residual, dtype=np.float64).reshape(self.num_envs, STRUCTURED_DIM), -1.0, 1.0)
-        return np.exp(self._log_gain * r[:, :6]), np.exp(self._log_inertia * r[:, 6:])
+        gains, inertia = r[:, STRUCTURED_LAYOUT["gain_scale"]], r[:, STRUCTURED_LAYOUT["inertia_scale"]]
+        return np.exp(self._log_gain * gains), np.exp(self._log_inertia * inertia)
 
     # -- internals -----------------------------------------------------------------------------------------------
 

@@ -31,9 +31,9 @@ from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from baselines.pd_compensator import PDCompensator  # noqa: E402
 from quad_env import seeds  # noqa: E402
 from quad_env.evaluation import rollout  # noqa: E402
-from quad_env.schema import ConfigError, parse_yaml  # noqa: E402
+from quad_env.schema import ConfigError, parse_yaml, resolve_target  # noqa: E402
 from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
-from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base, resolve_name  # noqa: E402
+from quad_env.wrappers import ResidualActionWrapper, ResidualWrapper, make_base  # noqa: E402
 from train import cli, training  # noqa: E402
 from train.artifacts import Normalizer  # noqa: E402
 from train.config import apply_overrides, dump_config, load_config, parse_config  # noqa: E402
@@ -331,7 +331,7 @@ def test_single_env_wrapper_passes_sb3_env_checks_and_names_bad_bases():
     assert calls == [(1, 15), (1, 15)]  # one call per observation, on a batch of one
     with pytest.raises(ValueError, match=r"cannot import module 'baselines\.nope'"):
         make_base("baselines.nope:Thing", env)
-    with pytest.raises(ValueError, match=r"expected 'module:attr', got 'PDCompensator'"):
+    with pytest.raises(ValueError, match=r"expected 'module:attr' \(e.g. [a-z.]+:\w+\), got 'PDCompensator'"):
         make_base("PDCompensator", env)
     with pytest.raises(ValueError, match=r"base_kwargs \['eta'\] need a base class with from_env"):
         make_base(np.zeros_like, env, {"eta": 1.0})
@@ -342,7 +342,7 @@ def test_single_env_wrapper_passes_sb3_env_checks_and_names_bad_bases():
     assert isinstance(make_base("baselines.pd_compensator:PDCompensator", env, {"eta": 3.0}), PDCompensator)
     with pytest.raises(RuntimeError, match="call reset"):
         ResidualWrapper(gym.make(REALISTIC)).step(np.zeros(3))
-    assert resolve_name("baselines.pd_compensator:PDCompensator") is PDCompensator
+    assert resolve_target("baselines.pd_compensator:PDCompensator") is PDCompensator
 
 
 # -- configs ------------------------------------------------------------------------------------------------------
@@ -764,7 +764,7 @@ def test_load_policy_loads_the_model_it_is_given(ppo_run):
 def leaderboard_policy(path: Path, num_envs: int):
     """The policy the leaderboard evaluates for ``--model path``: policy.json's loader on the suite's vector env."""
     run_dir = path if path.is_dir() else next(d for d in path.parents if (d / "policy.json").is_file())
-    loader = resolve_name(json.loads((run_dir / "policy.json").read_text())["loader"])
+    loader = resolve_target(json.loads((run_dir / "policy.json").read_text())["loader"])
     return loader(path, QuadSO3TrackVectorEnv(num_envs, task="realistic", max_episode_steps=50))
 
 

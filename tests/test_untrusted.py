@@ -37,6 +37,7 @@ from train.artifacts import (  # noqa: E402
     save_replay_buffer,
 )
 from train.config import dump_config, load_config  # noqa: E402
+from train.model import load_run_model  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 REFUSED = r"is a pickle; unpickling runs any code the file holds: pass trust_pickle=True \(--trust-pickle\) only"
@@ -292,8 +293,8 @@ def test_the_replay_buffer_round_trips_as_npz_and_a_pickled_one_needs_trust(tmp_
     cfg = load_config(run_dir / "config.yaml")
     venv = common.make_training_env(cfg)
     latest = read_json(ckpt / "latest.json")
-    model = common._load_run_model(cfg, ckpt / latest["model"], venv.observation_space, venv.action_space,
-                                   trust_pickle=False, env=venv)  # fmt: skip
+    model = load_run_model(cfg, ckpt / latest["model"], venv.observation_space, venv.action_space,
+                           trust_pickle=False, env=venv)  # fmt: skip
     load_replay_buffer(model, ckpt / "replay_buffer.npz")
     buffer = model.replay_buffer
     assert buffer.pos > 0 and np.abs(buffer.observations[: buffer.pos]).max() > 0

@@ -26,7 +26,7 @@ from typing import Annotated, Any, Literal
 import gymnasium as gym
 import pydantic
 
-from quad_env.wrappers import resolve_name
+from quad_env.schema import resolve_target
 from train.arguments import Arguments, arguments_model, field_error, in_range, signature, validate_arguments
 
 __all__ = [
@@ -192,7 +192,7 @@ def env_arguments(env_id: str) -> type[Arguments]:
     from quad_env.env import make_core
 
     entry = gym.spec(env_id).vector_entry_point
-    target = resolve_name(entry) if isinstance(entry, str) else entry
+    target = resolve_target(entry) if isinstance(entry, str) else entry
     fns = [target.__init__ if isinstance(target, type) else target]
     if any(p.kind is p.VAR_KEYWORD for p in signature(fns[0]).parameters.values()):
         fns += [make_core, TrackingCore.__init__]  # where the vector env forwards its other arguments
@@ -212,7 +212,7 @@ def env_arguments(env_id: str) -> type[Arguments]:
 def base_arguments(base: str) -> type[Arguments]:
     """``residual.base_kwargs`` of the base ``"module:attr"``: its constructor's arguments but those that
     ``from_env`` takes from the env."""
-    cls = resolve_name(base)
+    cls = resolve_target(base)
     return arguments_model(
         f"{base} arguments",
         [cls.__init__] if isinstance(cls, type) else [],

@@ -27,7 +27,7 @@ from __future__ import annotations
 from train.cli import main
 from train.env_stack import make_training_env
 from train.loader import ResidualPolicy, load_policy
-from train.model import build_model, load_run_model
+from train.model import build_model
 from train.monitor import TrainingMonitor
 from train.runs import summary
 from train.training import resume, rollout_size, set_threads, train, whole_rollouts
@@ -47,4 +47,3 @@ __all__ = [
     "whole_rollouts",
 ]
 
-_load_run_model = load_run_model  # (the name tests/test_untrusted.py loads a run's model by)

@@ -64,8 +64,7 @@ from pydantic_core import PydanticCustomError
 import quad_env  # noqa: F401  (registers the env ids)
 from quad_env import seeds
 from quad_env.benchmark import SEED_STRIDE  # (with a suite, task k is evaluated on seeds eval.seed + SEED_STRIDE k + i)
-from quad_env.schema import ConfigError, StrictModel, load_yaml, parse_yaml, validate
-from quad_env.wrappers import resolve_name
+from quad_env.schema import ConfigError, StrictModel, load_yaml, parse_yaml, resolve_target, validate
 from train.arguments import Arguments, arguments_of, check_range, field_error, in_range, invalid
 from train.callees import ALGORITHMS, policy_arguments
 from train.sections import (
@@ -167,7 +166,7 @@ class Config(StrictModel):
         if self.reward is not None and self.reward.paired and self.residual is None:
             errors.append((("reward", "paired"), "needs a residual section (the base to pair with)", True))
         if self.residual is not None and self.residual.mode == "structured":
-            base = resolve_name(self.residual.base)
+            base = resolve_target(self.residual.base)
             if not getattr(base, "supports_structured", False):
                 message = f"'structured' needs a base with structured gains; {self.residual.base} has none"
                 errors.append((("residual", "mode"), message, "structured"))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from quad_env.sim.layout import REWARD_WEIGHTS
 from train.config import Config
 
 __all__ = [
@@ -80,14 +81,15 @@ def make_residual_base(config: Config, env: Any) -> Any:
     one controller with per-env nominal parameters when its class has them, else
     :class:`baselines.base.ControllerBlocks` of one controller per task."""
     from baselines.base import ControllerBlocks
-    from quad_env.wrappers import make_base, resolve_name
+    from quad_env.schema import resolve_target
+    from quad_env.wrappers import make_base
     from train.envs import TaskMixVectorEnv
 
     res = config.residual
     mix = env.unwrapped
     if not isinstance(mix, TaskMixVectorEnv):
         return make_base(res.base, env, res.base_kwargs)
-    cls = resolve_name(res.base) if isinstance(res.base, str) else res.base
+    cls = resolve_target(res.base) if isinstance(res.base, str) else res.base
     if getattr(cls, "per_env_nominal", False):
         return make_base(cls, env, res.base_kwargs)
     return ControllerBlocks([make_base(cls, sub, res.base_kwargs) for sub in mix.envs], mix.sizes)
@@ -146,9 +148,7 @@ def _training_stack(config: Config, venv: Any, twin: Any = None) -> Any:
 
 TRAINING_INFO_KEYS = (
     "error_function",
-    "reward_effort",
-    "reward_rate",
-    "reward_termination",
+    *(f"reward_{term}" for term in REWARD_WEIGHTS._fields if term != "tracking"),  # (tracking: from the error)
     "disturbance_torque",
     "time",
 )

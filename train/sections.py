@@ -28,8 +28,7 @@ from pydantic_core import PydanticCustomError
 
 from quad_env import seeds
 from quad_env.residual import ResidualOptions
-from quad_env.schema import StrictModel
-from quad_env.wrappers import resolve_name
+from quad_env.schema import StrictModel, resolve_target
 from train.arguments import arguments_of, field_error, in_range, invalid, validate_arguments
 from train.callees import ALGORITHMS, algo_arguments, algorithm_class, base_arguments, env_arguments, quad_env_ids
 
@@ -151,7 +150,7 @@ class BaseController(StrictModel):
     @classmethod
     def _importable_with_from_env(cls, base: str) -> str:
         try:
-            obj = resolve_name(base)
+            obj = resolve_target(base)
         except ValueError as err:
             raise field_error(str(err)) from None
         if not callable(getattr(obj, "from_env", None)):

@@ -22,7 +22,6 @@ they hold (see ``train.load_policy``).
 
 from __future__ import annotations
 
-import importlib
 import json
 import re
 from collections.abc import Callable
@@ -37,10 +36,8 @@ from quad_env.benchmark.schema import (
     LeaderboardError,
     ModelEntrant,
     RunPolicy,
-    split_target,
-    unknown_names,
 )
-from quad_env.schema import load_yaml, validate
+from quad_env.schema import load_yaml, resolve_target, validate
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 __all__ = [
@@ -64,22 +61,12 @@ LOADER_GROUP = "quad_env.loaders"
 
 
 def resolve(target: str, who: str) -> Any:
-    """Import ``"module:attr"`` (attr may be dotted); errors name ``who`` and what the module offers."""
+    """Import ``"module:attr"`` (:func:`quad_env.schema.resolve_target`) and check it is callable; errors are
+    LeaderboardErrors that name ``who``."""
     try:
-        module_name, attr = split_target(target)
+        obj = resolve_target(target)
     except ValueError as err:
         raise LeaderboardError(f"{who}: {err}") from None
-    try:
-        module = importlib.import_module(module_name)
-    except Exception as err:  # any failure while importing the entrant's module
-        raise LeaderboardError(f"{who}: cannot import module {module_name!r} ({type(err).__name__}: {err})") from None
-    obj: Any = module
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            names = sorted(n for n in vars(module) if not n.startswith("_") and callable(vars(module)[n]))
-            problem = unknown_names("attribute", [attr], names, f"the public callables of module {module_name!r}")
-            raise LeaderboardError(f"{who}: {problem}")
-        obj = getattr(obj, part)
     if not callable(obj):
         raise LeaderboardError(f"{who}: {target!r} is not callable (need a class with from_env or a factory)")
     return obj

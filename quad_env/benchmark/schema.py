@@ -23,13 +23,11 @@ lists the entrants by score without ranking them.
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import importlib.resources
 import itertools
 import json
 import os
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, ClassVar
 
@@ -37,7 +35,7 @@ import pydantic
 from pydantic_core import PydanticCustomError
 
 from quad_env.core import check_options, check_task, default_options
-from quad_env.schema import ConfigError, StrictModel, load_yaml, validate
+from quad_env.schema import TARGET_FORMAT, ConfigError, StrictModel, load_yaml, split_target, unknown_names, validate
 from quad_env.seeds import HELDOUT_MIN, seed_problem
 from quad_env.tasks import get_task
 
@@ -79,7 +77,6 @@ LeaderboardError = ConfigError
 validation raises the same class (:func:`quad_env.schema.validate`), so one ``except`` catches every such error."""
 
 _RESERVED_ENV_KEYS = ("num_envs", "task", "privileged", "max_episode_steps")  # set by the leaderboard itself
-_TARGET_FORMAT = "expected 'module:attr' (e.g. baselines.geometric:GeometricLee)"
 
 
 def _problem(text: str) -> PydanticCustomError:
@@ -104,27 +101,6 @@ def check_seeds(heldout_seed: int, num_tasks: int, episodes: int) -> None:
         raise LeaderboardError("a suite needs at least one task")
 
 
-def split_target(target: str) -> tuple[str, str]:
-    """``"module:attr"`` -> ``("module", "attr")`` (both dotted identifiers), else a ValueError."""
-    module, sep, attr = target.partition(":")
-    if not sep or not all(p.isidentifier() for p in [*module.split("."), *attr.split(".")]):
-        raise ValueError(f"{_TARGET_FORMAT}, got {target!r}")
-    return module, attr
-
-
-def unknown_names(what: str, given: Sequence[str], valid: Sequence[str], valid_are: str) -> str | None:
-    """The message for the names of ``given`` not in ``valid``, with the nearest valid name of each typo and the
-    valid ones (the first 20), or None if all are valid: ``unknown_names("task", ["nominl"], names, "the suite's
-    tasks")`` is ``unknown task 'nominl' (did you mean 'nominal'?); the suite's tasks: nominal, ...``."""
-    unknown = [n for n in dict.fromkeys(given) if n not in valid]
-    if not unknown:
-        return None
-    guesses = [m for n in unknown for m in difflib.get_close_matches(n, valid, n=1)]
-    guess = f" (did you mean {', '.join(map(repr, guesses))}?)" if guesses else ""
-    listing = ", ".join(valid[:20]) + (f" and {len(valid) - 20} more" if len(valid) > 20 else "")
-    return f"unknown {what} {', '.join(map(repr, unknown))}{guess}; {valid_are}: {listing or '(none)'}"
-
-
 def _non_empty(value: str) -> str:
     if not value.strip():
         raise _problem("must be a non-empty string")
@@ -135,7 +111,7 @@ def _target(value: str) -> str:
     try:
         split_target(value)
     except ValueError:
-        raise _problem(_TARGET_FORMAT) from None
+        raise _problem(TARGET_FORMAT) from None
     return value
 
 
