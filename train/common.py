@@ -46,4 +46,3 @@ __all__ = [
     "train",
     "whole_rollouts",
 ]
-
