@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium.vector import VectorEnv, VectorWrapper
 
 from quad_env.core import MAX_REWARD_WEIGHT, RewardWeights
+from quad_env.schema import real
 from quad_env.sim.layout import REWARD_WEIGHTS
 from train.vector import integer
 
@@ -26,12 +27,11 @@ EFFORT_MODES = ("action", "residual", "none")
 """The forms of :class:`TrainingReward`'s ``effort`` term."""
 
 
-def _real(name: str, value: Any, low: float, high: float, low_open: bool = False) -> float:
-    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
-    x = float(value) if ok else np.nan
-    if not (np.isfinite(x) and (x > low if low_open else x >= low) and x <= high):
-        bracket = "(" if low_open else "["
-        raise ValueError(f"{name} must be a number in {bracket}{low:g}, {high:g}], got {value!r}")
+def _positive(name: str, value: Any, high: float) -> float:
+    """``value`` as a float in ``(0, high]``: :func:`quad_env.schema.real` on ``[0, high]``, and not 0."""
+    x = real(name, value, 0.0, high)
+    if x == 0.0:
+        raise ValueError(f"{name} must lie in (0, {high:g}], got {x}")
     return x
 
 
@@ -130,13 +130,13 @@ class TrainingReward(VectorWrapper):
                 raise ValueError("dt must be given: env.unwrapped has no core with control_dt")
             dt = core.control_dt
         self.tracking = tracking
-        self.e0 = _real("e0", e0, 0.0, 2.0, low_open=True)
+        self.e0 = _positive("e0", e0, 2.0)
         self.effort = effort
-        self.scale = _residual_scale(env) if scale is None else _real("scale", scale, 0.0, 1e3, low_open=True)
-        self.dt = _real("dt", dt, 0.0, 1e3, low_open=True)
+        self.scale = _residual_scale(env) if scale is None else _positive("scale", scale, 1e3)
+        self.dt = _positive("dt", dt, 1e3)
         self.weights = weights
         self.effort_weight = (
-            weights.effort if effort_weight is None else _real("effort_weight", effort_weight, 0.0, MAX_REWARD_WEIGHT)
+            weights.effort if effort_weight is None else real("effort_weight", effort_weight, 0.0, MAX_REWARD_WEIGHT)
         )
         self._effort_factor = 1.0
         self.groups = sizes
