@@ -83,7 +83,7 @@ def make_residual_base(config: Config, env: Any) -> Any:
     from baselines.base import ControllerBlocks
     from quad_env.schema import resolve_target
     from quad_env.wrappers import make_base
-    from train.envs import TaskMixVectorEnv
+    from train.task_mix import TaskMixVectorEnv
 
     res = config.residual
     mix = env.unwrapped
@@ -116,7 +116,7 @@ def critic_dim(config: Config) -> int:
     if not config.privileged_critic:
         return 0
     from quad_env.core import PRIVILEGED_LAYOUT
-    from train.envs import CRITIC_DIM
+    from train.critic import CRITIC_DIM
 
     return sum(s.stop - s.start for s in PRIVILEGED_LAYOUT.values()) + CRITIC_DIM  # (moved, then the features)
 
@@ -126,7 +126,11 @@ def _training_stack(config: Config, venv: Any, twin: Any = None) -> Any:
     built as ``venv``, for ``reward.paired``) the base's shadow -> staggered starts -> residual -> critic's entries
     -> training reward, as the config asks, each wrapper once over all rows."""
     from quad_env.wrappers import ResidualActionWrapper
-    from train.envs import BaseShadow, CriticFeatures, StaggeredStarts, TaskMixVectorEnv, TrainingReward, cores_of
+    from train.critic import CriticFeatures
+    from train.reward import TrainingReward
+    from train.shadow import BaseShadow
+    from train.stagger import StaggeredStarts
+    from train.task_mix import TaskMixVectorEnv, cores_of
 
     mix = venv if isinstance(venv, TaskMixVectorEnv) else None
     cores = cores_of(venv)
@@ -162,8 +166,8 @@ def make_training_env(config: Config, num_envs: int | None = None) -> Any:
     from gymnasium.vector import AutoresetMode
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from train.envs import TaskMixVectorEnv, split_envs
     from train.sb3_vec import SB3VecEnv
+    from train.task_mix import TaskMixVectorEnv, split_envs
 
     n = num_envs or config.env.n_envs
     tasks = config.env.suite_tasks()
