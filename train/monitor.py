@@ -137,7 +137,7 @@ class TrainingMonitor(BaseCallback):
         }
 
     def _evaluate_suite(self) -> dict[str, Any]:
-        from train.envs import TaskMixVectorEnv
+        from train.task_mix import TaskMixVectorEnv
 
         objective = self.objective
         results = {"agent": objective.run_together(lambda envs: self._policy_for(TaskMixVectorEnv(envs)))}
