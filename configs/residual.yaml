@@ -1,6 +1,6 @@
-# PPO structured residual on suite v2's best classical entrant (pd_observer_tuned: the PD compensator with a
-# disturbance observer, tuned gains), trained on v2's task mix with training seeds and selected on validation seeds
-# by the leaderboard's own score.
+# PPO structured residual on one of suite v3's two best classical entrants (pd_observer_tuned: the PD compensator
+# with a disturbance observer, tuned gains, bounds and bandwidth), trained on v3's task mix with training seeds and
+# selected on validation seeds by the leaderboard's own score.
 #   python -m train.ppo configs/residual.yaml            # -> runs/residual-ppo-seed100000-<timestamp>/
 # The policy outputs per-axis multipliers of the base's Kp, Kd (in [1/2, 2]) and of its inertia estimate (in
 # [1/1.5, 1.5]): zero output is the base, and the gain part acts on the tracking error only. The critic also sees
@@ -23,10 +23,10 @@ algo:
   target_kl: 0.03
 env:
   id: QuadSO3Track-v0
-  n_envs: 2295              # 255 per task of suite v2: the per-step Python cost is shared by more envs, and each
+  n_envs: 2295              # 255 per task of suite v3: the per-step Python cost is shared by more envs, and each
                             # task's block stays under quad_env.sim.jit.PARALLEL_THRESHOLD (serial compiled steps,
                             # so that the paired reward's twin steps in a second thread, on the second core)
-  suite: v2
+  suite: v3
   stagger: true             # the envs' episodes desynchronized: every rollout sees transients and events
 residual:
   entrant: pd_observer_tuned

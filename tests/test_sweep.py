@@ -470,7 +470,7 @@ def test_a_sweep_on_ray_summarizes_evaluates_and_resumes(tmp_path, capsys):
     assert model["name"] == f"{best['point']}-seed100000" and len(model["overall_ci"]) == 2
     assert model["vs_base"] is not None and len(model["vs_base"]["ci"]) == 2
     results = json.loads((out / "leaderboard" / "results.json").read_text())
-    assert set(results["entrants"]) == {"pd_paper", "pd_observer_tuned", model["name"]}
+    assert set(results["entrants"]) == {"pd_paper", "pd_observer_tuned", model["name"], "oracle"}  # (v3's oracle row)
     assert "## Leaderboard, held-out seeds" in (out / "summary.md").read_text()
     capsys.readouterr()
 

@@ -148,6 +148,16 @@ class Config(StrictModel):
             raise field_error("given twice (also as policy_kwargs.log_std_init); keep one")
         return value
 
+    @pydantic.model_validator(mode="before")
+    @classmethod
+    def _residual_suite_is_the_env_s(cls, data: Any) -> Any:
+        """A residual's ``suite`` (whose entrant names the base) is ``env.suite`` unless given: one suite a run."""
+        if isinstance(data, dict) and isinstance(data.get("residual"), dict) and "suite" not in data["residual"]:
+            env = data.get("env")
+            if isinstance(env, dict) and isinstance(env.get("suite"), str):
+                return {**data, "residual": {**data["residual"], "suite": env["suite"]}}
+        return data
+
     @pydantic.field_validator("seed")
     @classmethod
     def _training_seeds(cls, seed: int, info: pydantic.ValidationInfo) -> int:

@@ -27,6 +27,7 @@ import pydantic
 from pydantic_core import PydanticCustomError
 
 from quad_env import seeds
+from quad_env.benchmark.schema import DEFAULT_SUITE
 from quad_env.residual import ResidualOptions
 from quad_env.schema import StrictModel, resolve_target
 from train.arguments import arguments_of, field_error, in_range, invalid, validate_arguments
@@ -165,7 +166,7 @@ class ResidualConfig(ResidualOptions, BaseController):
 
     # the base as a suite entrant: its policy and kwargs (kwargs_file included) fill `base` and `base_kwargs`
     entrant: str | None = None
-    suite: str = "v2"  # the suite whose entrant `entrant` names
+    suite: str = DEFAULT_SUITE.stem  # the suite whose entrant `entrant` names (in a config: its env.suite, if any)
 
     @pydantic.model_validator(mode="before")
     @classmethod
@@ -178,7 +179,7 @@ class ResidualConfig(ResidualOptions, BaseController):
             data = {**data, "entrant": DEFAULT_ENTRANT}  # the best classical entrant of the default suite
         if data.get("entrant") is None:
             return data
-        base, kwargs = _entrant_base(data.get("suite", "v2"), data["entrant"])
+        base, kwargs = _entrant_base(data.get("suite", cls.model_fields["suite"].default), data["entrant"])
         errors = [
             ((key,), f"differs from entrant {data['entrant']!r}'s ({value!r}); give one of them", data[key])
             for key, value in (("base", base), ("base_kwargs", kwargs))
@@ -190,7 +191,8 @@ class ResidualConfig(ResidualOptions, BaseController):
 
 
 DEFAULT_ENTRANT = "pd_observer_tuned"
-"""The residual's base when a config names neither ``base`` nor ``entrant``: suite v2's best classical entrant."""
+"""The residual's base when a config names neither ``base`` nor ``entrant``: one of the default suite's two best
+classical entrants (tied with ``mpc_tuned`` in v3; a structured residual needs its structured gains)."""
 
 
 def _entrant_base(suite: Any, name: Any) -> tuple[str, dict[str, Any]]:
