@@ -59,7 +59,7 @@ from scipy import signal
 
 from baselines.base import Controller, split_obs
 from baselines.pd_compensator import inertia_from_obs
-from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
+from quad_env.core import DEFAULT_MAX_TORQUE
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["INDI", "ButterworthLowPass"]
@@ -221,14 +221,10 @@ class INDI(Controller):
 
     def torque(self, obs: np.ndarray) -> np.ndarray:
         """Body torque ``(N, 3)`` N m: one step of the increment (call once per step)."""
-        if self.use_true_inertia and obs.shape[1] < PRIVILEGED_LAYOUT["J"].stop:
-            raise ValueError(f"use_true_inertia=True needs privileged observations, got dim {obs.shape[1]}")
+        # (the true inertia first: without privileged observations that is the error, before any state changes)
+        J, spec = (inertia_from_obs(obs), "nij,nj->ni") if self.use_true_inertia else (self.J, "ij,nj->ni")
         alpha = self.alpha_cmd(obs)
         alpha_f, tau_f = self.increments.update(split_obs(obs)["Omega"], self.dt)
-        if self.use_true_inertia:
-            J, spec = inertia_from_obs(np.asarray(obs, dtype=np.float64)), "nij,nj->ni"
-        else:
-            J, spec = self.J, "ij,nj->ni"
         tau = np.clip(tau_f + np.einsum(spec, J, alpha - alpha_f), -self.limit, self.limit)
         self.increments.record(self.applied(tau))
         return tau

@@ -309,8 +309,6 @@ class MPC(Controller):
         o = split_obs(obs)
         n = obs.shape[0]
         if self.use_true_inertia:
-            if obs.shape[1] < PRIVILEGED_LAYOUT["J"].stop:
-                raise ValueError(f"use_true_inertia=True needs privileged observations, got dim {obs.shape[1]}")
             J0 = inertia_from_obs(obs)
         else:
             J0 = np.broadcast_to(self.J, (n, 3, 3))

@@ -66,7 +66,13 @@ __all__ = ["PDCompensator", "gains", "linearized_closed_loop", "inertia_from_obs
 
 
 def inertia_from_obs(obs: np.ndarray) -> np.ndarray:
-    """The true inertia ``(N, 3, 3)`` kg m^2 from privileged observations ``(N, >= 21)``."""
+    """The true inertia ``(N, 3, 3)`` kg m^2 from privileged observations; a ValueError naming the option that
+    needs them (``use_true_inertia``) if ``obs`` has none."""
+    need = PRIVILEGED_LAYOUT["J"].stop
+    if np.shape(obs)[1] < need:
+        raise ValueError(
+            f"use_true_inertia=True needs privileged observations (dim >= {need}), got dim {np.shape(obs)[1]}"
+        )
     return symmetric_matrix(np.asarray(obs, dtype=np.float64)[:, PRIVILEGED_LAYOUT["J"]])
 
 
@@ -185,10 +191,6 @@ class PDCompensator(Controller):
     def _control(self, obs: np.ndarray, eta: float | np.ndarray) -> np.ndarray:
         """The control law at natural frequency ``eta`` (rad/s; a scalar or ``(N, 1, 1)``, one per env)."""
         if self.use_true_inertia:
-            if obs.shape[1] < PRIVILEGED_LAYOUT["J"].stop:
-                raise ValueError(
-                    f"use_true_inertia=True needs privileged observations (dim >= 21), got dim {obs.shape[1]}"
-                )
             J0 = inertia_from_obs(obs)  # (N, 3, 3)
         else:
             J0 = np.broadcast_to(self.J, (obs.shape[0], 3, 3))
