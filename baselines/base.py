@@ -176,6 +176,7 @@ class Controller:
         self._add_state(self.attitude_filter)
         self.measured_obs: np.ndarray | None = None  # with a filter: the raw observation of the current step
         self._multipliers: tuple[np.ndarray, np.ndarray] | None = None  # (gain_scale, inertia_scale) in structured
+        self._observer_scale: np.ndarray | None = None  # (N, 4) in a structured step that scales the observer
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> Controller:
@@ -262,34 +263,51 @@ class Controller:
     supports_structured: bool = False
     """Whether the law reads the multipliers of :meth:`structured` (the module docstring); False here."""
 
-    def structured(self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
+    def structured(
+        self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray, observer_scale: Any = None
+    ) -> np.ndarray:
         """Normalized action ``(N, 3)``: one control step of :meth:`__call__` (filter and state included) with the law's
         gains and inertia multiplied per env and axis, ``gain_scale`` ``(N, 6)`` (attitude gain rows, then rate gain
         rows) and ``inertia_scale`` ``(N, 3)`` (``J0 -> S J0 S``, ``S = diag(sqrt(inertia_scale))``), both finite
-        and > 0. TypeError for a controller without :attr:`supports_structured`."""
+        and > 0. ``observer_scale`` ``(N, 4)`` (or None) multiplies the disturbance observer's bandwidth (entry 0)
+        and its per-axis bound (1-3) on this step (:meth:`baselines.integral.DisturbanceObserver.update`); it needs
+        a controller with an observer (:attr:`has_observer`). TypeError for a controller without
+        :attr:`supports_structured`."""
         obs = np.asarray(obs)
-        with self._scaled(obs, gain_scale, inertia_scale):
+        with self._scaled(obs, gain_scale, inertia_scale, observer_scale):
             return self(obs)
 
-    def structured_torque(self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
+    def structured_torque(
+        self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray, observer_scale: Any = None
+    ) -> np.ndarray:
         """Body torque ``(N, 3)`` N m of :meth:`structured`'s law; like :meth:`torque` it bypasses the filter and
         advances the law's own state (call once per step)."""
         obs = np.asarray(obs)
         if obs.ndim == 2 and obs.shape[0] != self.num_envs:
             self.reset(obs.shape[0])
-        with self._scaled(obs, gain_scale, inertia_scale):
+        with self._scaled(obs, gain_scale, inertia_scale, observer_scale):
             return self.torque(obs)
 
-    def _scaled(self, obs: np.ndarray, gain_scale: Any, inertia_scale: Any) -> _Multipliers:
+    @property
+    def has_observer(self) -> bool:
+        """Whether the law has a disturbance observer (``observer_bandwidth > 0``) that a structured step may scale."""
+        return getattr(self, "observer", None) is not None
+
+    def _scaled(self, obs: np.ndarray, gain_scale: Any, inertia_scale: Any, observer_scale: Any) -> _Multipliers:
         if not self.supports_structured:
             raise TypeError(f"{type(self).__name__} does not support structured steps (supports_structured is False)")
         if obs.ndim != 2:
             raise ValueError(f"obs must have shape (N, obs_dim), got {obs.shape}")
         n = obs.shape[0]
+        if observer_scale is not None:
+            if not self.has_observer:
+                raise ValueError(f"observer_scale: {type(self).__name__} has no disturbance observer to scale")
+            observer_scale = check_multipliers("observer_scale", observer_scale, (n, 4))
         return _Multipliers(
             self,
             check_multipliers("gain_scale", gain_scale, (n, 6)),
             check_multipliers("inertia_scale", inertia_scale, (n, 3)),
+            observer_scale,
         )
 
     def applied(self, tau: np.ndarray) -> np.ndarray:
@@ -357,17 +375,25 @@ class ControllerBlocks:
         obs = self._rows(obs)
         return np.concatenate([np.asarray(c(obs[sl])) for c, sl in zip(self.controllers, self.slices, strict=True)])
 
-    def structured(self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray) -> np.ndarray:
+    def structured(
+        self, obs: np.ndarray, gain_scale: np.ndarray, inertia_scale: np.ndarray, observer_scale: Any = None
+    ) -> np.ndarray:
         """The controllers' structured steps on their rows (:meth:`Controller.structured`)."""
         if not self.supports_structured:
             raise TypeError("ControllerBlocks.structured: a controller does not support structured steps")
         obs, g, i = self._rows(obs), np.asarray(gain_scale), np.asarray(inertia_scale)
+        o = None if observer_scale is None else np.asarray(observer_scale)
         return np.concatenate(
             [
-                np.asarray(c.structured(obs[sl], g[sl], i[sl]))
+                np.asarray(c.structured(obs[sl], g[sl], i[sl], None if o is None else o[sl]))
                 for c, sl in zip(self.controllers, self.slices, strict=True)
             ]
         )
+
+    @property
+    def has_observer(self) -> bool:
+        """Whether every controller has a disturbance observer (:attr:`Controller.has_observer`)."""
+        return all(bool(getattr(c, "has_observer", False)) for c in self.controllers)
 
     @property
     def state_dim(self) -> int:
@@ -409,13 +435,16 @@ class ControllerBlocks:
 
 
 class _Multipliers:
-    """Context in which ``controller._multipliers`` holds ``(gain_scale, inertia_scale)`` (None again on exit)."""
+    """Context in which ``controller._multipliers`` holds ``(gain_scale, inertia_scale)`` and
+    ``controller._observer_scale`` the observer's multipliers or None (both None again on exit)."""
 
-    def __init__(self, controller: Controller, gain_scale: np.ndarray, inertia_scale: np.ndarray):
-        self.controller, self.value = controller, (gain_scale, inertia_scale)
+    def __init__(
+        self, controller: Controller, gain_scale: np.ndarray, inertia_scale: np.ndarray, observer: np.ndarray | None
+    ):
+        self.controller, self.value, self.observer = controller, (gain_scale, inertia_scale), observer
 
     def __enter__(self) -> None:
-        self.controller._multipliers = self.value
+        self.controller._multipliers, self.controller._observer_scale = self.value, self.observer
 
     def __exit__(self, *exc: Any) -> None:
-        self.controller._multipliers = None
+        self.controller._multipliers, self.controller._observer_scale = None, None

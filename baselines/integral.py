@@ -235,13 +235,19 @@ class DisturbanceObserver:
         self.estimate[mask] = 0.0
         self._started[mask] = False
 
-    def update(self, J0: np.ndarray, Omega: np.ndarray) -> np.ndarray:
+    def update(self, J0: np.ndarray, Omega: np.ndarray, scale: np.ndarray | None = None) -> np.ndarray:
         """Advance by one step with the rates ``Omega`` (N, 3) rad/s (``J0`` (3, 3) or (N, 3, 3) kg m^2) and
-        return ``d_k`` ``(N, 3)`` N m."""
+        return ``d_k`` ``(N, 3)`` N m. ``scale`` ``(N, 4)``, if given, multiplies on this step the bandwidth
+        (entry 0, so ``a = 1 - exp(-scale_0 w_d dt)``) and the per-axis bound (entries 1-3) per env; 1 is the
+        observer as built, bit for bit."""
         prev = self._prev_Omega
         gyro = 0.5 * (np.cross(Omega, _mv(J0, Omega)) + np.cross(prev, _mv(J0, prev)))
         residual = _mv(J0, Omega - prev) / self.dt + gyro - self._prev_torque
-        d = np.clip(self.estimate + self.a * (residual - self.estimate), -self.bound, self.bound)
+        a, bound = self.a, self.bound
+        if scale is not None:
+            a = -np.expm1(-(self.bandwidth * scale[:, :1]) * self.dt)
+            bound = self.bound * scale[:, 1:]
+        d = np.clip(self.estimate + a * (residual - self.estimate), -bound, bound)
         self.estimate = np.where(self._started[:, None], d, 0.0)
         self._prev_Omega = Omega.copy()
         self._started[:] = True
@@ -291,7 +297,7 @@ def apply(
     if integral is not None:
         tau = tau - integral.update(J0, rate_error, feedback())
     if observer is not None:
-        tau = tau - observer.update(J0, Omega)
+        tau = tau - observer.update(J0, Omega, getattr(controller, "_observer_scale", None))
         observer.record(controller.applied(tau))
     if integral is not None:
         integral.saturated(np.any(np.abs(tau) > controller.max_torque, axis=1))

@@ -10,9 +10,10 @@ step: ``iae`` (eq 70, :func:`quad_env.metrics.iae`: the rectangle rule ``sum |e|
 ``iae_transient`` over its transient windows and ``iae_tracking`` over the rest (the two add up to ``iae``);
 ``max_error``; ``final_error`` (mean ``e`` over the last second); ``rms_angle_deg`` (geodesic angle);
 ``rms_rate_error`` (rad/s); ``rms_torque`` (N m, the norm of the applied control torque); ``saturation`` (fraction
-of steps with an action component at the limit or a saturated rotor); ``failed`` (the episode terminated). A failed
-episode counts ``e = 2`` (the maximum) and the last rates and torques for every step after its end, so failing
-never pays.
+of steps with an action component at the limit or a saturated rotor); ``action_rate`` (the smoothness of the
+commands: the mean over the episode's steps after its first of ``mean_i |a_i(t) - a_i(t - 1)|``, ``a`` the
+normalized action, so torque chatter shows); ``failed`` (the episode terminated). A failed episode counts ``e = 2``
+(the maximum) and the last rates and torques for every step after its end, so failing never pays.
 
 Transient windows of an episode (``transient`` seconds, the suite's ``transient``): the control steps whose end time
 ``t`` (``Rollout.time``) has ``t <= transient`` (the start), and those with ``t_e < t <= t_e + transient`` after
@@ -43,6 +44,7 @@ __all__ = [
     "transient_steps",
     "episode_metrics",
     "aggregate",
+    "action_rate",
     "METRICS",
     "EVENTS",
     "CVAR_ALPHA",
@@ -58,6 +60,7 @@ METRICS = (
     "rms_rate_error",
     "rms_torque",
     "saturation",
+    "action_rate",
     "failed",
 )
 """Per-episode metrics, in reporting order (see the module docstring)."""
@@ -268,8 +271,17 @@ def episode_metrics(r: Rollout, transient: float = 1.0) -> dict[str, np.ndarray]
         "rms_rate_error": np.sqrt(np.mean(rate**2, axis=0)),
         "rms_torque": np.sqrt(np.mean(torque**2, axis=0)),
         "saturation": np.mean(at_limit, axis=0),
+        "action_rate": action_rate(r.action, r.alive),
         "failed": r.terminated.astype(np.float64),
     }
+
+
+def action_rate(action: np.ndarray, alive: np.ndarray) -> np.ndarray:
+    """Per episode ``(N,)``: the mean over its steps ``t >= 1`` of ``mean_i |a_i(t) - a_i(t - 1)|`` for the
+    actions ``(T, N, 3)`` (``alive`` ``(T, N)``: the steps of each episode; 0 for an episode of one step)."""
+    du = np.mean(np.abs(np.diff(np.asarray(action, dtype=np.float64), axis=0)), axis=-1)
+    live = np.asarray(alive)[1:]
+    return np.sum(np.where(live, du, 0.0), axis=0) / np.maximum(np.sum(live, axis=0), 1)
 
 
 def _iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:

@@ -7,7 +7,8 @@ rl-zoo3's ``env_wrapper``); both run one :class:`ResidualTransform`. The base is
 this module imports neither ``baselines`` nor ``train``: the base is passed in, or named by a ``"module:attr"``
 string that :func:`make_base` imports when the wrapper is built). A stateful base may come with a
 ``reset_envs(mask (N,) bool)`` hook, called with the envs whose episode starts. The residual's options (``scale``,
-``include_base_action``, ``history``, ``include_base_state``, ``mode``, ``gain_range``, ``inertia_range``) are
+``include_base_action``, ``history``, ``history_actions``, ``include_base_state``, ``mode``, ``gain_range``,
+``inertia_range``, ``observer_range``, ``torque_scale``) are
 keyword arguments of all three, validated by :class:`quad_env.residual.ResidualOptions`, which declares their
 defaults and ranges (a bad or unknown one is a ``ValueError`` naming it). Two kinds of residual (``mode``):
 
@@ -16,9 +17,12 @@ defaults and ranges (a bad or unknown one is a ``ValueError`` naming it). Two ki
 =================  ==============  =====================================================================
 ``"torque"``       ``[-1, 1]^3``   ``clip(base(obs) + scale * clip(r, -1, 1), -1, 1)`` (the default)
 ``"structured"``   ``[-1, 1]^9``   ``base.structured(obs, gain_scale, inertia_scale)``, with ``r = clip(r, -1, 1)``,
-                                   ``gain_scale = exp(ln(gain_range) r[:, :6])``,
-                                   ``inertia_scale = exp(ln(inertia_range) r[:, 6:9])``
-                                   (``quad_env.residual.STRUCTURED_LAYOUT``)
+                   (up to 16)      ``gain_scale = exp(ln(gain_range) r[:, :6])``,
+                                   ``inertia_scale = exp(ln(inertia_range) r[:, 6:9])``; with
+                                   ``observer_range > 1`` also ``observer_scale =
+                                   exp(ln(observer_range) r[:, 9:13])`` (the base's observer bandwidth and
+                                   bound); with ``torque_scale > 0`` plus ``torque_scale * r[:, -3:]``, clipped
+                                   to [-1, 1] (``quad_env.residual.ResidualOptions.structured_layout``)
 =================  ==============  =====================================================================
 
 Structured mode: the policy tunes the base's law instead of adding torque. ``gain_scale`` (in ``[1 / gain_range,
@@ -42,8 +46,9 @@ Observation of the wrapped env (float32), the raw observation followed by the op
 | next 3       | ``include_base_action``: the base action for this observation (unit    | [-1, 1]               |
 |              | multipliers in structured mode)                                        |                       |
 | next ``6 H`` | ``history = H``: ``zeta - zeta_d`` (3, rad), ``Omega - Omega_d`` (3,   | differences of the    |
-|              | rad/s) of the observations 1, 2, ..., H steps ago; zero before the     | env's bounds          |
-|              | episode's start                                                        |                       |
+|              | rad/s) of the observations 1, 2, ..., H steps ago; zero before the     | env's bounds; [-1, 1] |
+|              | episode's start. With ``history_actions`` each step has 9 entries: the | for the actions       |
+|              | env action applied after that observation follows its errors           |                       |
 | next ``k``   | ``include_base_state``: the base's own state that its next step starts | [-1, 1]               |
 |              | from, each entry over its bound (``base.state_features()``, ``k =      |                       |
 |              | base.state_dim``: e.g. a disturbance observer's estimate); zero at the |                       |
@@ -84,7 +89,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gymnasium.vector.utils import batch_space
 
 from quad_env.core import OBS_LAYOUT
-from quad_env.residual import STRUCTURED_DIM, STRUCTURED_LAYOUT, ResidualOptions
+from quad_env.residual import ResidualOptions
 from quad_env.schema import resolve_target
 
 __all__ = [
@@ -202,24 +207,35 @@ class ResidualTransform:
                     "include_base_state=True needs a base with state features (state_dim >= 1 and state_features(), "
                     f"e.g. baselines' controllers with integral action or a disturbance observer), got {base!r}"
                 )
+        self.layout = opts.structured_layout() if self.mode == "structured" else {}
+        if "observer_scale" in self.layout and not getattr(base, "has_observer", False):
+            raise ValueError(
+                f"observer_range={opts.observer_range} needs a base with a disturbance observer (has_observer, "
+                f"e.g. baselines' PDCompensator with observer_bandwidth > 0), got {base!r}"
+            )
         self._log_gain, self._log_inertia = np.log(self.gain_range), np.log(self.inertia_range)
+        self._log_observer = np.log(opts.observer_range)
+        self._entry = _ERR + 3 * opts.history_actions  # entries per history step
         self.num_envs = 0
         self.base_action = np.zeros((0, 3))  # (N, 3) base action for the current observation
         self.gain_scale = np.ones((0, 6))  # structured mode: the multipliers of the last combine()
         self.inertia_scale = np.ones((0, 3))
+        self.observer_scale: np.ndarray | None = None  # (N, 4) with observer_range > 1, after combine()
         self._obs: np.ndarray | None = None  # structured mode: the current raw observation
-        self._hist = np.zeros((0, self.history, _ERR), dtype=np.float32)  # (N, H, 6), most recent first
+        self._hist = np.zeros((0, self.history, self._entry), dtype=np.float32)  # (N, H, e), most recent first
         self._err = np.zeros((0, _ERR), dtype=np.float32)  # (N, 6), error of the current observation
+        self._action = np.zeros((0, 3), dtype=np.float32)  # (N, 3), the env action of the last combine()
 
     @property
     def action_dim(self) -> int:
-        """Entries of the policy's output (the residual): 3 in torque mode, 9 in structured mode."""
-        return STRUCTURED_DIM if self.mode == "structured" else 3
+        """Entries of the policy's output (the residual): 3 in torque mode; in structured mode 9 (and 4 with the
+        observer's multipliers, 3 with the added torque: :meth:`quad_env.residual.ResidualOptions.action_dim`)."""
+        return self.options.action_dim
 
     @property
     def extra_dim(self) -> int:
         """Number of entries appended to the raw observation."""
-        return 3 * self.include_base_action + _ERR * self.history + self.state_dim
+        return 3 * self.include_base_action + self._entry * self.history + self.state_dim
 
     def observation_space(self, raw: spaces.Box) -> spaces.Box:
         """The single observation space of the extended observation, given the raw one."""
@@ -229,8 +245,9 @@ class ResidualTransform:
             high.append(np.ones(3, np.float32))
         if self.history:
             z, zd, w, wd = (OBS_LAYOUT[k] for k in ("zeta", "zeta_d", "Omega", "Omega_d"))
-            err_low = np.concatenate([raw.low[z] - raw.high[zd], raw.low[w] - raw.high[wd]])
-            err_high = np.concatenate([raw.high[z] - raw.low[zd], raw.high[w] - raw.low[wd]])
+            actions = [-np.ones(3)] * self.options.history_actions
+            err_low = np.concatenate([raw.low[z] - raw.high[zd], raw.low[w] - raw.high[wd], *actions])
+            err_high = np.concatenate([raw.high[z] - raw.low[zd], raw.high[w] - raw.low[wd], *[-a for a in actions]])
             low.append(np.tile(err_low, self.history).astype(np.float32))
             high.append(np.tile(err_high, self.history).astype(np.float32))
         if self.state_dim:
@@ -247,8 +264,9 @@ class ResidualTransform:
         n = obs.shape[0]
         if n != self.num_envs:
             self.num_envs = n
-            self._hist = np.zeros((n, self.history, _ERR), dtype=np.float32)
+            self._hist = np.zeros((n, self.history, self._entry), dtype=np.float32)
             self._err = np.zeros((n, _ERR), dtype=np.float32)
+            self._action = np.zeros((n, 3), dtype=np.float32)
             self.base_action = np.zeros((n, 3))
             self.gain_scale, self.inertia_scale = np.ones((n, 6)), np.ones((n, 3))
             mask = None
@@ -268,7 +286,9 @@ class ResidualTransform:
         new = np.zeros(self.num_envs, dtype=bool) if new_episode is None else np.asarray(new_episode, bool)
         if self.history:
             self._hist = np.roll(self._hist, 1, axis=1)
-            self._hist[:, 0] = self._err
+            self._hist[:, 0, :_ERR] = self._err
+            if self.options.history_actions:
+                self._hist[:, 0, _ERR:] = self._action
         final_ext = None
         if final_obs is not None and new.any():
             final_obs = _batch(final_obs)
@@ -288,21 +308,38 @@ class ResidualTransform:
         current observation with the multipliers of ``residual`` (module docstring), one base step."""
         if self.mode == "torque":
             residual = np.asarray(residual, dtype=np.float64).reshape(self.base_action.shape)
-            return np.clip(self.base_action + self.scale * np.clip(residual, -1.0, 1.0), -1.0, 1.0)
+            action = np.clip(self.base_action + self.scale * np.clip(residual, -1.0, 1.0), -1.0, 1.0)
+            self._action = action.astype(np.float32)
+            return action
         if self._obs is None or self._obs.shape[0] != self.num_envs:
             raise RuntimeError("ResidualTransform: call start() before combine()")
         self.gain_scale, self.inertia_scale = self.multipliers(residual)
-        action = np.asarray(self.base.structured(self._obs, self.gain_scale, self.inertia_scale), dtype=np.float64)
+        r = self._clipped(residual)
+        extra = {}
+        if "observer_scale" in self.layout:
+            self.observer_scale = np.exp(self._log_observer * r[:, self.layout["observer_scale"]])
+            extra["observer_scale"] = self.observer_scale
+        action = np.asarray(
+            self.base.structured(self._obs, self.gain_scale, self.inertia_scale, **extra), dtype=np.float64
+        )
         if action.shape != (self.num_envs, 3):
             raise ValueError(f"base.structured must return shape ({self.num_envs}, 3), got {action.shape}")
-        return np.clip(action, -1.0, 1.0)
+        if "torque" in self.layout:
+            action = action + self.options.torque_scale * r[:, self.layout["torque"]]
+        action = np.clip(action, -1.0, 1.0)
+        self._action = action.astype(np.float32)
+        return action
 
     def multipliers(self, residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Structured mode: ``(gain_scale (N, 6), inertia_scale (N, 3))`` for ``residual`` ``(N, 9)``,
-        ``exp(ln(gain_range) r[:, :6])`` and ``exp(ln(inertia_range) r[:, 6:])`` with ``r = clip(residual, -1, 1)``."""
-        r = np.clip(np.asarray(residual, dtype=np.float64).reshape(self.num_envs, STRUCTURED_DIM), -1.0, 1.0)
-        gains, inertia = r[:, STRUCTURED_LAYOUT["gain_scale"]], r[:, STRUCTURED_LAYOUT["inertia_scale"]]
+        """Structured mode: ``(gain_scale (N, 6), inertia_scale (N, 3))`` for ``residual`` ``(N, action_dim)``,
+        ``exp(ln(gain_range) r[:, :6])`` and ``exp(ln(inertia_range) r[:, 6:9])`` with ``r = clip(residual, -1, 1)``
+        (the observer's multipliers, if any, are ``exp(ln(observer_range) r[:, 9:13])``)."""
+        r = self._clipped(residual)
+        gains, inertia = r[:, self.layout["gain_scale"]], r[:, self.layout["inertia_scale"]]
         return np.exp(self._log_gain * gains), np.exp(self._log_inertia * inertia)
+
+    def _clipped(self, residual: np.ndarray) -> np.ndarray:
+        return np.clip(np.asarray(residual, dtype=np.float64).reshape(self.num_envs, self.action_dim), -1.0, 1.0)
 
     # -- internals -----------------------------------------------------------------------------------------------
 
@@ -312,6 +349,7 @@ class ResidualTransform:
         if self.reset_hook is not None:
             self.reset_hook(mask.copy())
         self._hist[mask] = 0.0
+        self._action[mask] = 0.0
 
     def _base(self, obs: np.ndarray) -> np.ndarray:
         if self.base is None:

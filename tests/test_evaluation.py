@@ -13,6 +13,7 @@ from quad_env.evaluation import (
     CVAR_ALPHA,
     EVENTS,
     Rollout,
+    action_rate,
     aggregate,
     episode_metrics,
     rollout,
@@ -68,11 +69,23 @@ def test_metrics_follow_their_definitions(pd_rollout):
     np.testing.assert_allclose(m["final_error"], e[-100:].mean(axis=0))
     np.testing.assert_allclose(m["rms_angle_deg"], np.degrees(np.sqrt((r.geodesic_angle**2).mean(axis=0))))
     np.testing.assert_allclose(m["rms_torque"], np.sqrt((np.linalg.norm(r.torque, axis=-1) ** 2).mean(axis=0)))
+    np.testing.assert_allclose(m["action_rate"], np.abs(np.diff(r.action, axis=0)).mean(axis=(0, 2)))
     assert not m["failed"].any()
     # The recorded error function is eq 69 of the observed reference and the plant's attitude.
     zeta_d = r.observations[1:, :, 6:9].astype(np.float64)
     R = so3.exp(r.observations[1:, :, 0:3].astype(np.float64))
     np.testing.assert_allclose(metrics.error_function(so3.exp(zeta_d), R), e, atol=2e-6)
+
+
+def test_action_rate_is_the_mean_change_per_step():
+    action = np.zeros((4, 2, 3))
+    action[:, 0] = [[0, 0, 0], [0.3, 0, 0], [0.3, -0.3, 0.6], [0, 0, 0]]  # changes 0.1, 0.3, 0.4 per axis mean
+    action[:, 1] = [[0.5, 0.5, 0.5]] * 4
+    alive = np.ones((4, 2), bool)
+    np.testing.assert_allclose(action_rate(action, alive), [(0.1 + 0.3 + 0.4) / 3, 0.0])
+    alive[3, 0] = False  # the episode ended after 3 steps: its changes are 0.1 and 0.3
+    np.testing.assert_allclose(action_rate(action, alive), [0.2, 0.0])
+    np.testing.assert_array_equal(action_rate(action[:1], alive[:1]), [0.0, 0.0])
 
 
 def test_a_failed_episode_counts_the_maximum_error_after_it_ends():

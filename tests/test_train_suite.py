@@ -25,7 +25,7 @@ from quad_env.wrappers import make_base  # noqa: E402
 from train import env_stack, training  # noqa: E402
 from train.config import load_config, parse_config  # noqa: E402
 from train.loader import load_policy  # noqa: E402
-from train.monitor import validation_objective  # noqa: E402
+from train.monitor import time_to_beat, validation_objective  # noqa: E402
 from train.runs import POLICY_LOADER, summary  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -321,6 +321,21 @@ def test_a_suite_run_records_scores_and_its_base(suite_run):
     best = min(e["score"] for e in evals["evaluations"])
     assert evals["best"]["score"] == best
     assert evals["selected"] == ("model" if best < first["base_score"] else "base")
+    # the paired comparison with the base on the same episodes: at step 0 the agent is the base, ratio 1 exactly
+    assert first["vs_base"]["ratio"] == pytest.approx(1.0, abs=1e-12) and first["vs_base"]["ci"] is not None
+    assert evals["time_to_beat_base"] == time_to_beat(evals["evaluations"])
+
+
+def test_time_to_beat_is_the_first_evaluation_whose_ci_lies_below_one():
+    records = [
+        {"steps": 0, "wall_time": 5.0, "vs_base": {"ratio": 1.0, "ci": [1.0, 1.0]}},
+        {"steps": 10, "wall_time": 60.0, "vs_base": {"ratio": 0.97, "ci": [0.95, 1.001]}},  # undecided
+        {"steps": 20, "wall_time": 120.0, "vs_base": {"ratio": 0.96, "ci": [0.94, 0.99]}},
+        {"steps": 30, "wall_time": 180.0, "vs_base": {"ratio": 0.95, "ci": [0.93, 0.98]}},
+    ]
+    assert time_to_beat(records) == {"steps": 20, "wall_time": 120.0, "ratio": 0.96, "ci": [0.94, 0.99]}
+    assert time_to_beat(records[:2]) is None
+    assert time_to_beat([{"steps": 0, "wall_time": 1.0, "score": 0.5}]) is None  # no base
 
 
 def test_the_validation_in_lockstep_scores_as_the_per_task_batches(suite_run):

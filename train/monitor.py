@@ -28,7 +28,7 @@ from train.loader import ResidualPolicy
 from train.model import actor_parameters
 from train.runs import BEST_STATS, CHECKPOINTS, save_model, save_normalizer, write_json
 
-__all__ = ["TrainingMonitor", "validation_objective"]
+__all__ = ["TrainingMonitor", "time_to_beat", "validation_objective"]
 
 
 class TrainingMonitor(BaseCallback):
@@ -110,6 +110,8 @@ class TrainingMonitor(BaseCallback):
         for name, value in record.items():
             if isinstance(value, float):
                 self.logger.record(f"eval/{name}", value)
+        if record.get("vs_base", {}).get("ratio") is not None:
+            self.logger.record("eval/vs_base", record["vs_base"]["ratio"])
         if self.best is None or record[key] < self.best[key]:
             self.best = {"steps": record["steps"], key: record[key]}
             save_model(self.model, self.run_dir / "best_model.zip")
@@ -146,7 +148,8 @@ class TrainingMonitor(BaseCallback):
             if self._base_results is None:
                 self._base_results = objective.run(res.base, res.base_kwargs, "base")
             results["base"] = self._base_results
-        scores = objective.scores(results, intervals=False)["scores"]
+        computed = objective.scores(results, intervals=res is not None)
+        scores = computed["scores"]
         record = {
             "steps": int(self.num_timesteps),
             "score": float(scores["agent"]["overall"]),
@@ -156,7 +159,10 @@ class TrainingMonitor(BaseCallback):
         if res is not None:
             record["base_score"] = float(scores["base"]["overall"])
             self.base_score = {"score": record["base_score"], "tasks": scores["base"]["tasks"]}
+            paired = computed["wins"]["agent"]["base"]  # the agent's IAE over the base's, on the same episodes
+            record["vs_base"] = {k: paired[k] for k in ("ratio", "ci", "tasks_won", "tasks_lost")}
         return record
+
 
     def write_curve(self) -> None:
         write_json(self.run_dir / "evaluations.json", self.evaluations())
@@ -170,6 +176,7 @@ class TrainingMonitor(BaseCallback):
             out["reference"] = self.objective.suite.reference
             out["base"] = self.base_score
             out["selected"] = self.selection()
+            out["time_to_beat_base"] = time_to_beat(self.records)
         return out
 
     def selection(self) -> str:
@@ -206,6 +213,16 @@ class TrainingMonitor(BaseCallback):
                 write_atomic(ckpt / name, (self.run_dir / name).read_bytes())
         self.last_checkpoint = steps
         write_json(ckpt / "latest.json", latest)
+
+
+def time_to_beat(records: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The first of the evaluation ``records`` at which the agent beat its base (the paired ratio's 95% CI,
+    ``vs_base``, wholly below 1): ``{"steps", "wall_time", "ratio", "ci"}``, or None (none did, or no base)."""
+    for r in records:
+        ci = (r.get("vs_base") or {}).get("ci")
+        if ci is not None and ci[1] < 1.0:
+            return {"steps": r["steps"], "wall_time": r["wall_time"], "ratio": r["vs_base"]["ratio"], "ci": ci}
+    return None
 
 
 def _selection_key(record: Mapping[str, Any]) -> str:

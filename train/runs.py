@@ -260,6 +260,12 @@ def summary(run_dir: Path) -> str:
     if base is None:
         return line
     line += f" (base {base['score']:.4f})"
+    beat = evaluations.get("time_to_beat_base")
+    if beat is not None:
+        line += (f"\nfirst beat the base (paired ratio {beat['ratio']:.4f}, 95% CI [{beat['ci'][0]:.4f}, "
+                 f"{beat['ci'][1]:.4f}]) at {beat['steps']} steps, {beat['wall_time']:.0f} s")  # fmt: skip
+    elif "time_to_beat_base" in evaluations:
+        line += "\nnever beat the base with the paired CI below 1"
     if evaluations.get("selected") == "base":
         line += "\nno evaluation beat the base controller: the run's policy is the base (load_policy returns it)"
     return line

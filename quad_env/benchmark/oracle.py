@@ -167,7 +167,8 @@ def entrant_record(suite: Suite, data: Mapping[str, Any], tasks: Sequence[str], 
     rows = {}
     for name in tasks:
         res = data["tasks"][name]
-        per_episode = {m: list(res["episodes"][m][:episodes]) for m in METRICS}
+        # (a metric added after the data was computed is absent from the oracle's row)
+        per_episode = {m: list(res["episodes"][m][:episodes]) for m in METRICS if m in res["episodes"]}
         rows[name] = {
             "seed": res["seed"],
             "dt": res["dt"],
