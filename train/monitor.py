@@ -163,7 +163,6 @@ class TrainingMonitor(BaseCallback):
             record["vs_base"] = {k: paired[k] for k in ("ratio", "ci", "tasks_won", "tasks_lost")}
         return record
 
-
     def write_curve(self) -> None:
         write_json(self.run_dir / "evaluations.json", self.evaluations())
         _plot_curve(self.records, self.run_dir / "learning_curve.png", self.config)
