@@ -529,6 +529,37 @@ def test_reward_paired_terms_are_the_formulas():
         TrainingReward(native(3), paired=1)
 
 
+def test_reward_episode_tracking_is_relative_to_the_bases_episode_so_far():
+    """tracking="episode": -w (e - e_base) / (the base's mean error over the episode so far), per env, and a new
+    episode starts its mean afresh."""
+    step = {"reward_rate": np.zeros(2), "reward_termination": np.zeros(2), "reward_effort": np.zeros(2)}
+    reward = TrainingReward(native(2), tracking="episode", paired=True, effort="none")
+    e_base = [np.array([2e-3, 1e-2]), np.array([4e-3, 1e-2]), np.array([0.0, 3e-2])]
+    e = [np.array([1e-3, 2e-2]), np.array([4e-3, 5e-3]), np.array([1e-3, 3e-2])]
+    levels = [np.array([2e-3, 1e-2]), np.array([3e-3, 1e-2]), np.array([2e-3, 5e-2 / 3])]
+    for k in range(3):
+        info = {**step, "error_function": e[k], "base_error_function": e_base[k]}
+        got = reward.terms(info, np.zeros((2, 3)))["tracking"]
+        np.testing.assert_allclose(got, -50.0 * (e[k] - e_base[k]) / levels[k], rtol=1e-12)
+    with pytest.raises(ValueError, match="tracking='episode' needs paired=True"):
+        TrainingReward(native(2), tracking="episode")
+
+
+def test_reward_episode_tracking_restarts_with_each_episode():
+    from baselines import PDCompensator
+    from train.envs import BaseShadow
+
+    twin = native(2, steps=3)
+    env = TrainingReward(BaseShadow(native(2, steps=3), twin, PDCompensator.from_env(twin)), tracking="episode",
+                         paired=True, effort="none")  # fmt: skip
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros((2, 3)))
+    assert np.all(env._episode_steps == 0)  # the episodes ended on the third step (truncated)
+    env.step(np.zeros((2, 3)))
+    assert np.all(env._episode_steps <= 1)
+
+
 def test_base_shadow_refuses_a_twin_built_otherwise():
     from baselines import PDCompensator
     from train.envs import BaseShadow

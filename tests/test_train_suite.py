@@ -88,7 +88,7 @@ def test_an_entrant_gives_the_base_and_its_kwargs():
         ("residual.base_kwargs={eta: 3.0}", r"^residual\.base_kwargs: differs from entrant 'pd_observer_tuned'"),
         ("residual.mode=bogus", r"^residual\.mode: Input should be 'torque' or 'structured'"),
         ("residual.gain_range=1.0", r"^residual\.gain_range: must lie in \(1, 10\]"),
-        ("reward.tracking=iae", r"^reward\.tracking: Input should be 'error', 'log' or 'relative'"),
+        ("reward.tracking=iae", r"^reward\.tracking: Input should be 'error', 'log', 'relative' or 'episode'"),
         ("reward.e0=0", r"^reward\.e0: must be > 0"),
         ("reward.effort_weight=-1", r"^reward\.effort_weight: must be >= 0"),
         ("env.kwargs.privileged=true", r"^privileged_critic|^env\.kwargs\.privileged: the actor must not see"),

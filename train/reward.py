@@ -14,13 +14,13 @@ from quad_env.schema import real
 from quad_env.sim.layout import REWARD_WEIGHTS
 from train.vector import integer
 
-__all__ = ["EFFORT_MODES", "RELATIVE_DECAY", "REWARD_TERMS", "TRACKING_MODES", "TrainingReward"]
+__all__ = ["EFFORT_MODES", "EPISODE_FLOOR", "RELATIVE_DECAY", "REWARD_TERMS", "TRACKING_MODES", "TrainingReward"]
 
 REWARD_TERMS = REWARD_WEIGHTS._fields
 """The terms of :class:`TrainingReward`, each in ``info["train_reward_<term>"]``: the env's reward terms
 (``quad_env.sim.layout.REWARD_WEIGHTS``), each computed the training's way."""
 
-TRACKING_MODES = ("error", "log", "relative")
+TRACKING_MODES = ("error", "log", "relative", "episode")
 """The forms of :class:`TrainingReward`'s ``tracking`` term."""
 
 EFFORT_MODES = ("action", "residual", "none")
@@ -48,6 +48,9 @@ def _residual_scale(env: Any) -> float:
 RELATIVE_DECAY = 1e-3
 """Weight of a step's mean error in the running level of ``tracking="relative"`` (about 1000 steps' memory)."""
 
+EPISODE_FLOOR = 1e-7
+"""The least level of ``tracking="episode"``: the base's mean error so far, floored (an error of 0.05 degrees)."""
+
 
 class TrainingReward(VectorWrapper):
     """The env's reward replaced by ``tracking + rate + effort + termination``, from the step's info and action.
@@ -64,7 +67,10 @@ class TrainingReward(VectorWrapper):
         step's mean to begin with), one per group of ``groups``. The benchmark scores each task by log-ratios of
         IAEs, and ``d log(IAE) = d IAE / IAE``: dividing by the task's own error level makes a relative improvement
         count the same on every task of a mix (one group per task), where ``"error"`` lets the tasks with large
-        errors outweigh the others.
+        errors outweigh the others; ``"episode"`` (with ``paired`` only): ``-w_tracking * (e - e_base) / e_ep``,
+        ``e_ep`` the base's mean error over the episode so far (this step included; at least
+        :data:`EPISODE_FLOOR`), per env: the step's share of the episode's log-ratio of IAEs, the score's own
+        per-episode statistic, so that every episode counts alike, as in the score.
     :param e0: scale of the log (> 0, at most 2, the largest ``e``); where the log bends.
     :param effort: ``"action"``: the env's ``reward_effort`` (``-w_effort |a|^2`` of the applied action, base plus
         residual); ``"residual"``: ``-w_effort * (3 / m) * sum_k (scale * clip(r_k, -1, 1))^2`` over the ``m``
@@ -114,6 +120,8 @@ class TrainingReward(VectorWrapper):
             raise ValueError(f"groups must sum to num_envs = {self.num_envs}, got {list(groups or [])}")
         if tracking not in TRACKING_MODES:
             raise ValueError(f"tracking must be one of {', '.join(map(repr, TRACKING_MODES))}, got {tracking!r}")
+        if tracking == "episode" and not paired:
+            raise ValueError("tracking='episode' needs paired=True: its level is the base's error on the episode")
         if effort not in EFFORT_MODES:
             raise ValueError(f"effort must be one of {', '.join(map(repr, EFFORT_MODES))}, got {effort!r}")
         core = getattr(env.unwrapped, "core", None)
@@ -144,6 +152,8 @@ class TrainingReward(VectorWrapper):
         self._group_sizes = np.asarray(sizes, dtype=np.float64)
         self._row_group = np.repeat(np.arange(len(sizes)), sizes)
         self.error_level: np.ndarray | None = None  # e_bar of "relative", one per group
+        self._episode_sum = np.zeros(self.num_envs)  # "episode": the base's errors summed over the episode so far
+        self._episode_steps = np.zeros(self.num_envs)
         if effort == "action" and effort_weight is not None:
             env_weight = (core.reward_weights if core is not None else weights).effort
             if env_weight <= 0:
@@ -174,12 +184,18 @@ class TrainingReward(VectorWrapper):
         def term(err: np.ndarray) -> np.ndarray:
             return -w * self.e0 * np.log1p(err / self.e0) if self.tracking == "log" else -w * err / level
 
-        tracking = term(e)
         if self.paired:
             if "base_error_function" not in info:
                 raise ValueError("paired=True needs info['base_error_function']: wrap the env in BaseShadow")
             valid = np.asarray(info.get("_base_error_function", np.ones(n, dtype=bool)), dtype=bool)
-            tracking = tracking - term(np.where(valid, np.asarray(info["base_error_function"], np.float64), e))
+            e_base = np.where(valid, np.asarray(info["base_error_function"], np.float64), e)
+            if self.tracking == "episode":
+                self._episode_sum += np.where(valid, e_base, 0.0)
+                self._episode_steps += valid
+                level = np.maximum(self._episode_sum / np.maximum(self._episode_steps, 1), EPISODE_FLOOR)
+            tracking = term(e) - term(e_base)
+        else:
+            tracking = term(e)
         if self.effort == "action":
             effort = self._effort_factor * np.asarray(info["reward_effort"], dtype=np.float64)
         elif self.effort == "residual":
@@ -200,6 +216,8 @@ class TrainingReward(VectorWrapper):
         n = self.num_envs
         valid = np.asarray(info.get("_error_function", np.ones(n, dtype=bool)), dtype=bool)
         terms = self.terms(info, actions)
+        done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
+        self._episode_sum[done], self._episode_steps[done] = 0.0, 0.0  # (the next step is a new episode's)
         extra = {f"train_reward_{name}": np.where(valid, value, 0.0) for name, value in terms.items()}
         extra["train_iae"] = np.where(valid, np.asarray(info["error_function"], dtype=np.float64) * self.dt, 0.0)
         reward = sum(extra[f"train_reward_{name}"] for name in REWARD_TERMS)

@@ -32,6 +32,7 @@ from quad_env.residual import ResidualOptions
 from quad_env.schema import StrictModel, resolve_target
 from train.arguments import arguments_of, field_error, in_range, invalid, validate_arguments
 from train.callees import ALGORITHMS, algo_arguments, algorithm_class, base_arguments, env_arguments, quad_env_ids
+from train.reward import TRACKING_MODES
 
 __all__ = [
     "DEFAULT_ENTRANT",
@@ -220,8 +221,10 @@ class RewardConfig(StrictModel):
     the env's rate term + ``effort`` + the env's termination term."""
 
     # "error": the env's -w e (e of eq 69, the score's integrand); "log": -w e0 log(1 + e / e0), outlier-robust;
-    # "relative": -w e / e_bar, e_bar the running mean error of the env's task (every task counts alike)
-    tracking: Literal["error", "log", "relative"] = "error"
+    # "relative": -w e / e_bar, e_bar the running mean error of the env's task (every task counts alike);
+    # "episode" (paired only): -w (e - e_base) / e_ep, e_ep the base's mean error over the episode so far (every
+    # episode counts alike, as in the score's per-episode log-ratios)
+    tracking: Literal[TRACKING_MODES] = "error"  # type: ignore[valid-type]
     e0: PositiveFloat = 1.0e-3  # of the "log" form
     # "action": the env's penalty on the applied action (base + residual); "residual": on the residual only
     effort: Literal["action", "residual", "none"] = "residual"
@@ -229,6 +232,12 @@ class RewardConfig(StrictModel):
     # true: the tracking term against the base's error on the same episode (a twin env flies it with the base
     # alone, train.envs.BaseShadow): zero for the base, positive where the policy beats it
     paired: bool = False
+
+    @pydantic.model_validator(mode="after")
+    def _episode_is_paired(self) -> RewardConfig:
+        if self.tracking == "episode" and not self.paired:
+            raise PydanticCustomError("episode", "tracking 'episode' needs paired: true (its level: the base's error)")
+        return self
 
 
 class AlgoConfig(StrictModel):
