@@ -386,10 +386,11 @@ def test_train_bench_times_a_config(capsys, monkeypatch):
     assert bench.main(argv) == 0
     header, row = capsys.readouterr().out.strip().splitlines()
     assert header.split()[:3] == ["config", "algo", "envs"]
-    name, algo, envs, rollout, learn, eval_s, first, end_to_end = row.split()
+    name, algo, envs, rollout, learn, eval_s, first, end_to_end, env, share = row.split()
     assert (name, algo, envs, rollout) == ("residual", "ppo", "4", "128")
-    learn, eval_s, first, end_to_end = (float(x.replace(",", "")) for x in (learn, eval_s, first, end_to_end))
-    assert learn > 0 and eval_s > 0 and first > 0 and end_to_end > 0
+    learn, eval_s, first, end_to_end, env = (float(x.replace(",", "")) for x in (learn, eval_s, first, end_to_end, env))
+    assert learn > 0 and eval_s > 0 and first > 0 and end_to_end > 0 and env > 0
+    assert float(share.rstrip("%")) == pytest.approx(100 * learn / env, abs=0.06 + 100 * 0.5 / env)  # (rounding)
     # one timed rollout of 128 env steps, an evaluation every 1000 steps of a 256-step run
     ((steps, learn_s, first_s, eval_s, eval_freq, n_timesteps, size),) = timings
     assert (steps, eval_freq, n_timesteps, size) == (128, 1000, 256, 128)

@@ -7,7 +7,9 @@ SB3's ``learn`` (collection and gradient steps). It also times two validation ev
 with evaluations amortized as a run of that config does them: what a run gets end to end. The second evaluation
 is a run's every ``eval.freq`` steps; what the first takes beyond it is done once per run (the base's and the
 reference's validation episodes, with a suite, and the learning curve's first plot), amortized over
-``n_timesteps``. Nothing is written (no run directory, no TensorBoard logs).
+``n_timesteps``. Last, the bare vector env's rate at the same batch size (``quad_env.bench.vector_env``, task
+``full``, 1 s) and the learner's share of it: what the learning stack leaves of the simulator's speed. Nothing is
+written (no run directory, no TensorBoard logs).
 
 A rollout is ``n_steps * n_envs`` env steps for PPO and RecurrentPPO (:func:`train.common.rollout_size`); for
 SAC, at least 4096 env steps after ``learning_starts``.
@@ -23,6 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from quad_env.bench import vector_env
 from train.common import TrainingMonitor, build_model, make_training_env, rollout_size, set_threads
 from train.config import ALGORITHMS, Config, load_config
 
@@ -34,7 +37,8 @@ CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 class Throughput(dict):
     """``{"learn": env steps/s of learn, "eval_s": an evaluation (s), "first_eval_s": the first one, with a run's
     one-time work (s), "end_to_end": env steps/s with an evaluation every eval.freq steps and the one-time work
-    once in n_timesteps, "rollout": env steps per rollout}``."""
+    once in n_timesteps, "rollout": env steps per rollout}``; from :func:`measure` also ``"env"``, the bare vector
+    env's steps/s at the config's ``n_envs``."""
 
 
 def _algo_of(path: Path) -> str:
@@ -82,7 +86,9 @@ def measure(config: Config, rollouts: int = 3) -> Throughput:
             if monitor.eval_env is not None:
                 monitor.eval_env.close()
     first, evaluation = evaluations
-    return throughput(rollouts * size, learn, first, evaluation, config.eval.freq, config.n_timesteps, size)
+    out = throughput(rollouts * size, learn, first, evaluation, config.eval.freq, config.n_timesteps, size)
+    out["env"] = vector_env(config.env.n_envs, seconds=1.0)
+    return out
 
 
 def throughput(
@@ -115,12 +121,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"{'config':<28} {'algo':<14} {'envs':>5} {'rollout':>8} {'learn steps/s':>14} {'eval s':>7} "
-          f"{'first eval s':>13} {'end-to-end steps/s':>19}")  # fmt: skip
+          f"{'first eval s':>13} {'end-to-end steps/s':>19} {'env steps/s':>12} {'share':>6}")  # fmt: skip
     for path, config in zip(paths, configs, strict=True):
         t: Any = measure(config, args.rollouts)
         print(f"{path.stem:<28} {config.algo.name:<14} {config.env.n_envs:>5} {t['rollout']:>8} "
-              f"{t['learn']:>14,.0f} {t['eval_s']:>7.1f} {t['first_eval_s']:>13.1f} {t['end_to_end']:>19,.0f}",
-              flush=True)  # fmt: skip
+              f"{t['learn']:>14,.0f} {t['eval_s']:>7.1f} {t['first_eval_s']:>13.1f} {t['end_to_end']:>19,.0f} "
+              f"{t['env']:>12,.0f} {t['learn'] / t['env']:>6.1%}", flush=True)  # fmt: skip
     return 0
 
 
