@@ -46,7 +46,7 @@ from quad_env.benchmark.schema import DEFAULT_SUITE, LeaderboardError, OracleSpe
 from quad_env.evaluation import METRICS, aggregate, episode_metrics, rollout
 from quad_env.files import write_atomic
 
-__all__ = ["FORMAT", "compute", "data_path", "entrant_record", "load", "main", "problem"]
+__all__ = ["FORMAT", "compute", "data_path", "entrant_record", "fly", "load", "main", "problem"]
 
 FORMAT = 1
 """The data file's format; a file of another format is not read."""
@@ -59,7 +59,7 @@ def data_path(suite: Suite) -> Path:
     return Path(suite.directory or ".") / suite.oracle.data
 
 
-def _fly(suite: Suite, task: Any, policy: str, kwargs: dict[str, Any], episodes: int) -> tuple[dict, np.ndarray, float]:
+def fly(suite: Suite, task: Any, policy: str, kwargs: dict[str, Any], episodes: int) -> tuple[dict, np.ndarray, float]:
     """One setting on one task, flown as the leaderboard flies an entrant: the per-episode metrics, the error
     function ``(T, N)`` (2 after a failure, as the metrics count it) and the control step."""
     env = task_env(suite, task, False, episodes)
@@ -86,7 +86,7 @@ def compute(
     best: dict[str, dict[str, Any]] = {}
     for k, kwargs in enumerate(settings):
         for task in chosen:
-            metrics, e, dt = _fly(suite, task, spec.policy, kwargs, suite.episodes)
+            metrics, e, dt = fly(suite, task, spec.policy, kwargs, suite.episodes)
             if task.name not in best:
                 best[task.name] = {"metrics": metrics, "e": e, "dt": dt, "setting": np.zeros(suite.episodes, int),
                                    "seed": suite.task_seed(task)}  # fmt: skip
