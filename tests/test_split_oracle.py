@@ -1,6 +1,8 @@
 """The split oracle (quad_env.benchmark.split_oracle): chosen on the first half of each episode, scored on the
 second; its pieces by hand, and a small suite end to end against per-setting rollouts."""
 
+import json
+
 import numpy as np
 import pytest
 import yaml
@@ -54,6 +56,16 @@ def test_a_small_suite_end_to_end(tmp_path):
         _, e, dt = fly(suite, task, "baselines.pd_compensator:PDCompensator", {"eta": 16.0, "xi": 2.0}, 3)
         np.testing.assert_allclose(res["base"], split_oracle.halves(e, dt)[1], rtol=1e-12)
     assert data["scores"]["clairvoyant"] <= min(data["scores"]["split"], data["scores"]["base"]) + 1e-12
+    assert data["tasks"]["nominal"]["events"] == [] and data["tasks"]["gust"]["events"] == ["gust"]
+    lines = split_oracle.table(data).splitlines()
+    assert lines[0] == "| task | events | clairvoyant / pd_fast | split / pd_fast | known share |"
+    s = data["scores"]
+    overall = f"| **overall** |  | {s['clairvoyant'] / s['base']:.3f} | {s['split'] / s['base']:.3f} |"
+    assert lines[-2].startswith(overall)
+    assert lines[-1].startswith("| **without events** (nominal) |")
+    out = tmp_path / "split.json"
+    out.write_text(json.dumps(data))
+    assert split_oracle.main(["--from", str(out)]) == 0
     with pytest.raises(benchmark.LeaderboardError, match="'nope' is not an entrant"):
         split_oracle.compute(suite, "nope", 3)
     with pytest.raises(SystemExit) as exit_:

@@ -15,8 +15,11 @@ Scores are the leaderboard's (:func:`second_half_score`): ``exp(mean over tasks 
 log(IAE / IAE of the reference)))``, here of the second-half IAEs. The **known share** is
 ``log(split / base) / log(clairvoyant / base)``: the part of the oracle's margin over the base that survives
 choosing without seeing the scored half (1: all of it is the episodes' properties; 0 or less: all of it is luck).
-Events fall in either half, so the halves are alike in kind but not in every episode; the split oracle is an
-estimate of what a controller that identifies the episode could win, not a bound.
+On a task with in-episode events (:data:`quad_env.events.EVENTS`: a gust, a rotor fault, a payload change, a
+slosh's start) the halves differ in kind: a setting chosen before a fault is scored after it, so the known share
+there measures the event, not the episode. The table's last rows are the overall scores of every task and of the
+tasks without events; the latter is the estimate of what a controller that identifies the episode could win (an
+estimate, not a bound). ``--from FILE`` prints the table of data written before by ``--out``.
 """
 
 from __future__ import annotations
@@ -34,9 +37,11 @@ from scipy import stats
 from quad_env.benchmark.entrants import effective_kwargs
 from quad_env.benchmark.oracle import fly
 from quad_env.benchmark.schema import DEFAULT_SUITE, LeaderboardError, Suite, load_suite
+from quad_env.events import EVENTS
 from quad_env.files import write_atomic
+from quad_env.tasks import get_task
 
-__all__ = ["compute", "known_share", "main", "second_half_score", "split_choice"]
+__all__ = ["compute", "known_share", "main", "second_half_score", "split_choice", "table"]
 
 
 def halves(e: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,6 +116,7 @@ def compute(
     }
     per_task = {
         t.name: {
+            "events": [ev.name for ev in EVENTS if ev.on(get_task(t.task))],
             "split": split[t.name].tolist(),
             "clairvoyant": clairvoyant[t.name].tolist(),
             "base": named["base"][t.name].tolist(),
@@ -129,21 +135,28 @@ def compute(
     }
 
 
-def _table(data: Mapping[str, Any]) -> str:
+def _row(label: str, data: Mapping[str, Any], tasks: Sequence[str]) -> list[str]:
+    """A table row: the clairvoyant and split oracles' second-half scores over ``tasks`` relative to the base's,
+    and the known share."""
+    res = {name: {k: np.asarray(v) for k, v in data["tasks"][name].items() if k != "events"} for name in tasks}
+    ref = {name: res[name]["reference"] for name in tasks}
+    s = {k: second_half_score({name: res[name][k] for name in tasks}, ref) for k in ("split", "clairvoyant", "base")}
+    share = known_share(s["split"], s["clairvoyant"], s["base"])
+    return [label, ", ".join(data["tasks"][tasks[0]]["events"]) if len(tasks) == 1 else "",
+            f"{s['clairvoyant'] / s['base']:.3f}", f"{s['split'] / s['base']:.3f}",
+            "—" if share is None else f"{share:.0%}"]  # fmt: skip
+
+
+def table(data: Mapping[str, Any]) -> str:
+    """The Markdown table of :func:`compute`'s data: per task, over every task and over the tasks without events."""
     from quad_env.benchmark.markdown import markdown_table
 
-    rows = []
-    for name, res in data["tasks"].items():
-        one = {k: np.asarray(v) for k, v in res.items()}
-        ref = {name: one["reference"]}
-        s = {k: second_half_score({name: one[k]}, ref) for k in ("split", "clairvoyant", "base")}
-        share = known_share(s["split"], s["clairvoyant"], s["base"])
-        rows.append([name, f"{s['clairvoyant'] / s['base']:.3f}", f"{s['split'] / s['base']:.3f}",
-                     "—" if share is None else f"{share:.0%}"])  # fmt: skip
-    s, share = data["scores"], data["known_share"]
-    rows.append(["**overall**", f"{s['clairvoyant'] / s['base']:.3f}", f"{s['split'] / s['base']:.3f}",
-                 "—" if share is None else f"{share:.0%}"])  # fmt: skip
-    header = ["entrant", f"clairvoyant / {data['base']}", f"split / {data['base']}", "known share"]
+    names = list(data["tasks"])
+    quiet = [name for name in names if not data["tasks"][name]["events"]]
+    rows = [_row(name, data, [name]) for name in names] + [_row("**overall**", data, names)]
+    if quiet:
+        rows.append(_row(f"**without events** ({', '.join(quiet)})", data, quiet))
+    header = ["entrant", "events", f"clairvoyant / {data['base']}", f"split / {data['base']}", "known share"]
     return "\n".join(markdown_table(header, rows)).replace("| entrant |", "| task |", 1)
 
 
@@ -152,10 +165,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     usage errors."""
     p = argparse.ArgumentParser(prog="python -m quad_env.benchmark.split_oracle", description=__doc__.split("\n")[0])
     p.add_argument("--suite", default=str(DEFAULT_SUITE), help="suite file or packaged name (default: %(default)s)")
-    p.add_argument("--base", required=True, help="the entrant the oracles are compared with")
+    p.add_argument("--base", help="the entrant the oracles are compared with (needed unless --from)")
     p.add_argument("--episodes", type=int, default=None, help="held-out episodes per task (default: the suite's)")
     p.add_argument("--out", type=Path, default=None, help="also write the data (JSON) here")
+    p.add_argument("--from", dest="source", type=Path, default=None, help="print the table of data written by --out")
     args = p.parse_args(argv)
+    if args.source is not None:
+        try:
+            print(table(json.loads(args.source.read_text(encoding="utf-8"))))
+        except (OSError, ValueError, KeyError) as err:
+            p.exit(2, f"{p.prog}: error: {args.source}: not split-oracle data ({err})\n")
+        return 0
+    if args.base is None:
+        p.exit(2, f"{p.prog}: error: --base is needed (the entrant the oracles are compared with)\n")
     try:
         suite = load_suite(args.suite)
         episodes = suite.episodes if args.episodes is None else args.episodes
@@ -175,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     data = compute(suite, args.base, episodes, progress)
     if args.out is not None:
         write_atomic(args.out, json.dumps(data, indent=1) + "\n")
-    print(_table(data))
+    print(table(data))
     return 0
 
 
