@@ -33,8 +33,14 @@ def _results(agents: dict[str, dict[str, float]]) -> dict:
             "privileged": name == "pd_true_inertia",
             "tasks": {t: {"aggregate": _aggregate(iqms[t])} for t in tasks},
         }
-        scores[name] = {"overall": (iqms["nominal"] * iqms["payload"]) ** 0.5}
-    return {"entrants": entrants, "scores": scores, "reference": "pd_paper", "settings": {"tasks": tasks}}
+        for t in tasks:
+            entrants[name]["tasks"][t]["aggregate"]["action_rate_mean"] = 0.01 * (1 + ("-seed" in name))
+        scores[name] = {"overall": (iqms["nominal"] * iqms["payload"]) ** 0.5, "tasks": dict(iqms)}
+    # paired comparisons with pd_tuned (the best classical entrant), as the leaderboard's wins record them
+    wins = {name: {"pd_tuned": {"ratio": scores[name]["overall"] / 0.5, "ci": [0.8 * scores[name]["overall"] / 0.5,
+                                0.95 * scores[name]["overall"] / 0.5], "tasks_won": 1, "tasks_lost": 0}}
+            for name in agents}  # fmt: skip
+    return {"entrants": entrants, "scores": scores, "wins": wins, "reference": "pd_paper", "settings": {"tasks": tasks}}
 
 
 def test_report_groups_seeds_and_judges_the_target():
@@ -50,8 +56,17 @@ def test_report_groups_seeds_and_judges_the_target():
     assert "`pd_tuned`" in text and "`adaptive`" in text and "`pd_true_inertia`" in text
     assert "cfg-seed2" not in text.split("## IQM IAE")[1]  # only the best seed of a config is tabulated
     assert "| payload | 1 [0.9, 1.1] | 0.5 [0.45, 0.55] | 0.45 [0.405, 0.495] |" in text  # best tuned first
-    assert "| cfg | 1: payload | 1.04 | yes |" in text
-    assert "| other | 0 | 1 | no |" in text
+    assert "## Target: every run against `pd_tuned` (the best classical entrant)" in text
+    # cfg-seed1: sqrt(0.52 * 0.3) / 0.5 = 0.78994, CI x 0.8 and x 0.95; worst task nominal 0.52 / 0.5 = 1.04 > 1.02
+    assert "| cfg-seed1 | 0.395 | 0.7899 [0.6319, 0.7504] | 1 / 0 | 1.040 | - | 0.02 | no |" in text
+    assert "| cfg-seed2 | 2 | 4.0000 [3.2000, 3.8000] | 1 / 0 | 4.000 | - | 0.02 | no |" in text
+    # other-seed7: sqrt(0.5 * 0.47) / 0.5 = 0.96954, not <= 0.90; worst task nominal 0.5 / 0.5
+    assert "| other-seed7 | 0.485 | 0.9695 [0.7756, 0.9211] | 1 / 0 | 1.000 | - | 0.02 | no |" in text
+    assert "action rate (`pd_tuned`: 0.01)" in text
+    good = _results({"cfg-seed1": {"nominal": 0.45, "payload": 0.36}})  # sqrt(0.162) / 0.5 = 0.80498; worst 0.9
+    assert "| cfg-seed1 | 0.402 | 0.8050 [0.6440, 0.7647] | 1 / 0 | 0.900 | - | 0.02 | yes |" in report.report(good)
+    good["scores"]["cfg-seed1"]["headroom"] = {"overall": 0.5}
+    assert "| cfg-seed1 | 0.402 | 0.8050 [0.6440, 0.7647] | 1 / 0 | 0.900 | 50% | 0.02 | yes |" in report.report(good)
     for phase in ("whole", "transient", "tracking"):
         assert f"## IQM IAE [95% CI], {phase}" in text
 

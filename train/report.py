@@ -8,9 +8,12 @@ Trained agents are the entrants evaluated with ``--model RUN_DIR``; their runs a
 * per phase (whole episode, transient, tracking) and task: the IQM IAE [95% bootstrap CI] of the reference
   controller, the tuned classical controllers (entrants named ``*_tuned``, best overall score first), the adaptive
   baseline, every privileged entrant and the best seed of every config;
-* the target of the residual-RL claim, per config (best seed): on how many perturbed tasks (every task but
-  ``nominal``) it beats the best tuned classical controller -- the upper end of its CI lies below that
-  controller's IQM -- and its nominal IQM relative to that controller's (the target asks for at most 1.1).
+* per trained run (every seed), the learning target against the best classical entrant (the ranked entrant, not a
+  model, with the lowest overall score): the paired overall ratio with its 95% CI and the tasks won and lost
+  (``wins`` of the results), the worst task's score ratio, the share of the oracle's headroom (with an oracle row)
+  and the mean action rate (``action_rate``: mean ``|a(t) - a(t-1)|`` per axis and step, over every episode)
+  against that entrant's; the target is met with a ratio of at most :data:`TARGET_RATIO`, its CI below 1, and no
+  task's score ratio above :data:`TASK_TOLERANCE`.
 """
 
 from __future__ import annotations
@@ -26,11 +29,14 @@ from typing import Any
 from quad_env.benchmark.markdown import markdown_table
 from quad_env.files import write_atomic
 
-__all__ = ["report", "main"]
+__all__ = ["TARGET_RATIO", "TASK_TOLERANCE", "report", "main"]
 
 PHASES = {"whole": "iae_iqm", "transient": "iae_transient_iqm", "tracking": "iae_tracking_iqm"}
-NOMINAL = "nominal"
-NOMINAL_TOLERANCE = 1.1
+TARGET_RATIO = 0.90
+"""The learning target: a paired overall ratio to the best classical entrant of at most this."""
+
+TASK_TOLERANCE = 1.02
+"""... and no task's score ratio to that entrant above this (no task lost by more than 2%)."""
 
 
 def _config_of(name: str) -> tuple[str, str]:
@@ -42,6 +48,41 @@ def _config_of(name: str) -> tuple[str, str]:
 def _cell(agg: Mapping[str, Any], key: str) -> str:
     lo, hi = agg[f"{key}_ci"]
     return f"{agg[key]:.3g} [{lo:.3g}, {hi:.3g}]"
+
+
+def _action_rate(entrant: Mapping[str, Any]) -> float | None:
+    """The mean over tasks of an entrant's mean action rate, None where a task lacks it."""
+    rates = [t["aggregate"].get("action_rate_mean") for t in entrant["tasks"].values()]
+    return None if not rates or any(r is None for r in rates) else sum(rates) / len(rates)
+
+
+def _target(results: Mapping[str, Any], best: str, runs: list[str]) -> list[str]:
+    """The target section: every trained run against the best classical entrant ``best``."""
+    scores, wins = results["scores"], results.get("wins") or {}
+    base_rate = _action_rate(results["entrants"][best])
+    header = ["run", "overall", f"paired ratio to `{best}` [95% CI]", "tasks won / lost", "worst task ratio",
+              "headroom share", f"action rate (`{best}`: {'-' if base_rate is None else f'{base_rate:.3g}'})",
+              f"target met (<= {TARGET_RATIO}, CI below 1, no task above {TASK_TOLERANCE})"]  # fmt: skip
+    rows = []
+    for name in runs:
+        pair = (wins.get(name) or {}).get(best)
+        tasks = scores[name].get("tasks") or {}
+        worst = max((tasks[t] / scores[best]["tasks"][t] for t in tasks), default=None)
+        share = (scores[name].get("headroom") or {}).get("overall")
+        rate = _action_rate(results["entrants"][name])
+        met = (pair is not None and pair["ratio"] <= TARGET_RATIO and pair["ci"][1] < 1 and worst is not None
+               and worst <= TASK_TOLERANCE)  # fmt: skip
+        rows.append([
+            name,
+            f"{scores[name]['overall']:.3g}",
+            "-" if pair is None else f"{pair['ratio']:.4f} [{pair['ci'][0]:.4f}, {pair['ci'][1]:.4f}]",
+            "-" if pair is None else f"{pair['tasks_won']} / {pair['tasks_lost']}",
+            "-" if worst is None else f"{worst:.3f}",
+            "-" if share is None else f"{share:.0%}",
+            "-" if rate is None else f"{rate:.3g}",
+            "yes" if met else "no",
+        ])  # fmt: skip
+    return [f"## Target: every run against `{best}` (the best classical entrant)", "", *markdown_table(header, rows)]
 
 
 def report(results: Mapping[str, Any]) -> str:
@@ -57,7 +98,6 @@ def report(results: Mapping[str, Any]) -> str:
         raise ValueError("the results hold no trained agents (entrants evaluated with --model)")
     classical = [n for n, e in entrants.items() if not e.get("model") and not e.get("privileged") and n in overall]
     tuned = [n for n in classical if n.endswith("_tuned")]
-    best_tuned = min(tuned, key=overall.__getitem__) if tuned else None
     best = {c: min((n for _, n in runs), key=overall.__getitem__) for c, runs in sorted(trained.items())}
     shown = [
         results["reference"],
@@ -81,23 +121,10 @@ def report(results: Mapping[str, Any]) -> str:
     for phase, key in PHASES.items():
         rows = [[task, *(_cell(agg(n, task), key) for n in shown)] for task in tasks]
         lines += ["", f"## IQM IAE [95% CI], {phase}", "", *markdown_table(header, rows)]
-    if best_tuned is not None:
-        perturbed = [t for t in tasks if t != NOMINAL]
-        header = [
-            "config",
-            f"perturbed tasks won (CI below its IQM), of {len(perturbed)}",
-            "nominal IQM ratio",
-            f"target met (all won, nominal <= {NOMINAL_TOLERANCE})",
-        ]
-        rows = []
-        for config, name in best.items():
-            won = [t for t in perturbed if agg(name, t)["iae_iqm_ci"][1] < agg(best_tuned, t)["iae_iqm"]]
-            ratio = agg(name, NOMINAL)["iae_iqm"] / agg(best_tuned, NOMINAL)["iae_iqm"] if NOMINAL in tasks else None
-            met = len(won) == len(perturbed) and ratio is not None and ratio <= NOMINAL_TOLERANCE
-            won_text = f"{len(won)}: {', '.join(won)}" if won else "0"
-            rows.append([config, won_text, "-" if ratio is None else f"{ratio:.3g}", "yes" if met else "no"])
-        title = f"## Target: the best seed against `{best_tuned}` (best tuned classical controller)"
-        lines += ["", title, "", *markdown_table(header, rows)]
+    if classical:
+        best_classical = min(classical, key=overall.__getitem__)
+        runs = [n for _, seeds in sorted(trained.items()) for _, n in sorted(seeds)]
+        lines += ["", *_target(results, best_classical, runs)]
     return "\n".join(lines) + "\n"
 
 
