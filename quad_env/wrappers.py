@@ -245,9 +245,10 @@ class ResidualTransform:
             high.append(np.ones(3, np.float32))
         if self.history:
             z, zd, w, wd = (OBS_LAYOUT[k] for k in ("zeta", "zeta_d", "Omega", "Omega_d"))
-            actions = [-np.ones(3)] * self.options.history_actions
-            err_low = np.concatenate([raw.low[z] - raw.high[zd], raw.low[w] - raw.high[wd], *actions])
-            err_high = np.concatenate([raw.high[z] - raw.low[zd], raw.high[w] - raw.low[wd], *[-a for a in actions]])
+            err_low = np.concatenate([raw.low[z] - raw.high[zd], raw.low[w] - raw.high[wd]])
+            err_high = np.concatenate([raw.high[z] - raw.low[zd], raw.high[w] - raw.low[wd]])
+            if self.options.history_actions:  # the applied action after each error: normalized, in [-1, 1]
+                err_low, err_high = np.append(err_low, -np.ones(3)), np.append(err_high, np.ones(3))
             low.append(np.tile(err_low, self.history).astype(np.float32))
             high.append(np.tile(err_high, self.history).astype(np.float32))
         if self.state_dim:
