@@ -323,10 +323,28 @@ def test_a_suite_run_records_scores_and_its_base(suite_run):
     assert evals["selected"] in ("model", "base")
     best = min(e["score"] for e in evals["evaluations"])
     assert evals["best"]["score"] == best
-    assert evals["selected"] == ("model" if best < first["base_score"] else "base")
+    best_record = next(e for e in evals["evaluations"] if e["steps"] == evals["best"]["steps"])
+    assert evals["selected"] == ("model" if best_record["vs_base"]["ci"][1] < 1 else "base")
     # the paired comparison with the base on the same episodes: at step 0 the agent is the base, ratio 1 exactly
     assert first["vs_base"]["ratio"] == pytest.approx(1.0, abs=1e-12) and first["vs_base"]["ci"] is not None
     assert evals["time_to_beat_base"] == time_to_beat(evals["evaluations"])
+
+
+def test_a_run_ships_its_model_only_where_validation_tells_it_from_the_base():
+    from types import SimpleNamespace
+
+    from train.monitor import TrainingMonitor
+
+    def selected(ci, score=0.6, base=0.62, paired=True):
+        record = {"steps": 10, "score": score, **({"vs_base": {"ratio": 0.99, "ci": ci}} if paired else {})}
+        run = SimpleNamespace(best={"steps": 10, "score": score}, base_score={"score": base},
+                              records=[{"steps": 0, "score": base}, record])  # fmt: skip
+        return TrainingMonitor.selection(run)
+
+    assert selected([0.98, 0.999]) == "model"
+    assert selected([0.98, 1.001]) == "base"  # a lower score, but the paired CI contains 1
+    assert selected(None, paired=False) == "model"  # an older run's record: the score decides
+    assert selected(None, score=0.63, paired=False) == "base"
 
 
 def test_time_to_beat_is_the_first_evaluation_whose_ci_lies_below_one():

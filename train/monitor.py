@@ -179,10 +179,17 @@ class TrainingMonitor(BaseCallback):
         return out
 
     def selection(self) -> str:
-        """``"base"`` when a residual run's best evaluation does not beat its base's score (then the run's
-        policy is the base controller: :func:`train.loader.load_policy`), else ``"model"``."""
+        """``"base"`` when a residual run's best evaluation does not beat its base (then the run's policy is the
+        base controller: :func:`train.loader.load_policy`), else ``"model"``. Beating the base means the paired
+        ratio's 95% CI on the validation episodes lies below 1 (``vs_base``; a record without one, from an older
+        run: a lower score than the base's), so that a run never ships a model that validation cannot tell from
+        its base."""
         if self.best is None or self.base_score is None or "score" not in self.best:
             return "model"
+        best = [r for r in self.records if r.get("steps") == self.best["steps"] and "score" in r]
+        paired = (best[-1].get("vs_base") or {}).get("ci") if best else None
+        if paired is not None:
+            return "model" if paired[1] < 1.0 else "base"
         return "model" if self.best["score"] < self.base_score["score"] else "base"
 
     # checkpoints
