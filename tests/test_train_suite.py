@@ -416,6 +416,29 @@ def test_train_bench_times_a_config(capsys, monkeypatch):
     assert bench.main([str(path), "--rollouts", "0"]) == 2
 
 
+def test_train_bench_trains_until_the_base_is_beaten(capsys):
+    from train import bench
+
+    path = REPO / "configs" / "residual.yaml"
+    assert bench.main([str(path), "--to-beat", *[f"--set={item}" for item in TINY]]) == 0
+    (line,) = capsys.readouterr().out.strip().splitlines()
+    assert re.fullmatch(r"residual: (never beat the base within 256 env steps \(\d+ s\)|first beat the base at \d+ s "
+                        r"\([\d,]+ env steps\): paired ratio [\d.]+ \[[\d.]+, [\d.]+\])", line), line  # fmt: skip
+    assert bench.main([str(REPO / "configs" / "direct.yaml"), "--to-beat"]) == 2
+    assert "--to-beat needs a residual section and env.suite" in capsys.readouterr().err
+
+
+def test_stop_when_beaten_stops_at_the_first_evaluation_with_its_ci_below_one():
+    from train.bench import StopWhenBeaten
+
+    stop = StopWhenBeaten()
+    stop.record({"steps": 0, "wall_time": 3.0, "vs_base": {"ratio": 1.0, "ci": [1.0, 1.0]}})
+    assert stop._on_step() and stop.beaten is None
+    stop.record({"steps": 128, "wall_time": 9.0, "vs_base": {"ratio": 0.97, "ci": [0.95, 0.99]}})
+    assert not stop._on_step()
+    assert stop.beaten == {"steps": 128, "wall_time": 9.0, "ratio": 0.97, "ci": [0.95, 0.99]}
+
+
 def test_train_bench_throughput_from_timings():
     """The figures of made-up timings, by hand: 4096 steps of learn in 2.048 s are 2000 steps/s, 0.5 ms a step; an
     evaluation of 10 s every 100,000 steps adds 0.1 ms a step, and the first one's extra 50 s once in 10^6 steps

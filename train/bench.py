@@ -11,6 +11,11 @@ reference's validation episodes, with a suite, and the learning curve's first pl
 ``full``, 1 s) and the learner's share of it: what the learning stack leaves of the simulator's speed. Nothing is
 written (no run directory, no TensorBoard logs).
 
+``--to-beat`` instead trains each config as ``python -m train.<algo>`` would, into a temporary directory, until
+its validation first beats the residual's base (the paired ratio's 95% CI below 1; :func:`time_to_beat`), and
+prints that wall time (from the start of training, the first evaluations included) or that no evaluation did
+within ``n_timesteps``.
+
 A rollout is ``n_steps * n_envs`` env steps for PPO and RecurrentPPO (:func:`train.common.rollout_size`); for
 SAC, at least 4096 env steps after ``learning_starts``.
 """
@@ -25,11 +30,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from stable_baselines3.common.callbacks import BaseCallback
+
 from quad_env.bench import vector_env
 from train.common import TrainingMonitor, build_model, make_training_env, rollout_size, set_threads
 from train.config import ALGORITHMS, Config, load_config
+from train.monitor import time_to_beat as first_beat
 
-__all__ = ["Throughput", "main", "measure", "throughput"]
+__all__ = ["StopWhenBeaten", "Throughput", "main", "measure", "throughput", "time_to_beat"]
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
@@ -105,11 +113,55 @@ def throughput(
                       rollout=rollout)  # fmt: skip
 
 
+class StopWhenBeaten(BaseCallback):
+    """Stops training once an evaluation beat the base: give :meth:`record` as the monitor's ``on_evaluation``.
+    :attr:`beaten` is :func:`train.monitor.time_to_beat` of the evaluations seen (None until one beat the base)."""
+
+    def __init__(self) -> None:
+        super().__init__(verbose=0)
+        self.records: list[dict[str, Any]] = []
+        self.beaten: dict[str, Any] | None = None
+
+    def record(self, record: dict[str, Any], best: dict[str, Any] | None = None) -> None:
+        self.records.append(record)
+        self.beaten = first_beat(self.records)
+
+    def _on_step(self) -> bool:
+        return self.beaten is None
+
+
+def time_to_beat(config: Config) -> tuple[dict[str, Any] | None, float]:
+    """Train ``config`` (a residual config with a suite) in a temporary directory until its validation first
+    beats the base: ``(time_to_beat record or None, wall time of the whole run (s))``."""
+    from train.training import train
+
+    if config.residual is None or config.env.suite is None:
+        raise ValueError(f"{config.name}: --to-beat needs a residual section and env.suite (a base to beat)")
+    stop = StopWhenBeaten()
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        train(config, Path(tmp) / "run", progress_bar=False, callbacks=[stop], on_evaluation=stop.record,
+              note=lambda message: None)  # fmt: skip
+    return stop.beaten, time.perf_counter() - start
+
+
+def _print_time_to_beat(paths: Sequence[Path], configs: Sequence[Config]) -> None:
+    for path, config in zip(paths, configs, strict=True):
+        beaten, wall = time_to_beat(config)
+        if beaten is None:
+            print(f"{path.stem}: never beat the base within {config.n_timesteps:,} env steps ({wall:.0f} s)")
+        else:
+            low, high = beaten["ci"]
+            print(f"{path.stem}: first beat the base at {beaten['wall_time']:.0f} s ({beaten['steps']:,} env steps): "
+                  f"paired ratio {beaten['ratio']:.4f} [{low:.4f}, {high:.4f}]", flush=True)  # fmt: skip
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m train.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("configs", nargs="*", help="config files (default: configs/*.yaml)")
     p.add_argument("--rollouts", type=int, default=3, help="timed rollouts per config (after one warm-up)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every config")
+    p.add_argument("--to-beat", action="store_true", help="train until validation beats the base; print the time")
     args = p.parse_args(argv)
     if args.rollouts < 1:
         print("error: --rollouts must be >= 1", file=sys.stderr)
@@ -120,6 +172,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.to_beat:
+        try:
+            _print_time_to_beat(paths, configs)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return 0
     print(f"{'config':<28} {'algo':<14} {'envs':>5} {'rollout':>8} {'learn steps/s':>14} {'eval s':>7} "
           f"{'first eval s':>13} {'end-to-end steps/s':>19} {'env steps/s':>12} {'share':>6}")  # fmt: skip
     for path, config in zip(paths, configs, strict=True):
