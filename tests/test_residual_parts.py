@@ -135,3 +135,44 @@ def test_history_holds_the_applied_actions():
     np.testing.assert_allclose(ext[1, 30:33], a0[1], rtol=1e-6)
     space = t.observation_space(__import__("gymnasium").spaces.Box(-10, 10, (15,), np.float32))
     assert space.shape == (33,) and space.low[21] == -1 and space.high[23] == 1
+
+
+def test_blocks_pass_each_controller_its_rows_of_the_observer_multipliers():
+    from baselines.base import ControllerBlocks
+
+    rng = np.random.default_rng(7)
+    a, b = observer_base(), PDCompensator(J * 1.2, max_torque=2.0, dt=DT, observer_bandwidth=4.0)
+    alone = [observer_base(), PDCompensator(J * 1.2, max_torque=2.0, dt=DT, observer_bandwidth=4.0)]
+    blocks = ControllerBlocks([a, b], [2, 3])
+    assert blocks.has_observer and not ControllerBlocks([a, PDCompensator(J, dt=DT)], [2, 3]).has_observer
+    blocks.reset(5)
+    for c, n in zip(alone, (2, 3), strict=True):
+        c.reset(n)
+    for _ in range(3):
+        obs, g, s = random_obs(rng, 5), rng.uniform(0.5, 2, (5, 6)), rng.uniform(0.7, 1.4, (5, 3))
+        o = rng.uniform(0.3, 3, (5, 4))
+        got = blocks.structured(obs, g, s, o)
+        want = np.concatenate([alone[0].structured(obs[:2], g[:2], s[:2], o[:2]),
+                               alone[1].structured(obs[2:], g[2:], s[2:], o[2:])])  # fmt: skip
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match="observer_scale: PDCompensator has no disturbance observer"):
+        PDCompensator(J, dt=DT).structured(random_obs(rng, 2), np.ones(6), np.ones(3), np.ones(4))
+
+
+def test_the_observer_multipliers_reach_the_law():
+    """A structured step with observer multipliers is the law of a controller built with the scaled bandwidth and
+    bound (the observer's estimate is subtracted from the torque), not the unscaled one."""
+    rng = np.random.default_rng(8)
+    scale = np.array([[2.0, 0.5, 1.5, 1.0]])
+    scaled, unscaled = observer_base(), observer_base()
+    rebuilt = PDCompensator(J, max_torque=2.0, dt=DT, eta=12.0, xi=2.0, observer_bandwidth=16.0,
+                            observer_bound=[0.25, 0.6, 0.01])  # fmt: skip
+    for c in (scaled, unscaled, rebuilt):
+        c.reset(1)
+    differs = False
+    for _ in range(4):
+        obs = random_obs(rng, 1)
+        got = scaled.structured(obs, np.ones(6), np.ones(3), scale)
+        np.testing.assert_allclose(got, rebuilt(obs), rtol=1e-12, atol=1e-15)
+        differs |= not np.allclose(got, unscaled.structured(obs, np.ones(6), np.ones(3)))
+    assert differs
