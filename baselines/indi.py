@@ -41,6 +41,15 @@ as the env applies it (clipped to ``max_torque``).
 * ``J0`` is the nominal inertia the law is told; only the increment uses it, so an inertia error scales the
   increment's gain and leaves no steady error. ``use_true_inertia=True`` (privileged observations) uses the
   plant's ``J``: the control effectiveness ``J^-1`` of a torque exact, the suite's unranked reference for this law.
+* ``use_true_effectiveness=True`` (privileged observations) knows the rotors' efficiencies (a fault's loss, from
+  its time on) and with them the torque that a commanded torque produces, ``G u`` (:func:`effectiveness`: the
+  env's mixer, eq 11 and its inverse at hover, with each rotor's thrust and drag scaled by its efficiency; ``G = I``
+  for intact rotors). It divides the increment by each axis's own authority, ``tau = tau_f + diag(G)^-1 J0
+  (alpha_cmd - alpha_f)``: the other unranked reference, INDI with the true control effectiveness. The cross terms
+  of ``G`` are left to the increment, which measures them: a weak rotor turns a yaw command into roll or pitch
+  ``arm_to_drag / 4`` times its loss as large (``d / (k / b)``, m / m; the default vehicle's 0.315 / 8.004e-4 =
+  394), but through the mixer's yaw low-pass and priority, which ``G`` does not model, and inverting them at the
+  command made the law diverge (about 13 times ``indi_tuned``'s IAE on rotor_fault).
 
 Defaults: ``eta = 8`` rad/s and ``xi = 1`` (the paper's PD), ``filter_order = 2``, ``filter_cutoff = 40`` rad/s,
 ``actuator_time_constant = 0.02`` s (the ``realistic`` preset's rotor lag), ``yaw_cutoff = 2`` Hz,
@@ -59,10 +68,11 @@ from scipy import signal
 
 from baselines.base import Controller, split_obs
 from baselines.pd_compensator import inertia_from_obs
-from quad_env.core import DEFAULT_MAX_TORQUE
+from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
 from quad_env.so3 import exp, hat, vee
+from quad_env.tasks import ActuatorModel
 
-__all__ = ["INDI", "ButterworthLowPass"]
+__all__ = ["DEFAULT_ARM_TO_DRAG", "INDI", "ButterworthLowPass", "effectiveness"]
 
 FILTER_ORDERS = (1, 2)
 
@@ -152,6 +162,32 @@ class _Increments:
         self.command = applied
 
 
+DEFAULT_ARM_TO_DRAG = ActuatorModel.arm / ActuatorModel.drag_ratio
+"""``d / (k / b)`` of the default vehicle's mixer (m / m), :func:`effectiveness`'s default."""
+
+
+def effectiveness(efficiency: np.ndarray, arm_to_drag: float = DEFAULT_ARM_TO_DRAG) -> np.ndarray:
+    """The torque ``G u`` ``(N, 3, 3)`` that a commanded torque ``u`` produces through the env's mixer when the rotors
+    have the efficiencies ``efficiency`` ``(N, 4)``: thrusts ``T = F / 4 + A u`` (the inverse of eq 11 at the total
+    thrust ``F``), scaled per rotor, mixed back by eq 11. With ``r = arm_to_drag`` (``d / (k / b)``) and
+    ``e = efficiency``::
+
+        G = [[(e1 + e3) / 2,        0,                    r (e1 - e3) / 4  ],
+             [0,                    (e2 + e4) / 2,        -r (e2 - e4) / 4 ],
+             [(e1 - e3) / (2 r),    -(e2 - e4) / (2 r),   (e1 + e2 + e3 + e4) / 4]]
+
+    ``I`` for intact rotors. (The fault's constant torque at hover, ``F d (e1 - e3) / 4`` about roll, is no part of
+    ``G``: INDI's increment rejects it as it rejects any other steady torque.)"""
+    e = np.asarray(efficiency, dtype=np.float64)
+    r = float(arm_to_drag)
+    G = np.zeros((e.shape[0], 3, 3))
+    G[:, 0, 0], G[:, 0, 2] = 0.5 * (e[:, 0] + e[:, 2]), 0.25 * r * (e[:, 0] - e[:, 2])
+    G[:, 1, 1], G[:, 1, 2] = 0.5 * (e[:, 1] + e[:, 3]), -0.25 * r * (e[:, 1] - e[:, 3])
+    G[:, 2, 0], G[:, 2, 1] = 0.5 * (e[:, 0] - e[:, 2]) / r, -0.5 * (e[:, 1] - e[:, 3]) / r
+    G[:, 2, 2] = 0.25 * np.sum(e, axis=1)
+    return G
+
+
 class INDI(Controller):
     """Incremental nonlinear dynamic inversion (module docstring).
 
@@ -176,12 +212,20 @@ class INDI(Controller):
         yaw_cutoff: float = 2.0,
         yaw_authority: float | None = 0.03,
         use_true_inertia: bool = False,
+        use_true_effectiveness: bool = False,
+        arm_to_drag: float = DEFAULT_ARM_TO_DRAG,
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
         if not isinstance(use_true_inertia, bool | np.bool_):
             raise ValueError(f"use_true_inertia must be True or False, got {use_true_inertia!r}")
         self.use_true_inertia = bool(use_true_inertia)
+        if not isinstance(use_true_effectiveness, bool | np.bool_):
+            raise ValueError(f"use_true_effectiveness must be True or False, got {use_true_effectiveness!r}")
+        self.use_true_effectiveness = bool(use_true_effectiveness)
+        if isinstance(arm_to_drag, bool) or not (np.isfinite(arm_to_drag) and arm_to_drag > 0):
+            raise ValueError(f"arm_to_drag must be finite and > 0 (m / m), got {arm_to_drag!r}")
+        self.arm_to_drag = float(arm_to_drag)
         for name, value in (("eta", eta), ("xi", xi)):
             if isinstance(value, bool) or not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
@@ -219,12 +263,25 @@ class INDI(Controller):
         ff = Omega_d_dot_body - np.einsum("nij,nj->ni", hat(Omega), Omega_d_body)
         return -(self.eta**2) * e_R - 2.0 * self.xi * self.eta * e_W + ff
 
+    def _effectiveness(self, obs: np.ndarray) -> np.ndarray:
+        need = PRIVILEGED_LAYOUT["rotor_efficiency"].stop
+        if np.shape(obs)[1] < need:
+            raise ValueError(
+                f"use_true_effectiveness=True needs privileged observations (dim >= {need}), got dim {np.shape(obs)[1]}"
+            )
+        G = effectiveness(np.asarray(obs, np.float64)[:, PRIVILEGED_LAYOUT["rotor_efficiency"]], self.arm_to_drag)
+        return np.diagonal(G, axis1=1, axis2=2)  # each axis's own authority (module docstring: not the cross terms)
+
     def torque(self, obs: np.ndarray) -> np.ndarray:
         """Body torque ``(N, 3)`` N m: one step of the increment (call once per step)."""
         # (the true inertia first: without privileged observations that is the error, before any state changes)
         J, spec = (inertia_from_obs(obs), "nij,nj->ni") if self.use_true_inertia else (self.J, "ij,nj->ni")
+        authority = self._effectiveness(obs) if self.use_true_effectiveness else None
         alpha = self.alpha_cmd(obs)
         alpha_f, tau_f = self.increments.update(split_obs(obs)["Omega"], self.dt)
-        tau = np.clip(tau_f + np.einsum(spec, J, alpha - alpha_f), -self.limit, self.limit)
+        increment = np.einsum(spec, J, alpha - alpha_f)
+        if authority is not None:  # the command whose produced torque is the increment, axis by axis
+            increment = increment / authority
+        tau = np.clip(tau_f + increment, -self.limit, self.limit)
         self.increments.record(self.applied(tau))
         return tau

@@ -50,7 +50,7 @@ OMEGA_D_DOT_BOUND = 100.0
 J_BOUND, J_DOT_BOUND = 2.0, 10.0
 """Bounds (kg m^2, kg m^2/s) of the privileged inertia entries: J0 * 2 + any payload stays below."""
 
-_PRIVILEGED = ("J", "J_dot", "disturbance")
+_PRIVILEGED = tuple(name for name, f in OBS._asdict().items() if f.start >= OBS.J.start)  # (from J on)
 
 OBS_LAYOUT: dict[str, slice] = {
     name: slice(f.start, f.stop) for name, f in OBS._asdict().items() if name not in _PRIVILEGED
@@ -63,8 +63,9 @@ PRIVILEGED_LAYOUT: dict[str, slice] = {
     name: slice(f.start, f.stop) for name, f in OBS._asdict().items() if name in _PRIVILEGED
 }
 """Extra observation entries with ``privileged=True``: ``J`` (kg m^2, true plant inertia, xx yy zz xy xz yz),
-``J_dot`` (kg m^2/s) and ``disturbance`` (N m, the external torque, ``quad_env.tasks.Disturbance``, acting at
-the observation's time)."""
+``J_dot`` (kg m^2/s), ``disturbance`` (N m, the external torque, ``quad_env.tasks.Disturbance``, acting at
+the observation's time) and ``rotor_efficiency`` (each rotor's efficiency over the next step: 1, or less for the
+rotor of a fault once it has happened, ``quad_env.tasks.ActuatorModel.fault_loss``)."""
 
 NOISE_CHUNK = 128
 """White sensor noise is drawn per env in chunks of this many control steps (same draws for any batch size)."""
@@ -241,7 +242,7 @@ class TrackingCore:
         self.reward_weights = o["reward_weights"]
         self.privileged = o["privileged"]
         self.max_episode_steps = o["max_episode_steps"]
-        self.obs_dim = OBS.disturbance.stop if self.privileged else OBS.J.start
+        self.obs_dim = max(f.stop for f in OBS) if self.privileged else OBS.J.start
         self.obs_low, self.obs_high = self._obs_bounds()
         self._weights = np.array([getattr(self.reward_weights, name) for name in layout.REWARD_WEIGHTS._fields])
         self.set_task(task)
@@ -348,6 +349,7 @@ class TrackingCore:
             "J": J_BOUND,
             "J_dot": J_DOT_BOUND,
             "disturbance": EXTERNAL_TORQUE_BOUND,
+            "rotor_efficiency": 1.0,
         }
         for name, f in OBS._asdict().items():
             if f.stop <= self.obs_dim:

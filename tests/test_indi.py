@@ -185,3 +185,78 @@ def test_yaw_is_limited_to_its_authority_and_the_model_sees_the_limit():
     assert np.all(np.abs(tau[:, 2]) == pytest.approx(0.03))
     np.testing.assert_allclose(ctrl.increments.command[:, 2], ctrl.applied(tau)[:, 2])
     assert ctrl.stateful
+
+
+# -- the true control effectiveness (privileged) -----------------------------------------------------------------------
+
+
+def test_the_effectiveness_is_the_mixer_with_weakened_rotors():
+    """Column j of G is the torque that a unit command about axis j produces through the mixer (eq 11's inverse at
+    hover, wide speed limits) when each rotor's thrust and drag are scaled by its efficiency, less the torque of no
+    command (the fault's constant offset); intact rotors give the identity."""
+    from baselines.indi import DEFAULT_ARM_TO_DRAG, effectiveness
+    from quad_env import dynamics
+    from quad_env.tasks import ActuatorModel
+
+    act = ActuatorModel(enabled=True)
+    thrust, b, d, ratio = act.mass * 9.81, act.thrust_coeff, act.arm, act.drag_ratio
+    e = np.array([[0.7, 1.0, 1.0, 1.0], [1.0, 0.9, 1.0, 0.6], [1.0, 1.0, 1.0, 1.0]])
+    wide = (0.0, 1e5)
+
+    def produced(u):
+        speed_sq, _ = dynamics.allocate(u, thrust, b, d, ratio, wide)
+        return dynamics.mix(e * speed_sq, b, d, ratio)
+
+    zero = produced(np.zeros((3, 3)))
+    by_hand = np.stack([produced(np.tile(0.01 * np.eye(3)[j], (3, 1))) - zero for j in range(3)], axis=2) / 0.01
+    np.testing.assert_allclose(effectiveness(e, d / ratio), by_hand, rtol=1e-9, atol=1e-9)
+    assert DEFAULT_ARM_TO_DRAG == d / ratio
+    np.testing.assert_array_equal(effectiveness(e[2:]), np.eye(3)[None])
+    G = effectiveness(e[:1])[0]  # rotor 1 at 70%: roll authority 0.85, a yaw command rolls by -394 * 0.3 / 4
+    np.testing.assert_allclose(np.diagonal(G), [0.85, 1.0, 0.925], rtol=1e-12)
+    assert G[0, 2] == pytest.approx(-0.075 * d / ratio, rel=1e-12)
+
+
+def test_with_the_true_effectiveness_the_increment_is_divided_by_each_axis_authority():
+    """Intact rotors: exactly the plain law; a weak rotor: the increment over diag(G), by hand."""
+    from baselines.indi import effectiveness
+    from quad_env.core import PRIVILEGED_LAYOUT
+
+    rng = np.random.default_rng(3)
+    obs = np.zeros((2, PRIVILEGED_LAYOUT["rotor_efficiency"].stop))
+    obs[:, :15] = rng.uniform(-0.3, 0.3, (2, 15))
+    obs[:, PRIVILEGED_LAYOUT["J"]] = [inertia.J0[0, 0], inertia.J0[1, 1], inertia.J0[2, 2], 0, 0, 0]
+    obs[:, PRIVILEGED_LAYOUT["rotor_efficiency"]] = 1.0
+    plain, true = INDI(inertia.J0, dt=DT), INDI(inertia.J0, dt=DT, use_true_effectiveness=True)
+    plain.reset(2)
+    true.reset(2)
+    for _ in range(3):
+        obs[:, :15] += rng.uniform(-0.01, 0.01, (2, 15))
+        np.testing.assert_array_equal(true.torque(obs), plain.torque(obs))
+    weak = obs.copy()
+    weak[:, PRIVILEGED_LAYOUT["rotor_efficiency"]] = [0.6, 1.0, 1.0, 1.0]
+    alpha = plain.alpha_cmd(weak)
+    alpha_f, tau_f = plain.increments.update(weak[:, 3:6], DT)  # the plain law's next step, by its parts
+    authority = np.diagonal(effectiveness(weak[:, PRIVILEGED_LAYOUT["rotor_efficiency"]]), axis1=1, axis2=2)
+    want = np.clip(tau_f + (alpha - alpha_f) @ inertia.J0.T / authority, -true.limit, true.limit)
+    np.testing.assert_allclose(true.torque(weak), want, rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="use_true_effectiveness=True needs privileged observations"):
+        INDI(inertia.J0, use_true_effectiveness=True).torque(np.zeros((2, 15)))
+
+
+def test_the_privileged_observation_carries_the_rotor_efficiencies_from_the_fault_on():
+    from baselines.pd_compensator import PDCompensator
+    from quad_env.core import PRIVILEGED_LAYOUT
+
+    task = {"preset": "real", "actuator": {"fault_loss": [0.3, 0.3], "fault_time": [0.5, 0.5]}}
+    env = QuadSO3TrackVectorEnv(num_envs=3, task=task, max_episode_steps=100, privileged=True)
+    ctrl = PDCompensator.from_env(env)
+    obs, info = env.reset(seed=2)
+    ctrl.reset(3)
+    after = env.core.rotor_efficiency.copy()
+    assert np.allclose(np.sort(after, axis=1)[:, 0], 0.7) and np.all(info["rotor_fault_time"] == 0.5)
+    for k in range(100):
+        obs, *_ = env.step(ctrl(obs))
+        t = (k + 1) * env.core.control_dt  # the observation's time
+        want = after if t >= 0.5 - 1e-9 else np.ones((3, 4))
+        np.testing.assert_allclose(obs[:, PRIVILEGED_LAYOUT["rotor_efficiency"]], want, rtol=1e-6, err_msg=str(k))

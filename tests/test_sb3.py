@@ -71,7 +71,7 @@ def test_spaces_shapes_dtypes():
     env.close()
 
     privileged = make_sb3_vec_env(NOMINAL, n_envs=2, monitor=False, privileged=True)
-    assert privileged.reset().shape == (2, 30) and privileged.observation_space.shape == (30,)
+    assert privileged.reset().shape == (2, 34) and privileged.observation_space.shape == (34,)
 
 
 def test_requires_same_step():

@@ -71,7 +71,13 @@ def test_every_entrant_is_shipped(suite, tuned, count):
     for e in suite.entrants:
         assert callable(benchmark.resolve(e.policy, e.name))
         assert benchmark.effective_kwargs(e, suite.directory) is not None
-    v3_privileged = {"pd_true_inertia", "mpc_true_inertia", "mpc_true_plant", "indi_true_inertia"}
+    v3_privileged = {
+        "pd_true_inertia",
+        "mpc_true_inertia",
+        "mpc_true_plant",
+        "indi_true_inertia",
+        "indi_true_effectiveness",
+    }
     privileged = v3_privileged if suite is V3 else {"pd_true_inertia"}
     assert {e.name for e in suite.entrants if e.privileged} == privileged and suite.reference == "pd_paper"
 

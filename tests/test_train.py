@@ -816,7 +816,7 @@ def test_load_policy_on_a_vector_env_in_a_plain_loop(ppo_run):
         starts = terminated | truncated
         ends += int(starts.sum())
     assert ends == 6
-    with pytest.raises(ValueError, match=r"the model takes 30 inputs, the env gives 30 .*privileged"):
+    with pytest.raises(ValueError, match=r"the model takes 30 inputs, the env gives 34 .*privileged"):
         load_policy(ppo_run, gym.make(REALISTIC, privileged=True))
 
 

@@ -390,10 +390,11 @@ def test_critic_moves_privileged_entries():
         return CriticFeatures(ResidualActionWrapper(venv, include_base_action=True, history=1), move_privileged=move)
 
     moved, kept = stack(True), stack(False)
-    P = 15  # J, J_dot and the external torque
+    P = 19  # J, J_dot, the external torque and the rotors' efficiencies
     assert moved.actor_dim == RAW + 3 + 6 and moved.privileged_dim == P
     assert kept.actor_dim == RAW + P + 3 + 6 and kept.privileged_dim == 0
-    priv = np.r_[PRIVILEGED_LAYOUT["J"], PRIVILEGED_LAYOUT["J_dot"], PRIVILEGED_LAYOUT["disturbance"]]
+    priv = np.r_[PRIVILEGED_LAYOUT["J"], PRIVILEGED_LAYOUT["J_dot"], PRIVILEGED_LAYOUT["disturbance"],
+                 PRIVILEGED_LAYOUT["rotor_efficiency"]]  # fmt: skip
     assert priv.tolist() == list(range(RAW, RAW + P))
     a, _ = moved.reset(seed=3)
     b, _ = kept.reset(seed=3)

@@ -169,6 +169,7 @@ OBS = fields(
         ("J", (6,)),  # kg m^2, privileged: true plant inertia (xx, yy, zz, xy, xz, yz)
         ("J_dot", (6,)),  # kg m^2/s, privileged: its time derivative
         ("disturbance", (3,)),  # N m, privileged: the external torque acting now
+        ("rotor_efficiency", (4,)),  # privileged: each rotor's efficiency from now on (1: intact; a fault lowers one)
     ],
 )
 """The observation vector; the entries from ``J`` on are there with ``privileged=True`` only."""

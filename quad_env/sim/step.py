@@ -64,6 +64,7 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
     noise_std = view(state, n, STATE.noise_std)
     J_static, liquid = view(state, n, STATE.J_static), view(state, n, STATE.liquid)
     disturbance = view(state, n, STATE.disturbance)
+    fault_time, efficiency = view(state, n, STATE.fault_time), view(state, n, STATE.rotor_efficiency)
     terms = counters[COUNTERS.ref_terms]
     weights = params[PARAMS.weights.start : PARAMS.weights.stop]
     low, high = params[PARAMS.obs_low.start : PARAMS.obs_low.start + d], params[PARAMS.obs_low.start + d :]
@@ -113,6 +114,9 @@ def _evaluate_block(lo, hi, idx, state, counters, params, config, obs, with_scor
                 disturbance_into(time[i], disturbance[i], config.impulse_duration, external)
             for k in range(3):
                 row[O.disturbance.start + k] = external[k]
+            faulted = time[i] >= fault_time[i]  # (the next physics step starts now: it has the fault if this holds)
+            for k in range(4):
+                row[O.rotor_efficiency.start + k] = efficiency[i, k] if faulted else 1.0
         for k in range(obs.shape[1]):
             x = row[k]
             x = 0.0 if np.isnan(x) else (big if x == np.inf else (-big if x == -np.inf else x))

@@ -213,7 +213,8 @@ entrants:
     kwargs: {}
 
   # Privileged, not ranked: the paper's law and the tuned MPC with the plant's true inertia; the tuned MPC that
-  # knows the external torque too (its observer then estimates what is left); the tuned INDI with the true inertia.
+  # knows the external torque too (its observer then estimates what is left); the tuned INDI with the true inertia,
+  # and with the rotors' true efficiencies (the true control effectiveness).
   - name: pd_true_inertia
     policy: baselines.pd_compensator:PDCompensator
     kwargs: {eta: 8.0, xi: 1.0, use_true_inertia: true}
@@ -231,6 +232,11 @@ entrants:
   - name: indi_true_inertia
     policy: baselines.indi:INDI
     kwargs: {use_true_inertia: true}
+    kwargs_file: tuned_v3/indi.yaml
+    privileged: true
+  - name: indi_true_effectiveness  # indi_tuned knowing the rotors' efficiencies: the true control effectiveness
+    policy: baselines.indi:INDI
+    kwargs: {use_true_effectiveness: true}
     kwargs_file: tuned_v3/indi.yaml
     privileged: true
 
