@@ -11,10 +11,13 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from quad_env.core import OBS_LAYOUT, PRIVILEGED_LAYOUT
 from train.policies import ActorMask, AsymmetricActorCriticPolicy, pad_critic_inputs
 from train.sb3_vec import make_sb3_vec_env
 
-ACTOR_DIM, OBS_DIM = 15, 30  # quad_env's observation, and with privileged=True (J, J_dot, disturbance appended)
+# quad_env's observation (15), and with privileged=True (J, J_dot, disturbance, rotor efficiencies appended: 34)
+ACTOR_DIM = max(s.stop for s in OBS_LAYOUT.values())
+OBS_DIM = max(s.stop for s in PRIVILEGED_LAYOUT.values())
 
 
 def _policy(obs_dim=OBS_DIM, actor_dim=ACTOR_DIM, **kwargs) -> AsymmetricActorCriticPolicy:
