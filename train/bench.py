@@ -12,7 +12,7 @@ reference's validation episodes, with a suite, and the learning curve's first pl
 written (no run directory, no TensorBoard logs).
 
 ``--to-beat`` instead trains each config as ``python -m train.<algo>`` would, into a temporary directory, until
-its validation first beats the residual's base (the paired ratio's 95% CI below 1; :func:`time_to_beat`), and
+its validation first beats the residual's base (the paired ratio's 95% CI below 1; :func:`train_until_beaten`), and
 prints that wall time (from the start of training, the first evaluations included) or that no evaluation did
 within ``n_timesteps``.
 
@@ -35,9 +35,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from quad_env.bench import vector_env
 from train.common import TrainingMonitor, build_model, make_training_env, rollout_size, set_threads
 from train.config import ALGORITHMS, Config, load_config
-from train.monitor import time_to_beat as first_beat
+from train.monitor import time_to_beat
 
-__all__ = ["StopWhenBeaten", "Throughput", "main", "measure", "throughput", "time_to_beat"]
+__all__ = ["StopWhenBeaten", "Throughput", "main", "measure", "throughput", "train_until_beaten"]
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 
@@ -124,13 +124,13 @@ class StopWhenBeaten(BaseCallback):
 
     def record(self, record: dict[str, Any], best: dict[str, Any] | None = None) -> None:
         self.records.append(record)
-        self.beaten = first_beat(self.records)
+        self.beaten = time_to_beat(self.records)
 
     def _on_step(self) -> bool:
         return self.beaten is None
 
 
-def time_to_beat(config: Config) -> tuple[dict[str, Any] | None, float]:
+def train_until_beaten(config: Config) -> tuple[dict[str, Any] | None, float]:
     """Train ``config`` (a residual config with a suite) in a temporary directory until its validation first
     beats the base: ``(time_to_beat record or None, wall time of the whole run (s))``."""
     from train.training import train
@@ -147,7 +147,7 @@ def time_to_beat(config: Config) -> tuple[dict[str, Any] | None, float]:
 
 def _print_time_to_beat(paths: Sequence[Path], configs: Sequence[Config]) -> None:
     for path, config in zip(paths, configs, strict=True):
-        beaten, wall = time_to_beat(config)
+        beaten, wall = train_until_beaten(config)
         if beaten is None:
             print(f"{path.stem}: never beat the base within {config.n_timesteps:,} env steps ({wall:.0f} s)")
         else:

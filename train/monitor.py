@@ -28,7 +28,7 @@ from train.loader import ResidualPolicy
 from train.model import actor_parameters
 from train.runs import BEST_STATS, CHECKPOINTS, save_model, save_normalizer, write_json
 
-__all__ = ["TrainingMonitor", "time_to_beat", "validation_objective"]
+__all__ = ["TrainingMonitor", "beats_base", "time_to_beat", "validation_objective"]
 
 
 class TrainingMonitor(BaseCallback):
@@ -187,9 +187,8 @@ class TrainingMonitor(BaseCallback):
         if self.best is None or self.base_score is None or "score" not in self.best:
             return "model"
         best = [r for r in self.records if r.get("steps") == self.best["steps"] and "score" in r]
-        paired = (best[-1].get("vs_base") or {}).get("ci") if best else None
-        if paired is not None:
-            return "model" if paired[1] < 1.0 else "base"
+        if best and (best[-1].get("vs_base") or {}).get("ci") is not None:
+            return "model" if beats_base(best[-1]) else "base"
         return "model" if self.best["score"] < self.base_score["score"] else "base"
 
     # checkpoints
@@ -221,13 +220,19 @@ class TrainingMonitor(BaseCallback):
         write_json(ckpt / "latest.json", latest)
 
 
+def beats_base(record: Mapping[str, Any]) -> bool:
+    """Whether an evaluation ``record`` beat the run's base: its paired ratio's 95% CI (``vs_base``) lies below 1."""
+    ci = (record.get("vs_base") or {}).get("ci")
+    return ci is not None and ci[1] < 1.0
+
+
 def time_to_beat(records: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """The first of the evaluation ``records`` at which the agent beat its base (the paired ratio's 95% CI,
-    ``vs_base``, wholly below 1): ``{"steps", "wall_time", "ratio", "ci"}``, or None (none did, or no base)."""
+    """The first of the evaluation ``records`` that beat the base (:func:`beats_base`): ``{"steps", "wall_time",
+    "ratio", "ci"}``, or None (none did, or no base)."""
     for r in records:
-        ci = (r.get("vs_base") or {}).get("ci")
-        if ci is not None and ci[1] < 1.0:
-            return {"steps": r["steps"], "wall_time": r["wall_time"], "ratio": r["vs_base"]["ratio"], "ci": ci}
+        if beats_base(r):
+            return {"steps": r["steps"], "wall_time": r["wall_time"], "ratio": r["vs_base"]["ratio"],
+                    "ci": r["vs_base"]["ci"]}  # fmt: skip
     return None
 
 

@@ -267,5 +267,6 @@ def summary(run_dir: Path) -> str:
     elif "time_to_beat_base" in evaluations:
         line += "\nnever beat the base with the paired CI below 1"
     if evaluations.get("selected") == "base":
-        line += "\nno evaluation beat the base controller: the run's policy is the base (load_policy returns it)"
+        line += ("\nthe best evaluation does not beat the base (paired CI below 1): the run's policy is the base "
+                 "(load_policy returns it)")  # fmt: skip
     return line
