@@ -411,7 +411,7 @@ def test_a_policy_json_naming_any_callable_is_refused_and_the_run_survives(run):
     try:
         model_entrant(run)
     except ValueError as err:  # (a ValueError, naming the allowed values)
-        assert "is not a known model loader; allowed: train.common:load_policy (the project's" in str(err)
+        assert "is not a known model loader; allowed: train.common:load_policy, train.export:load_export (the project's" in str(err)
         assert "'quad_env.loaders'" in str(err)
     forged = entrants.ModelEntrant(name="x", policy="shutil:rmtree", model=str(run), run_dir=str(run))
     with pytest.raises(LeaderboardError, match=r"loader: 'shutil:rmtree' is not a known model loader"):
@@ -475,7 +475,7 @@ installed_loader.calls = []
 def test_a_loader_an_installed_package_declares_is_allowed(run, monkeypatch):
     ours = EntryPoint("ours", "tests.test_untrusted:installed_loader", entrants.LOADER_GROUP)
     monkeypatch.setattr(entrants, "entry_points", lambda group: [ours] if group == entrants.LOADER_GROUP else [])
-    assert set(entrants.loaders()) == {"train.common:load_policy", "tests.test_untrusted:installed_loader"}
+    assert set(entrants.loaders()) == {*entrants.PROJECT_LOADERS, "tests.test_untrusted:installed_loader"}
     (run / "policy.json").write_text(json.dumps({"loader": "tests.test_untrusted:installed_loader"}))
     installed_loader.calls.clear()
     for trust, kwargs in ((False, {}), (True, {"trust_pickle": True})):

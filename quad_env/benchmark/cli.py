@@ -14,7 +14,7 @@ Usage::
 Options: ``--suite FILE`` (default: the packaged suite, :data:`~quad_env.benchmark.DEFAULT_SUITE`),
 ``--controller NAME ...``, ``--model PATH ...``, ``--policy module:callable ...``, ``--tasks NAME ...``,
 ``--episodes N``, ``--out DIR`` (default ``results/leaderboard``), ``--replace``, ``--trust-pickle`` (``--model``'s
-files may be unpickled: only for runs from someone you trust), ``--merge PATH ...``,
+files may be unpickled, or a C export compiled: only for files from someone you trust), ``--merge PATH ...``,
 ``--backend {local,ray}`` and ``--address ADDR``. Without ``--controller``, ``--model`` or ``--policy`` every
 entrant of the suite is evaluated; with any of them, only those (plus the reference entrant when ``--out`` has no
 result for it). An entrant whose ``kwargs_file`` does not exist is skipped with a note.
@@ -150,8 +150,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--trust-pickle",
         action="store_true",
-        help="let --model's loader unpickle the run's files (an older run's .pkl, a model zip whose pickled parts its "
-        "config cannot rebuild): unpickling runs any code they hold, so only for runs from someone you trust",
+        help="let --model's loader run code the files hold: unpickle a run's files (an older run's .pkl, a model zip "
+        "whose pickled parts its config cannot rebuild) or compile a C export; only for files from someone you trust",
     )
     p.add_argument(
         "--merge",

@@ -52,8 +52,9 @@ __all__ = [
     "resolve",
 ]
 
-PROJECT_LOADERS = ("train.common:load_policy",)
-"""The project's model loaders, as ``policy.json`` names them (``train``'s runs)."""
+PROJECT_LOADERS = ("train.common:load_policy", "train.export:load_export")
+"""The project's model loaders, as ``policy.json`` names them: ``train``'s runs, and exported controllers
+(``python -m train.export``; an ONNX export is data, a C export is code and needs ``trust_pickle``)."""
 
 LOADER_GROUP = "quad_env.loaders"
 """The entry-point group of the model loaders that installed packages declare; the entry point's value is the

@@ -1,0 +1,399 @@
+"""The exported controller's step as a graph: the base law, the residual composition, the network and its inputs.
+
+:func:`build_step` writes one control step of a controller as a :class:`train.export.graph.Graph` with inputs
+``obs`` (the env's raw observation) and ``state``, and outputs ``torque`` (N m, what the env applies: the action
+clipped to the torque limit, times the limit) and ``state_out``. The state is one float32 vector whose layout
+(:class:`StateLayout`) is the export's manifest: the vehicle's parameters first (``nominal_inertia``, 9 entries,
+row-major; ``max_torque``, 3), set at reset and never changed, then what the step remembers, all zero at an
+episode's start:
+
+* the base law's (:class:`baselines.pd_compensator.PDCompensator`): its integral action (``integral``,
+  ``integral_prev_rate_error``, ``integral_prev_feedback``, ``integral_prev_saturated``, ``integral_started``) and
+  its disturbance observer (``observer``, ``observer_prev_Omega``, ``observer_prev_torque``, ``observer_started``),
+  each only if the law has it, as :mod:`baselines.integral` defines them;
+* the residual's history (``history``: the last ``history`` error vectors, most recent first, and the actions
+  after them; ``last_error``, ``last_action``: what the next step shifts in), as
+  :class:`quad_env.wrappers.ResidualTransform` keeps it.
+
+A trained agent's step is the residual transform's extended observation, the observation normalization
+(VecNormalize's frozen statistics), the actor network (deterministic), and the composition with the base
+(:meth:`quad_env.wrappers.ResidualTransform.combine`); a classical controller's is its law alone. Each part is
+written after the Python code it mirrors, in float32; the tests check them against it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from quad_env.core import OBS_LAYOUT
+from train.export.graph import Graph, Value
+
+__all__ = ["BaseLaw", "Network", "ResidualSpec", "StateLayout", "build_step", "ExportError"]
+
+
+class ExportError(ValueError):
+    """What cannot be exported, and why."""
+
+
+_HAT = np.zeros((9, 3), np.float32)  # vec(hat(v)) = _HAT @ v, row-major
+for (row, col), (k, sign) in {
+    (0, 1): (2, -1),
+    (0, 2): (1, 1),
+    (1, 0): (2, 1),
+    (1, 2): (0, -1),
+    (2, 0): (1, -1),
+    (2, 1): (0, 1),
+}.items():
+    _HAT[3 * row + col, k] = sign
+
+
+def hat(v: Value) -> Value:
+    """``hat(v)`` (3, 3) of a 3-vector: ``hat(v) @ w = v x w``."""
+    return (v.graph.const(_HAT) @ v).reshape(3, 3)
+
+
+def _mv(M: Value, v: Value) -> Value:
+    return M @ v
+
+
+def _sinc(g: Graph, x: Value) -> Value:
+    """``sin(x) / x`` (1 at 0)."""
+    small = x < 1e-4
+    return g.where(small, 1.0 - x * x * (1.0 / 6.0), g.unary("sin", x) / g.op("max", x, g.const(1e-30)))
+
+
+def right_jacobian(z: Value) -> Value:
+    """``Jr(z) = I - B Z + C Z^2`` (``quad_env.so3.right_jacobian``): ``B = (1 - cos t) / t^2`` written as
+    ``sinc(t / 2)^2 / 2`` (no cancellation), ``C = (t - sin t) / t^3`` by its series below ``t = 0.5``."""
+    g = z.graph
+    t2 = z @ z
+    t = g.unary("sqrt", t2)
+    half = _sinc(g, t * 0.5)
+    B = half * half * 0.5
+    series = (1.0 / 6.0) + t2 * (-1.0 / 120.0 + t2 * (1.0 / 5040.0 + t2 * (-1.0 / 362880.0 + t2 * (1.0 / 39916800.0))))
+    exact = (t - g.unary("sin", t)) / g.op("max", t2 * t, g.const(1e-30))
+    C = g.where(t < 0.5, series, exact)
+    Z = hat(z)
+    return g.const(np.eye(3)) - B * Z + C * (Z @ Z)
+
+
+class StateLayout:
+    """Named entries of the state vector, in the order they are declared (module docstring)."""
+
+    def __init__(self) -> None:
+        self.fields: dict[str, slice] = {}
+
+    def add(self, name: str, size: int) -> None:
+        start = self.size
+        self.fields[name] = slice(start, start + size)
+
+    @property
+    def size(self) -> int:
+        return max((s.stop for s in self.fields.values()), default=0)
+
+    def as_json(self) -> dict[str, list[int]]:
+        return {name: [s.start, s.stop] for name, s in self.fields.items()}
+
+
+class _Step:
+    """The graph under construction, with its state's reads and the new values written."""
+
+    def __init__(self, obs_dim: int, layout: StateLayout):
+        self.g, self.layout = Graph(), layout
+        self.obs = self.g.input("obs", obs_dim)
+        self.state = self.g.input("state", layout.size)
+        self.new: dict[str, Value] = {}
+
+    def read(self, name: str) -> Value:
+        s = self.layout.fields[name]
+        return self.state[s.start : s.stop]
+
+    def write(self, name: str, value: Value) -> None:
+        size = self.layout.fields[name].stop - self.layout.fields[name].start
+        if value.shape != (size,):
+            raise ValueError(f"state {name!r}: {size} entries, got shape {value.shape}")
+        self.new[name] = value
+
+    def finish(self, torque: Value) -> Graph:
+        parts = [self.new.get(name, self.read(name)) for name in self.layout.fields]
+        self.g.output("torque", torque)
+        self.g.output("state_out", self.g.concat(parts))
+        return self.g
+
+
+@dataclass(frozen=True)
+class BaseLaw:
+    """A :class:`baselines.pd_compensator.PDCompensator` as the export writes it: its gains, its options, and its
+    bounds (None: the default, ``max_torque / 20``, which then follows the vehicle's torque limit)."""
+
+    eta: float
+    xi: float
+    dt: float
+    ki: float = 0.0
+    integral_bound: tuple[float, float, float] | None = None
+    observer_bandwidth: float = 0.0
+    observer_bound: tuple[float, float, float] | None = None
+
+    @classmethod
+    def of(cls, policy: str, kwargs: Mapping[str, Any], dt: float) -> BaseLaw:
+        """The law of a controller ``policy`` (``"module:attr"``) built with ``kwargs``; an :class:`ExportError`
+        for what the export does not write (the reason named)."""
+        from baselines.integral import DEFAULT_BOUND_FRACTION
+        from baselines.pd_compensator import PDCompensator
+
+        if policy != "baselines.pd_compensator:PDCompensator":
+            raise ExportError(
+                f"{policy}: the export writes the PD compensator's law (baselines.pd_compensator:PDCompensator, "
+                "with its integral action and disturbance observer); other controllers' laws are not written"
+            )
+        for key in ("attitude_filter", "use_true_inertia"):
+            if kwargs.get(key):
+                raise ExportError(f"{policy} with {key}: not exported (the export writes the law without it)")
+        probe = PDCompensator(np.eye(3) * 0.01, max_torque=1.0, dt=dt, **kwargs)  # validates every keyword
+
+        def bound(part: Any, key: str) -> tuple[float, float, float] | None:
+            if part is None or kwargs.get(key) is None:
+                return None
+            return tuple(float(b) for b in part.bound)  # type: ignore[return-value]
+
+        assert DEFAULT_BOUND_FRACTION == 0.05  # (written below as the default bound)
+        return cls(
+            probe.eta,
+            probe.xi,
+            float(dt),
+            probe.ki,
+            bound(probe.integral, "integral_bound"),
+            probe.observer_bandwidth,
+            bound(probe.observer, "observer_bound"),
+        )
+
+    def declare(self, layout: StateLayout) -> None:
+        if self.ki > 0:
+            for name, size in (
+                ("integral", 3),
+                ("integral_prev_rate_error", 3),
+                ("integral_prev_feedback", 3),
+                ("integral_prev_saturated", 1),
+                ("integral_started", 1),
+            ):
+                layout.add(name, size)
+        if self.observer_bandwidth > 0:
+            for name, size in (
+                ("observer", 3),
+                ("observer_prev_Omega", 3),
+                ("observer_prev_torque", 3),
+                ("observer_started", 1),
+            ):
+                layout.add(name, size)
+
+    def bounds(self, step: _Step) -> tuple[Value | None, Value | None]:
+        """The integral's and the observer's bounds (N m per axis), or None without them."""
+        limit = step.read("max_torque")
+
+        def one(on: bool, value: tuple[float, ...] | None) -> Value | None:
+            if not on:
+                return None
+            return limit * 0.05 if value is None else step.g.const(value)
+
+        return one(self.ki > 0, self.integral_bound), one(self.observer_bandwidth > 0, self.observer_bound)
+
+    def action(
+        self,
+        step: _Step,
+        gain_scale: Value | None = None,
+        inertia_scale: Value | None = None,
+        observer_scale: Value | None = None,
+        advance: bool = True,
+    ) -> Value:
+        """The law's normalized action ``clip(tau / max_torque, -1, 1)`` (3,) for this step's observation, with the
+        structured step's multipliers if given (``baselines.base.Controller.structured``); ``advance``: write the
+        integral's and the observer's new state (once per step)."""
+        g, obs = step.g, step.obs
+        o = {name: obs[s.start : s.stop] for name, s in OBS_LAYOUT.items()}
+        limit = step.read("max_torque")
+        J0 = step.read("nominal_inertia").reshape(3, 3)
+        if inertia_scale is not None:
+            root = g.unary("sqrt", inertia_scale)
+            J0 = (root.reshape(3, 1) * root.reshape(1, 3)) * J0
+        zeta_e = o["zeta"] - o["zeta_d"]
+        Omega = o["Omega"]
+        Omega_e = Omega - o["Omega_d"]
+        Kp = (self.eta**2) * (J0 @ right_jacobian(o["zeta_d"]))
+        Kd = (2.0 * self.xi * self.eta) * J0 - hat(o["Omega_d"]) @ J0
+        if gain_scale is not None:
+            Kp = gain_scale[0:3].reshape(3, 1) * Kp
+            Kd = gain_scale[3:6].reshape(3, 1) * Kd
+        J0_Omega = _mv(J0, Omega)
+        feedback = _mv(Kp, zeta_e) + _mv(Kd, Omega_e)
+        tau = _mv(J0, o["Omega_d_dot"]) + _mv(hat(Omega), J0_Omega) - feedback
+        integral_bound, observer_bound = self.bounds(step)
+        if integral_bound is not None:
+            started = step.read("integral_started") > 0.5
+            not_saturated = step.read("integral_prev_saturated") < 0.5
+            s = step.read("integral")
+            increment = self.ki * (
+                _mv(J0, Omega_e - step.read("integral_prev_rate_error")) + self.dt * step.read("integral_prev_feedback")
+            )
+            clipped = g.clip(s + increment, -integral_bound, integral_bound)
+            s = g.where(started, g.where(not_saturated, clipped, s), s)
+            tau = tau - s
+            if advance:
+                step.write("integral", s)
+                step.write("integral_prev_rate_error", Omega_e)
+                step.write("integral_prev_feedback", feedback)
+                step.write("integral_started", g.const([1.0]))
+        if observer_bound is not None:
+            prev = step.read("observer_prev_Omega")
+            gyro = 0.5 * (_mv(hat(Omega), J0_Omega) + _mv(hat(prev), _mv(J0, prev)))
+            residual = _mv(J0, Omega - prev) / self.dt + gyro - step.read("observer_prev_torque")
+            if observer_scale is None:
+                a: Any = float(-np.expm1(-self.observer_bandwidth * self.dt))
+            else:
+                a = 1.0 - g.unary("exp", observer_scale[0:1] * (-self.observer_bandwidth * self.dt))
+                observer_bound = observer_bound * observer_scale[1:4]
+            estimate = step.read("observer")
+            d = g.clip(estimate + a * (residual - estimate), -observer_bound, observer_bound)
+            d = g.where(step.read("observer_started") > 0.5, d, 0.0)
+            tau = tau - d
+            if advance:
+                step.write("observer", d)
+                step.write("observer_prev_Omega", Omega)
+                step.write("observer_prev_torque", g.clip(tau / limit, -1.0, 1.0) * limit)
+                step.write("observer_started", g.const([1.0]))
+        if integral_bound is not None and advance:
+            over = g.op("abs", tau) - limit
+            worst = g.op("max", g.op("max", over[0:1], over[1:2]), over[2:3])
+            step.write("integral_prev_saturated", g.where(worst > 0.0, 1.0, 0.0).reshape(1))
+        return g.clip(tau / limit, -1.0, 1.0)
+
+    def features(self, step: _Step) -> list[Value]:
+        """``Controller.state_features``: the integral's and the observer's state over their bounds."""
+        integral_bound, observer_bound = self.bounds(step)
+        parts = []
+        if integral_bound is not None:
+            parts.append(step.read("integral") / integral_bound)
+        if observer_bound is not None:
+            parts.append(step.read("observer") / observer_bound)
+        return parts
+
+
+@dataclass(frozen=True)
+class Network:
+    """A deterministic actor: ``layers`` of ``(weight (out, in), bias (out,), activation)`` (``"tanh"``,
+    ``"relu"`` or None), then ``squash`` (SAC's tanh) and the clip or rescale to the action box ``[low, high]``."""
+
+    layers: tuple[tuple[np.ndarray, np.ndarray, str | None], ...]
+    low: np.ndarray
+    high: np.ndarray
+    squash: bool = False
+
+    def __call__(self, x: Value) -> Value:
+        g = x.graph
+        for weight, bias, activation in self.layers:
+            x = g.const(np.asarray(weight, np.float32).T).__rmatmul__(x) + g.const(bias)
+            if activation == "tanh":
+                x = g.unary("tanh", x)
+            elif activation == "relu":
+                x = g.op("max", x, g.const(0.0))
+        if self.squash:  # SAC: tanh, then from [-1, 1] to the box
+            x = g.unary("tanh", x)
+            return g.const(self.low) + (x + 1.0) * g.const(0.5 * (self.high - self.low))
+        return g.clip(x, g.const(self.low), g.const(self.high))
+
+
+@dataclass(frozen=True)
+class ResidualSpec:
+    """A residual policy on its base (:class:`quad_env.residual.ResidualOptions`), with the network, the
+    normalizer's statistics (``mean``, ``inv_std``, ``clip``; None: not normalized) over the actor's inputs."""
+
+    options: Any
+    network: Network
+    mean: np.ndarray | None  # float64
+    inv_std: np.ndarray | None
+    clip: float
+
+    def declare(self, layout: StateLayout) -> None:
+        opts = self.options
+        if opts.history:
+            entry = 6 + 3 * opts.history_actions
+            layout.add("history", entry * opts.history)
+            layout.add("last_error", 6)
+            layout.add("last_action", 3)
+
+
+def build_step(obs_dim: int, base: BaseLaw, residual: ResidualSpec | None = None) -> tuple[Graph, StateLayout]:
+    """The graph of one control step and its state's layout (module docstring)."""
+    layout = StateLayout()
+    layout.add("nominal_inertia", 9)
+    layout.add("max_torque", 3)
+    base.declare(layout)
+    if residual is not None:
+        residual.declare(layout)
+    step = _Step(obs_dim, layout)
+    limit = step.read("max_torque")
+    if residual is None:
+        action = base.action(step)
+    else:
+        action = _residual_action(step, base, residual)
+    return step.finish(action * limit), layout
+
+
+def _residual_action(step: _Step, base: BaseLaw, spec: ResidualSpec) -> Value:
+    """``quad_env.wrappers.ResidualTransform``'s observation extension, then the network, then ``combine``."""
+    g, opts, obs = step.g, spec.options, step.obs
+    o = {name: obs[s.start : s.stop] for name, s in OBS_LAYOUT.items()}
+    structured = opts.mode == "structured"
+    parts = [obs]
+    base_action = None
+    if opts.include_base_action or not structured:  # (structured: a stateless base only, so no state advances)
+        base_action = base.action(step, advance=not structured)
+    if opts.include_base_action:
+        parts.append(base_action)
+    if opts.history:
+        entry = 6 + 3 * opts.history_actions
+        newest = [step.read("last_error")] + ([step.read("last_action")] if opts.history_actions else [])
+        history = (
+            g.concat([*newest, step.read("history")[0 : entry * (opts.history - 1)]])
+            if opts.history > 1
+            else g.concat(newest)
+        )
+        parts.append(history)
+    if opts.include_base_state:
+        parts += base.features(step)
+    x = g.concat(parts)
+    if spec.mean is not None:  # x - mean as in float64: the mean in two float32 parts (x - high is exact nearby)
+        high = np.asarray(spec.mean, np.float32)
+        low = np.asarray(np.asarray(spec.mean, np.float64) - high, np.float32)
+        x = g.clip(((x - g.const(high)) - g.const(low)) * g.const(spec.inv_std), -spec.clip, spec.clip)
+    r = g.clip(spec.network(x), -1.0, 1.0)
+    if structured:
+        layout = opts.structured_layout()
+
+        def multipliers(name: str, span: float) -> Value | None:
+            if name not in layout:
+                return None
+            sl = layout[name]
+            return g.unary("exp", r[sl.start : sl.stop] * math.log(span))
+
+        action = base.action(
+            step,
+            multipliers("gain_scale", opts.gain_range),
+            multipliers("inertia_scale", opts.inertia_range),
+            multipliers("observer_scale", opts.observer_range),
+        )
+        if "torque" in layout:
+            sl = layout["torque"]
+            action = action + opts.torque_scale * r[sl.start : sl.stop]
+    else:
+        action = base_action + opts.scale * r
+    action = g.clip(action, -1.0, 1.0)
+    if opts.history:
+        step.write("history", history)
+        step.write("last_error", g.concat([o["zeta"] - o["zeta_d"], o["Omega"] - o["Omega_d"]]))
+        step.write("last_action", action)
+    return action
