@@ -134,6 +134,16 @@ def test_packaged_suite_is_valid_and_resolvable():
         assert benchmark.effective_kwargs(e, suite.directory) is not None  # every shipped kwargs_file exists
 
 
+def test_an_entrant_by_name():
+    suite = benchmark.parse_suite(copy.deepcopy(TINY))
+    assert suite.entrant("euler_pd") is suite.entrants[2] and suite.entrant(suite.reference).name == "pd_paper"
+    listing = "pd_paper, pd_tuned, euler_pd, zero_torque, pd_true_inertia"
+    with pytest.raises(
+        benchmark.LeaderboardError, match=f"^'pd_papr' is not an entrant of suite 'tiny'; entrants: {listing}$"
+    ):
+        suite.entrant("pd_papr")
+
+
 def test_default_suite_is_package_data():
     """The default suite is read through importlib.resources, from any working directory."""
     resource = importlib.resources.files("quad_env.benchmark").joinpath("suites", "v3.yaml")

@@ -410,6 +410,15 @@ class Suite(StrictModel):
             raise _problem(f"name {oracle.name!r} is an entrant's; the oracle's row needs a name of its own")
         return oracle
 
+    def entrant(self, name: str) -> Entrant:
+        """The entrant called ``name``; else a :data:`LeaderboardError` naming it and listing the suite's
+        entrants."""
+        for e in self.entrants:
+            if e.name == name:
+                return e
+        names = ", ".join(e.name for e in self.entrants)
+        raise LeaderboardError(f"{name!r} is not an entrant of suite {self.name!r}; entrants: {names}")
+
     def task_seed(self, task: TaskSpec) -> int:
         """The ``reset(seed=...)`` of a task's batch: env ``i`` gets this plus ``i``."""
         return self.heldout_seed + SEED_STRIDE * task.index
