@@ -138,25 +138,26 @@ def physics_step(num_envs: int, seconds: float) -> float:
 def controller_cost(entrant: str, suite: str, num_envs: int, seconds: float) -> tuple[float, str]:
     """Env steps/s of one control step of a suite entrant (``policy(obs)`` on a batch of ``num_envs`` observations of
     the suite's first task, as the leaderboard builds it; the env does not step), and the entrant's policy."""
-    from quad_env.benchmark import effective_kwargs, load_suite, prepare
+    from quad_env.benchmark import LeaderboardError, effective_kwargs, load_suite, prepare
     from quad_env.benchmark.pairs import task_env
 
     s = load_suite(suite)
-    found = [e for e in s.entrants if e.name == entrant]
-    if not found:
-        raise SystemExit(f"python -m quad_env.bench: error: suite {suite} has no entrant {entrant!r}")
-    kwargs = effective_kwargs(found[0], s.directory)
+    try:
+        found = s.entrant(entrant)
+    except LeaderboardError as err:
+        raise SystemExit(f"python -m quad_env.bench: error: {err}") from None
+    kwargs = effective_kwargs(found, s.directory)
     if kwargs is None:
         raise SystemExit(f"python -m quad_env.bench: error: entrant {entrant!r}: its kwargs_file does not exist")
-    env = task_env(s, s.tasks[0], found[0].privileged, num_envs)
+    env = task_env(s, s.tasks[0], found.privileged, num_envs)
     obs, _ = env.reset(seed=0)
-    policy = prepare(found[0], kwargs).make(env)
+    policy = prepare(found, kwargs).make(env)
 
     def run(n: int) -> None:
         for _ in range(n):
             policy(obs)
 
-    return _rate(run, num_envs, seconds), found[0].policy
+    return _rate(run, num_envs, seconds), found.policy
 
 
 _COLD_START = """

@@ -297,7 +297,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise LeaderboardError("no entrant left to evaluate")
         if suite.reference not in have and all(e.name != suite.reference for e in runnable):
             print(f"note: also evaluating the reference entrant {suite.reference!r} (scores are relative to it)")
-            runnable.insert(0, next(e for e in suite.entrants if e.name == suite.reference))
+            runnable.insert(0, suite.entrant(suite.reference))
         note = cold_cache_note()
         if note:
             print(note, file=sys.stderr, flush=True)

@@ -128,7 +128,7 @@ class SuiteObjective:
     @property
     def reference(self) -> Entrant:
         """The suite's reference entrant (its scores are 1)."""
-        return next(e for e in self.suite.entrants if e.name == self.suite.reference)
+        return self.suite.entrant(self.suite.reference)
 
     def _evaluate(self, task: TaskSpec, prepared: Prepared) -> dict[str, Any]:
         """One task batch (the leaderboard's :func:`~quad_env.benchmark.evaluate_pair` on the objective's seeds)."""

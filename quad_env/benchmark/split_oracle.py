@@ -72,13 +72,11 @@ def known_share(split: float, clairvoyant: float, base: float) -> float | None:
 
 
 def _entrant(suite: Suite, name: str) -> tuple[str, dict[str, Any]]:
-    for entrant in suite.entrants:
-        if entrant.name == name:
-            kwargs = effective_kwargs(entrant, suite.directory)
-            if kwargs is None:
-                raise LeaderboardError(f"entrant {name!r}: its kwargs_file {entrant.kwargs_file} does not exist")
-            return entrant.policy, kwargs
-    raise LeaderboardError(f"{name!r} is not an entrant of suite {suite.name!r}")
+    entrant = suite.entrant(name)
+    kwargs = effective_kwargs(entrant, suite.directory)
+    if kwargs is None:
+        raise LeaderboardError(f"entrant {name!r}: its kwargs_file {entrant.kwargs_file} does not exist")
+    return entrant.policy, kwargs
 
 
 def compute(
