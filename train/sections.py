@@ -198,7 +198,7 @@ classical entrants (tied with ``mpc_tuned`` in v3; a structured residual needs i
 
 def _entrant_base(suite: Any, name: Any) -> tuple[str, dict[str, Any]]:
     """``(policy, effective kwargs)`` of the suite's entrant ``name``; a config error naming ``residual.entrant``."""
-    from quad_env.benchmark import effective_kwargs
+    from quad_env.benchmark import LeaderboardError, effective_kwargs
 
     if not isinstance(suite, str) or not isinstance(name, str):
         raise invalid("residual", [(("entrant",), "entrant and suite must be strings", name)])
@@ -206,14 +206,17 @@ def _entrant_base(suite: Any, name: Any) -> tuple[str, dict[str, Any]]:
         loaded = suite_named(suite)
     except PydanticCustomError as err:
         raise invalid("residual", [(("suite",), err.message(), suite)]) from None
-    entrants = {e.name: e for e in loaded.entrants}
-    if name not in entrants:
-        names = ", ".join(e for e in entrants if not entrants[e].privileged)
-        raise invalid("residual", [(("entrant",), f"not an entrant of suite {suite!r}; its entrants: {names}", name)])
-    kwargs = effective_kwargs(entrants[name], loaded.directory)
+    try:
+        entrant = loaded.entrant(name)
+    except LeaderboardError:
+        names = ", ".join(e.name for e in loaded.entrants if not e.privileged)
+        raise invalid(
+            "residual", [(("entrant",), f"not an entrant of suite {suite!r}; its entrants: {names}", name)]
+        ) from None
+    kwargs = effective_kwargs(entrant, loaded.directory)
     if kwargs is None:
-        raise invalid("residual", [(("entrant",), f"its kwargs_file {entrants[name].kwargs_file} is missing", name)])
-    return entrants[name].policy, kwargs
+        raise invalid("residual", [(("entrant",), f"its kwargs_file {entrant.kwargs_file} is missing", name)])
+    return entrant.policy, kwargs
 
 
 class RewardConfig(StrictModel):

@@ -50,7 +50,10 @@ class TuneResult:
 
 def start_kwargs(spec: ControllerSpec, suite: Suite) -> tuple[dict[str, Any], dict[str, float]]:
     """The published entrant's kwargs (or {}) and the start gains (its kwargs, else the constructor defaults)."""
-    entrant = next((e for e in suite.entrants if e.name == spec.published_entrant), None)
+    try:
+        entrant = suite.entrant(spec.published_entrant)
+    except LeaderboardError:  # not an entrant of this suite: the start is the constructor's defaults
+        entrant = None
     if entrant is not None and entrant.policy != spec.policy:
         raise TuneError(
             f"suite entrant {spec.published_entrant!r} runs {entrant.policy}, not {spec.policy} as "

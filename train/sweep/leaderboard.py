@@ -44,13 +44,12 @@ def plan_leaderboard(sweep: Sweep, tasks: Sequence[str] = (), episodes: int | No
         check_seeds(suite.heldout_seed, len(chosen), episodes)
     except LeaderboardError as err:
         raise LeaderboardError(f"--leaderboard-episodes: {err}") from None
-    by_name = {e.name: e for e in suite.entrants}
     res = config.residual
     base = None
-    if res is not None and res.entrant is not None and res.entrant in by_name:
+    if res is not None and res.entrant is not None and res.entrant in {e.name for e in suite.entrants}:
         if load_suite(res.suite).name == suite.name:
-            base = by_name[res.entrant]
-    return LeaderboardPlan(suite, chosen, episodes, by_name[suite.reference], base)
+            base = suite.entrant(res.entrant)
+    return LeaderboardPlan(suite, chosen, episodes, suite.entrant(suite.reference), base)
 
 
 def run_leaderboard(plan: LeaderboardPlan, summary: Mapping[str, Any], out: Path, command: str) -> dict[str, Any]:
