@@ -38,6 +38,7 @@ __all__ = [
     "split_target",
     "unknown_names",
     "resolve_target",
+    "build_from_env",
 ]
 
 
@@ -239,3 +240,14 @@ def resolve_target(target: str) -> Any:
             raise ValueError(unknown_names("attribute", [attr], names, valid_are))
         obj = getattr(obj, part)
     return obj
+
+
+def build_from_env(obj: Any, env: Any, kwargs: Mapping[str, Any] | None = None) -> Any:
+    """The policy that ``obj`` (e.g. what :func:`resolve_target` returned) builds for ``env``: an object with
+    ``from_env`` (a ``baselines`` controller class) is built by ``obj.from_env(env, **kwargs)``, else ``obj`` is a
+    factory, called ``obj(env, **kwargs)``. The one rule of the leaderboard's entrants
+    (:func:`quad_env.benchmark.prepare`) and the residual's base (:func:`quad_env.wrappers.make_base`)."""
+    kwargs = dict(kwargs or {})
+    if hasattr(obj, "from_env"):
+        return obj.from_env(env, **kwargs)
+    return obj(env, **kwargs)

@@ -90,7 +90,7 @@ from gymnasium.vector.utils import batch_space
 
 from quad_env.core import OBS_LAYOUT
 from quad_env.residual import ResidualOptions
-from quad_env.schema import resolve_target
+from quad_env.schema import build_from_env, resolve_target
 
 __all__ = [
     "BasePolicy",
@@ -120,7 +120,7 @@ def make_base(base: Any, env: Any, base_kwargs: Mapping[str, Any] | None = None)
     if isinstance(base, type) or (callable(builder) and not callable(base)):
         if not callable(builder):
             raise TypeError(f"base class {base.__qualname__} has no from_env(env, **kwargs)")
-        return builder(env, **kwargs)
+        return build_from_env(base, env, kwargs)
     if kwargs:
         raise ValueError(f"base_kwargs {sorted(kwargs)} need a base class with from_env(env, **kwargs), got {base!r}")
     if base is not None and not callable(base):

@@ -60,3 +60,15 @@ def test_checked_scalars_refuse_what_they_would_otherwise_convert():
     assert flag("on", np.bool_(True)) is True
     with pytest.raises(ValueError, match="on must be True or False, got 'no'"):
         flag("on", "no")
+
+
+def test_a_policy_is_built_by_from_env_else_by_calling_the_factory():
+    from quad_env.schema import build_from_env
+
+    class Controller:
+        @classmethod
+        def from_env(cls, env, **kwargs):
+            return ("from_env", env, kwargs)
+
+    assert build_from_env(Controller, "env", {"eta": 2.0}) == ("from_env", "env", {"eta": 2.0})
+    assert build_from_env(lambda env, **kwargs: ("factory", env, kwargs), "env") == ("factory", "env", {})

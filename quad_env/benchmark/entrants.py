@@ -37,7 +37,7 @@ from quad_env.benchmark.schema import (
     ModelEntrant,
     RunPolicy,
 )
-from quad_env.schema import load_yaml, resolve_target, validate
+from quad_env.schema import build_from_env, load_yaml, resolve_target, validate
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
 __all__ = [
@@ -169,9 +169,9 @@ class Prepared:
 
 def prepare(entrant: Entrant, kwargs: dict[str, Any]) -> Prepared:
     """Resolve the entrant's ``policy`` (imports it) and bind ``kwargs`` (see :func:`effective_kwargs`): a class
-    with ``from_env`` is built by ``from_env(env, **kwargs)``, a factory by ``f(env, **kwargs)``, a model's loader
-    by ``loader(model_path, env)`` (one of :func:`loaders` only; with ``trust_pickle=True`` for a
-    :class:`TrustedModelEntrant`)."""
+    with ``from_env`` is built by ``from_env(env, **kwargs)``, a factory by ``f(env, **kwargs)``
+    (:func:`quad_env.schema.build_from_env`), a model's loader by ``loader(model_path, env)`` (one of
+    :func:`loaders` only; with ``trust_pickle=True`` for a :class:`TrustedModelEntrant`)."""
     if isinstance(entrant, ModelEntrant):
         loader = _loader(entrant.policy, f"model {entrant.model} (policy.json of {entrant.run_dir})")()
         model = Path(entrant.model)
@@ -179,6 +179,4 @@ def prepare(entrant: Entrant, kwargs: dict[str, Any]) -> Prepared:
             return Prepared(entrant, kwargs, lambda env: loader(model, env, trust_pickle=True))
         return Prepared(entrant, kwargs, lambda env: loader(model, env))
     obj = resolve(entrant.policy, f"entrant {entrant.name!r}")
-    if hasattr(obj, "from_env"):
-        return Prepared(entrant, kwargs, lambda env: obj.from_env(env, **kwargs))
-    return Prepared(entrant, kwargs, lambda env: obj(env, **kwargs))
+    return Prepared(entrant, kwargs, lambda env: build_from_env(obj, env, kwargs))
