@@ -33,6 +33,8 @@ __all__ = [
     "validate",
     "number",
     "real",
+    "positive",
+    "non_negative",
     "flag",
     "TARGET_FORMAT",
     "split_target",
@@ -131,6 +133,29 @@ def real(name: str, value: Any, low: float = -math.inf, high: float = math.inf, 
     if not math.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value}")
     if not low <= value <= high:
+        raise ValueError(f"{name} must lie {where}, got {value}")
+    return value
+
+
+def positive(name: str, value: Any, unit: str = "", high: float = math.inf) -> float:
+    """``value`` as a float if it is a finite real number in ``(0, high]`` (``(0, inf)`` by default; see
+    :func:`number`); else a ValueError naming ``name`` and the range: ``positive("eta", -1, "rad/s")`` raises
+    ``eta must lie in (0, inf) rad/s, got -1.0``."""
+    return _from_zero(name, value, unit, high, zero=False)
+
+
+def non_negative(name: str, value: Any, unit: str = "", high: float = math.inf) -> float:
+    """``value`` as a float if it is a finite real number in ``[0, high]`` (``[0, inf)`` by default; see
+    :func:`number`); else a ValueError naming ``name`` and the range."""
+    return _from_zero(name, value, unit, high, zero=True)
+
+
+def _from_zero(name: str, value: Any, unit: str, high: float, zero: bool) -> float:
+    """:func:`positive` (``zero`` False) and :func:`non_negative` (``zero`` True)."""
+    low, top = "[" if zero else "(", f"{high:g}]" if math.isfinite(high) else "inf)"
+    where = f"in {low}0, {top}{' ' + unit if unit else ''}"
+    value = number(name, value, where)
+    if not (math.isfinite(value) and (value >= 0 if zero else value > 0) and value <= high):
         raise ValueError(f"{name} must lie {where}, got {value}")
     return value
 

@@ -46,7 +46,7 @@ def test_errors_name_the_dotted_key(text, message):
 
 
 def test_checked_scalars_refuse_what_they_would_otherwise_convert():
-    from quad_env.schema import flag, number, real
+    from quad_env.schema import flag, non_negative, number, positive, real
 
     assert real("x", 2, 0.0, 3.0) == 2.0 and isinstance(real("x", np.float32(0.5), 0.0, 1.0), float)
     assert number("x", float("inf")) == float("inf")
@@ -57,6 +57,16 @@ def test_checked_scalars_refuse_what_they_would_otherwise_convert():
         real("x", float("nan"))
     with pytest.raises(ValueError, match=r"x must lie in \[0, 3\] m, got 4.0"):
         real("x", 4, 0.0, 3.0, "m")
+    assert positive("eta", 8, "rad/s") == 8.0 and non_negative("ki", 0.0, "1/s", high=100.0) == 0.0
+    for bad in (0.0, -1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match=rf"eta must lie in \(0, inf\) rad/s, got {bad}"):
+            positive("eta", bad, "rad/s")
+    with pytest.raises(ValueError, match=r"eta must be a number in \(0, inf\), got True \(bool\)"):
+        positive("eta", True)
+    with pytest.raises(ValueError, match=r"c must lie in \(0, 10\] Hz, got 11.0"):
+        positive("c", 11, "Hz", high=10.0)
+    with pytest.raises(ValueError, match=r"t must lie in \[0, inf\) s, got -1.0"):
+        non_negative("t", -1, "s")
     assert flag("on", np.bool_(True)) is True
     with pytest.raises(ValueError, match="on must be True or False, got 'no'"):
         flag("on", "no")
