@@ -117,6 +117,7 @@ import numpy as np
 from baselines.base import Controller, split_obs
 from quad_env.core import DEFAULT_MAX_TORQUE
 from quad_env.inertia import symmetric_entries, symmetric_matrix
+from quad_env.schema import non_negative, positive
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["AdaptiveGeometric", "regressor", "theta_from_inertia", "inertia_from_theta", "project_inertia"]
@@ -184,11 +185,9 @@ class AdaptiveGeometric(Controller):
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
         for name, value in (("c", c), ("k_s", k_s), ("w0", w0)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {value}")
+            positive(name, value)
         for name, value in (("gamma", gamma), ("kappa", kappa), ("s0", s0)):
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {value}")
+            non_negative(name, value)
         if kappa * self.dt > 1.0:
             raise ValueError(f"kappa * dt must be <= 1 (a monotone identification step), got {kappa} * {self.dt}")
         steps = round(float(window) / self.dt) if np.isfinite(window) else 0

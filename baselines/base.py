@@ -42,6 +42,7 @@ import numpy as np
 
 from baselines.filters import AttitudeFilter
 from quad_env.core import DEFAULT_MAX_TORQUE, OBS_LAYOUT
+from quad_env.schema import positive
 from quad_env.wrappers import base_reset_hook
 
 __all__ = ["Controller", "ControllerBlocks", "split_obs", "scaled_inertia", "check_multipliers", "nominal_parameters"]
@@ -165,11 +166,10 @@ class Controller:
         self.max_torque = np.broadcast_to(torque, (3,) if self.rows is None else (self.rows, 3)).copy()
         if not np.all(self.max_torque > 0):
             raise ValueError(f"max_torque must be > 0 N m per axis, got {max_torque}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be finite and > 0 s, got {dt}")
+        dt = positive("dt", dt, "s")
         if self.rows is not None and attitude_filter is not None:
             raise ValueError("attitude_filter needs one nominal_inertia (3, 3), got per-env nominal parameters")
-        self.dt = float(dt)
+        self.dt = dt
         self.num_envs = 0
         self._state_parts: list[Any] = []  # per-env state objects with reset(n) and reset_envs(mask)
         self.attitude_filter = AttitudeFilter.from_options(attitude_filter, self.J, self.dt)

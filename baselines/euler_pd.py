@@ -55,6 +55,7 @@ import numpy as np
 
 from baselines.base import Controller, split_obs
 from quad_env.core import DEFAULT_MAX_TORQUE
+from quad_env.schema import positive
 from quad_env.so3 import exp
 
 REFERENCE_BRANCHES = ("principal", "small_roll")
@@ -167,11 +168,7 @@ class EulerPD(Controller):
         if reference_branch not in REFERENCE_BRANCHES:
             raise ValueError(f"reference_branch must be one of {REFERENCE_BRANCHES}, got {reference_branch!r}")
         self.reference_branch = reference_branch
-        if not (np.isfinite(eta) and eta > 0):
-            raise ValueError(f"eta must be finite and > 0 rad/s, got {eta}")
-        if not (np.isfinite(xi) and xi > 0):
-            raise ValueError(f"xi must be finite and > 0, got {xi}")
-        self.eta, self.xi = float(eta), float(xi)
+        self.eta, self.xi = positive("eta", eta, "rad/s"), positive("xi", xi)
 
     def torque(self, obs: np.ndarray) -> np.ndarray:
         o = split_obs(obs)

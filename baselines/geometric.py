@@ -38,6 +38,7 @@ import numpy as np
 from baselines import integral
 from baselines.base import Controller, scaled_inertia, split_obs
 from quad_env.core import DEFAULT_MAX_TORQUE
+from quad_env.schema import positive
 from quad_env.so3 import exp, hat, vee
 
 __all__ = ["GeometricLee", "LEE_INERTIA", "LEE_K_R", "LEE_K_OMEGA"]
@@ -83,11 +84,9 @@ class GeometricLee(Controller):
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
-        for name, value in (("k_R", k_R), ("k_Omega", k_Omega)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        k_R, k_Omega = positive("k_R", k_R), positive("k_Omega", k_Omega)
         scale = float(np.trace(self.J) / np.trace(LEE_INERTIA)) if scale_with_inertia else 1.0
-        self.k_R, self.k_Omega = float(k_R) * scale, float(k_Omega) * scale
+        self.k_R, self.k_Omega = k_R * scale, k_Omega * scale
         integral.attach(self, ki, integral_bound, observer_bandwidth, observer_bound)
 
     def torque(self, obs: np.ndarray) -> np.ndarray:

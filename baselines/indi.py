@@ -69,6 +69,7 @@ from scipy import signal
 from baselines.base import Controller, split_obs
 from baselines.pd_compensator import inertia_from_obs
 from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
+from quad_env.schema import non_negative, positive
 from quad_env.so3 import exp, hat, vee
 from quad_env.tasks import ActuatorModel
 
@@ -223,25 +224,13 @@ class INDI(Controller):
         if not isinstance(use_true_effectiveness, bool | np.bool_):
             raise ValueError(f"use_true_effectiveness must be True or False, got {use_true_effectiveness!r}")
         self.use_true_effectiveness = bool(use_true_effectiveness)
-        if isinstance(arm_to_drag, bool) or not (np.isfinite(arm_to_drag) and arm_to_drag > 0):
-            raise ValueError(f"arm_to_drag must be finite and > 0 (m / m), got {arm_to_drag!r}")
-        self.arm_to_drag = float(arm_to_drag)
-        for name, value in (("eta", eta), ("xi", xi)):
-            if isinstance(value, bool) or not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
-        if isinstance(actuator_time_constant, bool) or not (
-            np.isfinite(actuator_time_constant) and actuator_time_constant >= 0
-        ):
-            raise ValueError(f"actuator_time_constant must be finite and >= 0 s, got {actuator_time_constant!r}")
-        if isinstance(yaw_cutoff, bool) or not (np.isfinite(yaw_cutoff) and yaw_cutoff >= 0):
-            raise ValueError(f"yaw_cutoff must be finite and >= 0 Hz, got {yaw_cutoff!r}")
-        if yaw_authority is not None and (isinstance(yaw_authority, bool) or not (
-            np.isfinite(yaw_authority) and yaw_authority > 0
-        )):  # fmt: skip
-            raise ValueError(f"yaw_authority must be None or finite and > 0 N m, got {yaw_authority!r}")
-        self.eta, self.xi = float(eta), float(xi)
-        self.actuator_time_constant, self.yaw_cutoff = float(actuator_time_constant), float(yaw_cutoff)
-        self.yaw_authority = None if yaw_authority is None else float(yaw_authority)
+        self.arm_to_drag = positive("arm_to_drag", arm_to_drag, "m / m")
+        self.eta, self.xi = positive("eta", eta, "rad/s"), positive("xi", xi)
+        self.actuator_time_constant = non_negative("actuator_time_constant", actuator_time_constant, "s")
+        self.yaw_cutoff = non_negative("yaw_cutoff", yaw_cutoff, "Hz")
+        self.yaw_authority = (
+            None if yaw_authority is None else positive("yaw_authority", yaw_authority, "N m (or None)")
+        )
         lag = np.full(3, 1.0 if self.actuator_time_constant == 0 else -np.expm1(-self.dt / self.actuator_time_constant))
         if self.yaw_cutoff > 0:  # the mixer's yaw low-pass in series with the rotors' lag: the slower of the two
             lag[2] = min(lag[2], -np.expm1(-2 * np.pi * self.yaw_cutoff * self.dt))

@@ -61,6 +61,7 @@ from baselines.base import Controller, split_obs
 from baselines.integral import DisturbanceObserver
 from baselines.pd_compensator import inertia_from_obs
 from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
+from quad_env.schema import positive
 from quad_env.sim.jit import kernel
 from quad_env.so3 import hat, right_jacobian_inv
 
@@ -288,8 +289,7 @@ class MPC(Controller):
                 raise ValueError(f"{name} must be True or False, got {value!r}")
         if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or not 1 <= horizon <= 200:
             raise ValueError(f"horizon must be an integer in [1, 200] control steps, got {horizon!r}")
-        if isinstance(eta, bool) or not (np.isfinite(eta) and eta > 0):
-            raise ValueError(f"eta must be finite and > 0 rad/s, got {eta!r}")
+        positive("eta", eta, "rad/s")
         if isinstance(xi, bool) or not (np.isfinite(xi) and xi >= np.sqrt(0.5)):
             raise ValueError(f"xi must be finite and >= 1/sqrt(2) (a rate weight >= 0), got {xi!r}")
         self.horizon, self.eta, self.xi = int(horizon), float(eta), float(xi)

@@ -60,6 +60,7 @@ from baselines import integral
 from baselines.base import Controller, nominal_parameters, scaled_inertia, split_obs
 from quad_env.core import DEFAULT_MAX_TORQUE, PRIVILEGED_LAYOUT
 from quad_env.inertia import symmetric_matrix
+from quad_env.schema import positive
 from quad_env.so3 import hat, right_jacobian, right_jacobian_inv
 
 __all__ = ["PDCompensator", "gains", "linearized_closed_loop", "inertia_from_obs"]
@@ -168,11 +169,7 @@ class PDCompensator(Controller):
         attitude_filter: Mapping[str, Any] | None = None,
     ):
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, attitude_filter=attitude_filter)
-        if not (np.isfinite(eta) and eta > 0):
-            raise ValueError(f"eta must be finite and > 0 rad/s, got {eta}")
-        if not (np.isfinite(xi) and xi > 0):
-            raise ValueError(f"xi must be finite and > 0, got {xi}")
-        self.eta, self.xi = float(eta), float(xi)
+        self.eta, self.xi = positive("eta", eta, "rad/s"), positive("xi", xi)
         self.use_true_inertia = bool(use_true_inertia)
         integral.attach(self, ki, integral_bound, observer_bandwidth, observer_bound)
 

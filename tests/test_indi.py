@@ -62,10 +62,10 @@ def test_the_second_order_filter_by_hand():
         ({"filter_order": 3}, r"filter_order must be one of \(1, 2\)"),
         ({"filter_cutoff": 400.0}, r"filter_cutoff must lie in \(0, 314.2\) rad/s"),
         ({"filter_cutoff": 0.0}, "filter_cutoff must lie in"),
-        ({"eta": -1.0}, "eta must be finite and > 0"),
-        ({"actuator_time_constant": np.nan}, "actuator_time_constant must be finite and >= 0 s"),
-        ({"yaw_cutoff": -2.0}, "yaw_cutoff must be finite and >= 0 Hz"),
-        ({"yaw_authority": 0.0}, "yaw_authority must be None or finite and > 0 N m"),
+        ({"eta": -1.0}, r"eta must lie in \(0, inf\) rad/s"),
+        ({"actuator_time_constant": np.nan}, r"actuator_time_constant must lie in \[0, inf\) s"),
+        ({"yaw_cutoff": -2.0}, r"yaw_cutoff must lie in \[0, inf\) Hz"),
+        ({"yaw_authority": 0.0}, r"yaw_authority must lie in \(0, inf\) N m \(or None\)"),
     ],
 )
 def test_bad_options_raise_naming_the_field(kwargs, match):

@@ -144,7 +144,7 @@ def test_no_steady_error_under_a_constant_torque():
     [
         ({"horizon": 0}, r"horizon must be an integer in \[1, 200\]"),
         ({"horizon": 2.5}, "horizon must be an integer"),
-        ({"eta": 0.0}, "eta must be finite and > 0"),
+        ({"eta": 0.0}, r"eta must lie in \(0, inf\) rad/s"),
         ({"xi": 0.5}, r"xi must be finite and >= 1/sqrt\(2\)"),
     ],
 )
