@@ -94,10 +94,10 @@ from typing import Any
 import numpy as np
 
 from quad_env.core import OBS_LAYOUT
-from quad_env.schema import number
+from quad_env.schema import positive
 from quad_env.so3 import exp, log
 
-__all__ = ["AttitudeFilter", "FILTER_KINDS", "RATE_FILTERS", "MAX_CUTOFF", "cutoff_gain", "positive"]
+__all__ = ["AttitudeFilter", "FILTER_KINDS", "RATE_FILTERS", "MAX_CUTOFF", "cutoff_gain"]
 
 FILTER_KINDS = ("complementary",)
 """Values of ``attitude_filter["kind"]``."""
@@ -109,14 +109,6 @@ MAX_CUTOFF = 1e4
 """Largest cutoff accepted (rad/s); any cutoff above about 40 / dt already gives a per-step gain of 1."""
 
 _ZETA, _OMEGA, _ZETA_D = OBS_LAYOUT["zeta"], OBS_LAYOUT["Omega"], OBS_LAYOUT["zeta_d"]
-
-
-def positive(name: str, value: Any, high: float, unit: str) -> float:
-    """``value`` as a float in ``(0, high]``; else a ValueError naming ``name`` and the range."""
-    value = number(name, value, f"in (0, {high:g}] {unit}")
-    if not (np.isfinite(value) and 0 < value <= high):
-        raise ValueError(f"{name} must lie in (0, {high:g}] {unit}, got {value}")
-    return value
 
 
 def cutoff_gain(cutoff: float, dt: float) -> float:
@@ -146,8 +138,8 @@ class AttitudeFilter:
         self.J0 = np.asarray(J0, dtype=np.float64)
         self.J0_inv = np.linalg.inv(self.J0)
         self.dt = float(dt)
-        self.attitude_cutoff = positive("attitude_filter.attitude_cutoff", attitude_cutoff, MAX_CUTOFF, "rad/s")
-        self.rate_cutoff = positive("attitude_filter.rate_cutoff", rate_cutoff, MAX_CUTOFF, "rad/s")
+        self.attitude_cutoff = positive("attitude_filter.attitude_cutoff", attitude_cutoff, "rad/s", high=MAX_CUTOFF)
+        self.rate_cutoff = positive("attitude_filter.rate_cutoff", rate_cutoff, "rad/s", high=MAX_CUTOFF)
         if rate_filter not in RATE_FILTERS:
             raise ValueError(f"attitude_filter.rate_filter must be one of {RATE_FILTERS}, got {rate_filter!r}")
         self.rate_filter = rate_filter

@@ -108,7 +108,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.schema import number
+from quad_env.schema import non_negative, positive
 
 __all__ = ["IntegralAction", "DisturbanceObserver", "SUGGESTED_KI", "SUGGESTED_OBSERVER_BANDWIDTH", "torque_bound"]
 
@@ -136,18 +136,7 @@ def torque_bound(name: str, value: Any, max_torque: np.ndarray) -> np.ndarray:
     values = list(np.ravel(np.asarray(value, dtype=object))) if np.ndim(value) else [value] * 3
     if len(values) != 3:
         raise ValueError(f"{name} must be None, one number or three (N m per axis), got {value!r}")
-    out = np.array([number(f"{name}[{k}]", v, "in (0, inf) N m") for k, v in enumerate(values)])
-    if not np.all(np.isfinite(out) & (out > 0)):
-        raise ValueError(f"{name} must be finite and > 0 N m per axis, got {value!r}")
-    return out
-
-
-def gain(name: str, value: Any, high: float, unit: str) -> float:
-    """``value`` as a float in ``[0, high]``; else a ValueError naming ``name`` and the range."""
-    value = number(name, value, f"in [0, {high:g}] {unit}")
-    if not (np.isfinite(value) and 0 <= value <= high):
-        raise ValueError(f"{name} must lie in [0, {high:g}] {unit}, got {value}")
-    return value
+    return np.array([positive(f"{name}[{k}]", v, "N m") for k, v in enumerate(values)])
 
 
 class IntegralAction:
@@ -165,7 +154,7 @@ class IntegralAction:
     @classmethod
     def from_options(cls, ki: Any, bound: Any, max_torque: np.ndarray, dt: float) -> IntegralAction | None:
         """The integral action of a controller's ``ki`` and ``integral_bound`` keywords (None for ``ki = 0``)."""
-        ki = gain("ki", ki, 1.0 / dt, "1/s (1 / dt at most)")
+        ki = non_negative("ki", ki, "1/s (1 / dt at most)", high=1.0 / dt)
         bound = torque_bound("integral_bound", bound, max_torque)
         return cls(ki, bound, dt) if ki > 0 else None
 
@@ -219,7 +208,7 @@ class DisturbanceObserver:
     @classmethod
     def from_options(cls, bandwidth: Any, bound: Any, max_torque: np.ndarray, dt: float) -> DisturbanceObserver | None:
         """The observer of a controller's ``observer_bandwidth`` and ``observer_bound`` keywords (None for 0)."""
-        bandwidth = gain("observer_bandwidth", bandwidth, MAX_OBSERVER_BANDWIDTH, "rad/s")
+        bandwidth = non_negative("observer_bandwidth", bandwidth, "rad/s", high=MAX_OBSERVER_BANDWIDTH)
         bound = torque_bound("observer_bound", bound, max_torque)
         return cls(bandwidth, bound, dt) if bandwidth > 0 else None
 

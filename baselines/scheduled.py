@@ -80,9 +80,9 @@ from typing import Any
 import numpy as np
 
 from baselines.base import split_obs
-from baselines.filters import positive
 from baselines.pd_compensator import PDCompensator
 from quad_env.core import DEFAULT_MAX_TORQUE
+from quad_env.schema import positive
 from quad_env.so3 import exp, log
 
 __all__ = ["ScheduledPD", "NoiseEstimator", "robust_std"]
@@ -200,13 +200,13 @@ class ScheduledPD(PDCompensator):
     ):
         if "eta" in options:
             raise ValueError("ScheduledPD schedules eta: give eta_high and eta_low (rad/s), not eta")
-        eta_high = positive("eta_high", eta_high, 1e3, "rad/s")
+        eta_high = positive("eta_high", eta_high, "rad/s", high=1e3)
         super().__init__(nominal_inertia, max_torque=max_torque, dt=dt, eta=eta_high, xi=xi, **options)
         self.eta_high = eta_high
-        self.eta_low = positive("eta_low", eta_low, eta_high, "rad/s (eta_high at most)")
-        self.attitude_noise_ref = positive("attitude_noise_ref", attitude_noise_ref, 1.0, "rad")
-        self.rate_noise_ref = positive("rate_noise_ref", rate_noise_ref, 10.0, "rad/s")
-        self.noise_window = positive("noise_window", noise_window, 1e3, "s")
+        self.eta_low = positive("eta_low", eta_low, "rad/s (eta_high at most)", high=eta_high)
+        self.attitude_noise_ref = positive("attitude_noise_ref", attitude_noise_ref, "rad", high=1.0)
+        self.rate_noise_ref = positive("rate_noise_ref", rate_noise_ref, "rad/s", high=10.0)
+        self.noise_window = positive("noise_window", noise_window, "s", high=1e3)
         steps = round(self.noise_window / self.dt)
         if steps < 3:
             raise ValueError(f"noise_window must be at least 3 control steps ({3 * self.dt:g} s), got {noise_window}")

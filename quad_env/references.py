@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quad_env.schema import positive
 from quad_env.sim.references import desired_body_rates_batch, smooth_from_uniforms, sum_of_sines_batch
 
 __all__ = [
@@ -202,8 +203,7 @@ def through_pi(axis: _Vec = (1.0, 1.0, 1.0), amplitude: float = 0.4, omega: floa
         raise ValueError(f"axis must be a finite nonzero 3-vector, got {axis!r}")
     if not 0.0 < amplitude < np.pi:
         raise ValueError(f"amplitude must lie in (0, pi) rad, got {amplitude}")
-    if not 0.0 < omega < np.inf:
-        raise ValueError(f"omega must be finite and > 0 rad/s, got {omega}")
+    positive("omega", omega, "rad/s")
     u = u / norm
     return sinusoid(np.pi * u, amplitude * u, omega, 0.0, n)
 
@@ -239,10 +239,8 @@ def _random_smooth_args(
     """The checked arguments of :func:`random_smooth`: ``(n, num_terms, max_angle, max_rate, omega_lo, omega_hi,
     axis_scale (3,))``."""
     n, num_terms = _check_int("n", n), _check_int("num_terms", num_terms)
-    if not 0.0 < max_angle < np.inf:
-        raise ValueError(f"max_angle must be finite and > 0 rad, got {max_angle}")
-    if not 0.0 < max_rate < np.inf:
-        raise ValueError(f"max_rate must be finite and > 0 rad/s, got {max_rate}")
+    positive("max_angle", max_angle, "rad")
+    positive("max_rate", max_rate, "rad/s")
     lo, hi = (float(w) for w in omega_range)
     if not 0.0 <= lo <= hi < np.inf:
         raise ValueError(f"omega_range must satisfy 0 <= low <= high < inf rad/s, got {omega_range}")

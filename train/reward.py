@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium.vector import VectorEnv, VectorWrapper
 
 from quad_env.core import MAX_REWARD_WEIGHT, RewardWeights
-from quad_env.schema import real
+from quad_env.schema import positive, real
 from quad_env.sim.layout import REWARD_WEIGHTS
 from train.vector import integer
 
@@ -25,14 +25,6 @@ TRACKING_MODES = ("error", "log", "relative", "episode")
 
 EFFORT_MODES = ("action", "residual", "none")
 """The forms of :class:`TrainingReward`'s ``effort`` term."""
-
-
-def _positive(name: str, value: Any, high: float) -> float:
-    """``value`` as a float in ``(0, high]``: :func:`quad_env.schema.real` on ``[0, high]``, and not 0."""
-    x = real(name, value, 0.0, high)
-    if x == 0.0:
-        raise ValueError(f"{name} must lie in (0, {high:g}], got {x}")
-    return x
 
 
 def _residual_scale(env: Any) -> float:
@@ -138,10 +130,10 @@ class TrainingReward(VectorWrapper):
                 raise ValueError("dt must be given: env.unwrapped has no core with control_dt")
             dt = core.control_dt
         self.tracking = tracking
-        self.e0 = _positive("e0", e0, 2.0)
+        self.e0 = positive("e0", e0, high=2.0)
         self.effort = effort
-        self.scale = _residual_scale(env) if scale is None else _positive("scale", scale, 1e3)
-        self.dt = _positive("dt", dt, 1e3)
+        self.scale = _residual_scale(env) if scale is None else positive("scale", scale, high=1e3)
+        self.dt = positive("dt", dt, "s", high=1e3)
         self.weights = weights
         self.effort_weight = (
             weights.effort if effort_weight is None else real("effort_weight", effort_weight, 0.0, MAX_REWARD_WEIGHT)
