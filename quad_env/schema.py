@@ -33,11 +33,14 @@ __all__ = [
     "validate",
     "number",
     "real",
+    "positive",
+    "non_negative",
     "flag",
     "TARGET_FORMAT",
     "split_target",
     "unknown_names",
     "resolve_target",
+    "build_from_env",
 ]
 
 
@@ -130,6 +133,29 @@ def real(name: str, value: Any, low: float = -math.inf, high: float = math.inf, 
     if not math.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value}")
     if not low <= value <= high:
+        raise ValueError(f"{name} must lie {where}, got {value}")
+    return value
+
+
+def positive(name: str, value: Any, unit: str = "", high: float = math.inf) -> float:
+    """``value`` as a float if it is a finite real number in ``(0, high]`` (``(0, inf)`` by default; see
+    :func:`number`); else a ValueError naming ``name`` and the range: ``positive("eta", -1, "rad/s")`` raises
+    ``eta must lie in (0, inf) rad/s, got -1.0``."""
+    return _from_zero(name, value, unit, high, zero=False)
+
+
+def non_negative(name: str, value: Any, unit: str = "", high: float = math.inf) -> float:
+    """``value`` as a float if it is a finite real number in ``[0, high]`` (``[0, inf)`` by default; see
+    :func:`number`); else a ValueError naming ``name`` and the range."""
+    return _from_zero(name, value, unit, high, zero=True)
+
+
+def _from_zero(name: str, value: Any, unit: str, high: float, zero: bool) -> float:
+    """:func:`positive` (``zero`` False) and :func:`non_negative` (``zero`` True)."""
+    low, top = "[" if zero else "(", f"{high:g}]" if math.isfinite(high) else "inf)"
+    where = f"in {low}0, {top}{' ' + unit if unit else ''}"
+    value = number(name, value, where)
+    if not (math.isfinite(value) and (value >= 0 if zero else value > 0) and value <= high):
         raise ValueError(f"{name} must lie {where}, got {value}")
     return value
 
@@ -239,3 +265,14 @@ def resolve_target(target: str) -> Any:
             raise ValueError(unknown_names("attribute", [attr], names, valid_are))
         obj = getattr(obj, part)
     return obj
+
+
+def build_from_env(obj: Any, env: Any, kwargs: Mapping[str, Any] | None = None) -> Any:
+    """The policy that ``obj`` (e.g. what :func:`resolve_target` returned) builds for ``env``: an object with
+    ``from_env`` (a ``baselines`` controller class) is built by ``obj.from_env(env, **kwargs)``, else ``obj`` is a
+    factory, called ``obj(env, **kwargs)``. The one rule of the leaderboard's entrants
+    (:func:`quad_env.benchmark.prepare`) and the residual's base (:func:`quad_env.wrappers.make_base`)."""
+    kwargs = dict(kwargs or {})
+    if hasattr(obj, "from_env"):
+        return obj.from_env(env, **kwargs)
+    return obj(env, **kwargs)
