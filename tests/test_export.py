@@ -183,7 +183,7 @@ def _formats(source, tmp: Path) -> list[Path]:
 
 @pytest.mark.parametrize("name", ["pd_observer_tuned", "pd_integral_tuned", "pd_paper"])
 def test_classical_export_equals_its_controller(name, tmp_path):
-    entrant = next(e for e in SUITE.entrants if e.name == name)
+    entrant = SUITE.entrant(name)
     prepared = prepare(entrant, effective_kwargs(entrant, SUITE.directory))
     gaps = closed_loop_gap(prepared.make, _formats(from_entrant(name, "v3"), tmp_path))
     assert set(gaps) == {t.name for t in SUITE.tasks}
@@ -267,7 +267,7 @@ def test_the_random_actor_moves_the_action(structured_run):
         base = from_entrant("pd_observer_tuned", "v3")
         assert base.base == from_run(structured_run / "model.zip").base
         obs, _ = env.reset(seed=SUITE.task_seed(task))
-        entrant = next(e for e in SUITE.entrants if e.name == "pd_observer_tuned")
+        entrant = SUITE.entrant("pd_observer_tuned")
         reference = prepare(entrant, effective_kwargs(entrant, SUITE.directory)).make(env)
         gap = float(np.abs(policy.predict(obs)[0] - reference.predict(obs)[0]).max())
     finally:
@@ -367,7 +367,7 @@ def test_c_source_builds_with_a_strict_compiler_and_runs_standalone(tmp_path):
     from baselines.pd_compensator import PDCompensator
     from quad_env.inertia import J0
 
-    entrant = next(e for e in SUITE.entrants if e.name == "pd_observer_tuned")
+    entrant = SUITE.entrant("pd_observer_tuned")
     controller = PDCompensator(J0, max_torque=2.0, dt=0.01, **effective_kwargs(entrant, SUITE.directory))
     for k in range(3):
         obs = np.zeros((1, 15), np.float32)
@@ -394,7 +394,7 @@ def test_unexported_controllers_say_why(name, match):
 
 def test_cli_errors_are_one_line(tmp_path, capsys):
     assert export_main(["--entrant", "no_such", "--format", "onnx", "--out", str(tmp_path)]) == 2
-    assert "no entrant 'no_such'" in capsys.readouterr().err
+    assert "'no_such' is not an entrant of suite" in capsys.readouterr().err
     assert export_main([str(tmp_path / "missing"), "--format", "c", "--out", str(tmp_path)]) == 2
     with pytest.raises(SystemExit):
         export_main(["--format", "onnx", "--out", str(tmp_path)])  # neither a run nor an entrant

@@ -706,7 +706,7 @@ def _evaluate_run(run_dir: Path):
         return "quad_env.leaderboard not available"
     suite = leaderboard.load_suite()
     tasks = [t for t in suite.tasks if t.name == "nominal"]
-    reference = next(e for e in suite.entrants if e.name == suite.reference)
+    reference = suite.entrant(suite.reference)
     model = leaderboard.model_entrant(run_dir)
     doc, errors = leaderboard.evaluate(suite, [reference, model], tasks, episodes=4, note=lambda _: None)
     assert not errors

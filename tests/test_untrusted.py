@@ -411,7 +411,8 @@ def test_a_policy_json_naming_any_callable_is_refused_and_the_run_survives(run):
     try:
         model_entrant(run)
     except ValueError as err:  # (a ValueError, naming the allowed values)
-        assert "is not a known model loader; allowed: train.common:load_policy, train.export:load_export (the project's" in str(err)
+        allowed = ", ".join(sorted(entrants.PROJECT_LOADERS))
+        assert f"is not a known model loader; allowed: {allowed} (the project's" in str(err)
         assert "'quad_env.loaders'" in str(err)
     forged = entrants.ModelEntrant(name="x", policy="shutil:rmtree", model=str(run), run_dir=str(run))
     with pytest.raises(LeaderboardError, match=r"loader: 'shutil:rmtree' is not a known model loader"):

@@ -81,7 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = Path(tmp)
         if args.entrant:
             source = from_entrant(args.entrant, args.suite)
-            entrant = next(e for e in suite.entrants if e.name == args.entrant)
+            entrant = suite.entrant(args.entrant)
             python = prepare(entrant, effective_kwargs(entrant, suite.directory)).make(env)
         else:
             source = from_run(args.run)

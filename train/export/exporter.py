@@ -146,12 +146,7 @@ def from_entrant(name: str, suite: str = "v3") -> Source:
     from quad_env.core import OBS_LAYOUT
 
     spec = load_suite(suite)
-    found = [e for e in spec.entrants if e.name == name]
-    if not found:
-        raise ExportError(
-            f"suite {suite!r} has no entrant {name!r}; entrants: {', '.join(e.name for e in spec.entrants)}"
-        )
-    entrant = found[0]
+    entrant = spec.entrant(name)
     kwargs = effective_kwargs(entrant, spec.directory)
     if kwargs is None:
         raise ExportError(f"entrant {name!r}: its kwargs_file {entrant.kwargs_file} does not exist")
