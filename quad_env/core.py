@@ -137,10 +137,17 @@ step_info.__doc__ = """step_info(out, torques, flags) -> dict: the info of a ste
 env's values."""
 
 
-def _queue_slots(task: Task) -> int:
-    """Slots of the latency queue for ``task``: one more than its largest latency (each physics step writes its
-    command in before it takes out the one of ``latency`` steps before), none without latency."""
-    return task.max_latency + 1 if task.max_latency > 0 else 0
+def latency_steps(latency_ms: Any, physics_dt: float) -> np.ndarray:
+    """A latency in ms (``quad_env.tasks.Task.latency``, scalar or per env) as physics steps of ``physics_dt`` s:
+    the nearest whole number (exact at the default 1 ms step)."""
+    return np.rint(np.asarray(latency_ms, dtype=np.float64) * 1e-3 / physics_dt)
+
+
+def _queue_slots(task: Task, physics_dt: float) -> int:
+    """Slots of the latency queue for ``task``: one more than its largest latency in physics steps (each physics
+    step writes its command in before it takes out the one of ``latency`` steps before), none without latency."""
+    steps = int(latency_steps(task.max_latency, physics_dt))
+    return steps + 1 if steps > 0 else 0
 
 
 _OUT_ROWS, _TORQUE_ROWS, _FLAG_ROWS = len(STEP_OUT), len(TORQUES), len(FLAGS)
@@ -259,7 +266,7 @@ class TrackingCore:
         self.noise_rngs: list[np.random.Generator | None] = [None] * n
         self.noise_chunk = np.zeros((n, NOISE_CHUNK, 6))
         self.noise_pos = np.zeros(n, dtype=np.int64)
-        self.command_queue = np.zeros((_queue_slots(self.task), n, 3))
+        self.command_queue = np.zeros((_queue_slots(self.task, self.physics_dt), n, 3))
         self.queue_head = 0
         self.has_liquid = np.zeros(n, dtype=np.bool_)
         self._event_time = np.full((len(EVENTS), n), np.inf)  # as drawn at the reset (the state's may be cleared)
@@ -296,8 +303,8 @@ class TrackingCore:
     def set_task(self, task: Task) -> None:
         """Use ``task`` for every episode sampled from now on; the nominal inertia follows the task."""
         check_task(task, self.max_error_angle)
-        if hasattr(self, "command_queue") and self.command_queue.shape[0] != _queue_slots(task):
-            self.command_queue = np.zeros((_queue_slots(task), self.num_envs, 3))
+        if hasattr(self, "command_queue") and self.command_queue.shape[0] != _queue_slots(task, self.physics_dt):
+            self.command_queue = np.zeros((_queue_slots(task, self.physics_dt), self.num_envs, 3))
             self.queue_head = 0
         self.task = task
         self.nominal_inertia = task.nominal_inertia
@@ -335,7 +342,7 @@ class TrackingCore:
             max_rate=self.max_rate,
             max_error_angle=self._max_error_angle,
         )
-        self._lean = step.is_lean(self._config, _queue_slots(task))
+        self._lean = step.is_lean(self._config, _queue_slots(task, self.physics_dt))
         self._step_args: tuple | None = None  # rebuilt on the next step (arrays are assigned only here and in init)
 
     def _obs_bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -391,7 +398,7 @@ class TrackingCore:
         self.disturbance[sel] = episodes.disturbance
         self.sensor_bias[sel] = episodes.sensor_bias
         self.noise_std[sel] = episodes.noise_std
-        self.latency[sel] = episodes.latency
+        self.latency[sel] = latency_steps(episodes.latency, self.physics_dt)
         self.lag_decay[sel] = np.exp(-self.physics_dt / episodes.lag)
         for i, seed in zip(idx, episodes.noise_seed, strict=True):
             self.noise_rngs[i] = None if seed is None else np.random.default_rng(seed)

@@ -666,7 +666,7 @@ class Episode:
     payload_time: float  # s, the payload change (PayloadDist.change); inf: none
     J_after: np.ndarray  # (3, 3) kg m^2, J_static from the payload change on
     noise_std: np.ndarray  # (2,) white noise standard deviations of the attitude (rad) and rate (rad/s)
-    latency: int  # physics steps between a command and its effect
+    latency: int  # ms between a command and its effect
     lag: float  # s, the rotors' time constant (ActuatorModel.time_constant)
 
     def __getitem__(self, i: int) -> Episode:
@@ -696,7 +696,8 @@ class Task:
     actuator: ActuatorModel = field(default_factory=ActuatorModel)
     noise: SensorNoise = field(default_factory=SensorNoise)
     disturbance: Disturbance = field(default_factory=Disturbance)
-    latency: int | tuple[int, int] = 0  # physics steps between a command and its effect; a range: drawn per episode
+    # ms between a command and its effect (a range: drawn per episode); the core rounds it to its physics steps
+    latency: int | tuple[int, int] = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -723,13 +724,13 @@ class Task:
             and all(isinstance(v, int | np.integer) and not isinstance(v, bool) and 0 <= v <= 100 for v in values)
         ):  # fmt: skip
             raise ValueError(
-                f"latency must be an integer in [0, 100] physics steps, or a range (low, high) of them, got {latency!r}"
+                f"latency must be an integer in [0, 100] ms, or a range (low, high) of them, got {latency!r}"
             )
         object.__setattr__(self, "latency", (int(values[0]), int(values[1])) if pair else int(latency))
 
     @property
     def max_latency(self) -> int:
-        """The largest latency (physics steps) an episode of this task may have."""
+        """The largest latency (ms) an episode of this task may have."""
         return int(_bounds(self.latency)[1])
 
     @property

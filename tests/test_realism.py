@@ -380,6 +380,20 @@ def test_each_episode_has_its_own_latency():
         np.testing.assert_allclose(applied[:, i], expected, atol=1e-15)
 
 
+@pytest.mark.parametrize("physics_dt", [1e-3, 2e-3, 4e-3])
+def test_a_latency_is_a_time_whatever_the_physics_step(physics_dt):
+    """The task's latency is in ms: 4 ms is 4, 2 or 1 physics steps of 1, 2 or 4 ms, so a command takes effect 4 ms
+    after it is issued at each of them."""
+    env = QuadSO3TrackVectorEnv(num_envs=2, task=_task(latency=4), physics_dt=physics_dt, control_dt=physics_dt)
+    env.reset(seed=1)
+    delay = round(4e-3 / physics_dt)
+    assert set(env.core.latency.astype(int)) == {delay} and env.core.command_queue.shape[0] == delay + 1
+    commands = np.random.default_rng(5).uniform(-0.5, 0.5, size=(12, 2, 3))
+    applied = np.array([env.step(c)[4]["torque"] for c in commands])
+    expected = np.concatenate((np.zeros((delay, 2, 3)), commands[: 12 - delay])) * 2.0
+    np.testing.assert_allclose(applied, expected, atol=1e-15)
+
+
 def test_each_episode_has_its_own_noise_level_and_rotor_lag():
     """The measured rates' white noise has each episode's standard deviation; each episode's rotors follow a step
     of the command with their own time constant."""

@@ -136,7 +136,7 @@ STATE = fields(
         ("rotor_speed", (4,)),  # rad/s, actuator model state
         ("yaw_torque", ()),  # N m, the low-passed yaw torque command the mixer allocates (ACTUATOR.yaw_decay)
         ("lag_decay", ()),  # the rotors' first-order lag: decay per physics step, exp(-h / time_constant)
-        ("latency", ()),  # physics steps between a command and its effect (a whole number; < the queue's length)
+        ("latency", ()),  # physics steps between a command and its effect (whole; < the queue's length; from ms)
         ("fault_time", ()),  # s, from when the rotors have rotor_efficiency (inf: never)
         ("rotor_efficiency", (4,)),  # the rotors' efficiencies (thrust and drag per squared speed) after the fault
         ("payload_time", ()),  # s, the payload changes at the first control step from then on (inf: never)
