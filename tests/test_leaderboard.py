@@ -241,9 +241,30 @@ def test_every_problem_of_a_suite_is_reported_at_once(tmp_path):
 def test_yaml_12_floats_in_a_suite(tmp_path):
     """``1e-3`` is a float (YAML 1.2), not the string PyYAML's YAML 1.1 resolver makes of it."""
     path = tmp_path / "s.yaml"
-    text = write_suite(tmp_path / "ok.yaml").read_text().replace("max_torque: 1.0", "physics_dt: 1e-3")
+    text = write_suite(tmp_path / "ok.yaml").read_text().replace("max_torque: 1.0", "control_dt: 1e-2")
     path.write_text(text)
-    assert benchmark.load_suite(path).tasks[2].env == {"physics_dt": 1e-3}
+    assert benchmark.load_suite(path).tasks[2].env == {"control_dt": 1e-2}
+
+
+def test_the_physics_step_is_the_suites(tmp_path):
+    """One physics step for every task: the suite's (its envs use it), in the digest only when not the default;
+    a task may not set its own, and every task's control step must be a whole number of it."""
+    default = benchmark.load_suite(write_suite(tmp_path / "a.yaml"))
+    declared = benchmark.load_suite(write_suite(tmp_path / "b.yaml", physics_dt=0.001))
+    coarse = benchmark.load_suite(write_suite(tmp_path / "c.yaml", physics_dt=0.002))
+    assert default.physics_dt == declared.physics_dt == 0.001 and default.digest() == declared.digest()
+    assert coarse.digest() != default.digest()
+    env = benchmark.task_env(coarse, coarse.tasks[0], False, 2)
+    try:
+        assert env.core.physics_dt == 0.002 and env.core.n_substeps == 5
+    finally:
+        env.close()
+    suite = copy.deepcopy(TINY)
+    suite["tasks"][0]["env"] = {"physics_dt": 0.002}
+    with pytest.raises(ValueError, match=r"tasks\[0\]\.env: physics_dt is the suite's"):
+        benchmark.parse_suite(suite)
+    with pytest.raises(ValueError, match=r"task '\w+' with the suite's physics_dt 0.003 s: control_dt must be a whole"):
+        benchmark.load_suite(write_suite(tmp_path / "d.yaml", physics_dt=0.003))
 
 
 def test_duplicate_yaml_key_is_an_error(tmp_path):

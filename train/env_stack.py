@@ -51,6 +51,7 @@ def make_native_env(
         kwargs.update(task=task.task, **task.env)
         suite = config.env.loaded_suite()
         kwargs.setdefault("max_episode_steps", suite.episode_steps)
+        kwargs.setdefault("physics_dt", suite.physics_dt)
     if privileged:
         kwargs["privileged"] = True
     return gym.make_vec(

@@ -22,12 +22,13 @@ __all__ = ["task_env", "evaluate_pair", "evaluate_together", "evaluate_rebuilt"]
 
 
 def task_env(suite: Suite, task: TaskSpec, privileged: bool, episodes: int) -> QuadSO3TrackVectorEnv:
-    """The vector env of a suite task as every entrant flies it: ``episodes`` envs, the suite's episode length, the
-    task's env kwargs, the privileged observation if ``privileged``."""
+    """The vector env of a suite task as every entrant flies it: ``episodes`` envs, the suite's episode length and
+    physics step, the task's env kwargs, the privileged observation if ``privileged``."""
     return QuadSO3TrackVectorEnv(
         num_envs=episodes,
         task=task.task,
         max_episode_steps=suite.episode_steps,
+        physics_dt=suite.physics_dt,
         privileged=privileged,
         **task.env,
     )

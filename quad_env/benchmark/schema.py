@@ -2,14 +2,14 @@
 
 A suite file (YAML, read by :func:`load_suite`) has ``version`` (a string), ``suite`` (its name), ``description``,
 ``episode_steps``, ``episodes`` (per task), ``transient`` (s), ``heldout_seed``, ``tasks``, ``entrants``,
-``reference`` (the entrant that normalizes the scores) and optionally ``oracle`` (:class:`OracleSpec`). A task is
-``name``, ``task`` (what
-:func:`quad_env.tasks.get_task` takes: a preset name, or a mapping with ``preset`` plus overrides), optional ``env``
-(keyword arguments of :class:`~quad_env.core.TrackingCore`) and ``description``. An entrant is ``name``, ``policy``
-(``"module:attr"``), ``kwargs``, optional ``kwargs_file`` (a YAML mapping laid over ``kwargs``; a relative path is
-relative to the suite file's directory), ``privileged`` and ``description``. Unknown keys anywhere are errors, types
-are strict, and every error names its key by dotted path (``tasks[2].env``), as :func:`quad_env.schema.validate`
-reports them.
+``reference`` (the entrant that normalizes the scores) and optionally ``physics_dt`` (s, every task env's physics
+step; default the env's 1 ms, in the digest only when another) and ``oracle`` (:class:`OracleSpec`). A task is
+``name``, ``task`` (what :func:`quad_env.tasks.get_task` takes: a preset name, or a mapping with ``preset`` plus
+overrides), optional ``env`` (keyword arguments of :class:`~quad_env.core.TrackingCore` but ``physics_dt``, the
+suite's) and ``description``. An entrant is ``name``, ``policy`` (``"module:attr"``), ``kwargs``, optional
+``kwargs_file`` (a YAML mapping laid over ``kwargs``; a relative path is relative to the suite file's
+directory), ``privileged`` and ``description``. Unknown keys anywhere are errors, types are strict, and every error
+names its key by dotted path (``tasks[2].env``), as :func:`quad_env.schema.validate` reports them.
 
 Seeds: task ``k`` (0-based, in suite order) is reset with ``heldout_seed + SEED_STRIDE k``, so env ``i`` of its
 batch gets ``heldout_seed + SEED_STRIDE k + i``; every one of them is a held-out seed (:mod:`quad_env.seeds`).
@@ -76,7 +76,9 @@ LeaderboardError = ConfigError
 """A problem with the suite, the command line or the output directory, reported without a traceback; suite
 validation raises the same class (:func:`quad_env.schema.validate`), so one ``except`` catches every such error."""
 
-_RESERVED_ENV_KEYS = ("num_envs", "task", "privileged", "max_episode_steps")  # set by the leaderboard itself
+_RESERVED_ENV_KEYS = ("num_envs", "task", "privileged", "max_episode_steps", "physics_dt")  # set by the leaderboard
+DEFAULT_PHYSICS_DT: float = default_options()["physics_dt"]
+"""s, a suite's physics step unless it declares another (the env's default; not in the digest when it is this)."""
 
 
 def _problem(text: str) -> PydanticCustomError:
@@ -182,6 +184,8 @@ class TaskSpec(StrictModel):
     @pydantic.field_validator("env")
     @classmethod
     def _known_env_keys(cls, env: dict[str, Any]) -> dict[str, Any]:
+        if "physics_dt" in env:
+            raise _problem("physics_dt is the suite's, one for every task: set it at the suite's top level")
         valid = _valid_env_keys()
         unknown = [k for k in env if k not in valid]
         if unknown:
@@ -319,6 +323,8 @@ class Suite(StrictModel):
     episode_steps: Annotated[int, pydantic.Field(ge=1)]  # control steps per episode
     episodes: Annotated[int, pydantic.Field(ge=1, le=SEED_STRIDE)]  # per task, one vector env batch
     heldout_seed: int
+    # s, the physics step of every task's env (the simulator's fidelity: RKMK4 substeps of this length)
+    physics_dt: Annotated[float, pydantic.Field(gt=0, le=0.01, allow_inf_nan=False)] = DEFAULT_PHYSICS_DT
     tasks: Annotated[list[TaskSpec], pydantic.Field(min_length=1)]
     transient: Annotated[float, pydantic.Field(allow_inf_nan=False)]  # s: IAE splits into transient and tracking
     entrants: Annotated[list[Entrant], pydantic.Field(min_length=1)]
@@ -363,6 +369,12 @@ class Suite(StrictModel):
         _unique([t.name for t in tasks], "task")
         for k, t in enumerate(tasks):
             t._index = k
+        physics_dt = info.data.get("physics_dt", DEFAULT_PHYSICS_DT)
+        for t in tasks:
+            try:
+                check_options(**{**default_options(), **t.env, "physics_dt": physics_dt})
+            except ValueError as err:
+                raise _problem(f"task {t.name!r} with the suite's physics_dt {physics_dt:g} s: {err}") from None
         if "episode_steps" in info.data:
             for t in tasks:
                 length = info.data["episode_steps"] * t.control_dt
@@ -425,14 +437,17 @@ class Suite(StrictModel):
 
     def digest(self) -> str:
         """Hash of what makes results comparable: the resolved tasks (``repr`` of each ``Task``, so a preset
-        edited in code counts), their env kwargs, the episode length, transient and seeds."""
-        content = {
+        edited in code counts), their env kwargs, the episode length, transient and seeds, and the physics step when
+        it is not :data:`DEFAULT_PHYSICS_DT`."""
+        content: dict[str, Any] = {
             "episode_steps": self.episode_steps,
             "transient": self.transient,
             "heldout_seed": self.heldout_seed,
             "seed_stride": SEED_STRIDE,
             "tasks": [[t.name, t.index, repr(get_task(t.task)), t.env] for t in self.tasks],
         }
+        if self.physics_dt != DEFAULT_PHYSICS_DT:
+            content["physics_dt"] = self.physics_dt
         text = json.dumps(content, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

@@ -20,6 +20,7 @@ ranked: true
 # --- Episodes --------------------------------------------------------------------------------------------------------
 episode_steps: 1000  # control steps per episode: 10 s at the default 10 ms control step (10 physics steps of 1 ms)
 episodes: 32  # episodes per task, one QuadSO3TrackVectorEnv batch; --episodes N gives a smaller run (never merged)
+physics_dt: 0.001  # s, every task's physics step: RKMK4 substeps of 1 ms (the env's default; a suite's own choice)
 transient: 1.0  # s. The IAE is split into a transient part (the first second after the reset and the first second
                 # after each event within the episode) and a tracking part (the rest)
 
