@@ -9,7 +9,10 @@ seconds; the two single envs take five turns each, alternating, so that a slow s
 alike. ``--cold-start`` also times, in a fresh interpreter with an empty numba cache, the first import,
 ``gymnasium.make``, reset and step. Last, each controller's cost: env steps/s and microseconds per env step of one
 control step of a suite entrant (every entrant of ``--suite`` by default, ``--controllers NAME ...`` for some,
-``--controllers`` alone for none) on a batch of ``--batch`` observations, the env not stepping.
+``--controllers`` alone for none) on a batch of ``--batch`` observations, the env not stepping. ``--physics-dt``
+sets the vector env's physics step (default 1 ms). ``--fidelity [TASK ...]`` adds what a coarser physics step
+changes (:func:`fidelity`): for steps of 1, 2, 5 and 10 ms, the attitude difference from the 1 ms run of the same
+episodes under a controller, the change of their IAE, and the vector env's speed.
 """
 
 from __future__ import annotations
@@ -28,10 +31,15 @@ import numpy as np
 
 import quad_env  # noqa: F401  (registers the environments)
 from quad_env import dynamics, inertia, so3
-from quad_env.core import DEFAULT_MAX_TORQUE
+from quad_env.core import DEFAULT_MAX_TORQUE, default_options
 from quad_env.sim import layout
 from quad_env.tasks import PRESETS
 from quad_env.vector_env import QuadSO3TrackVectorEnv
+
+PHYSICS_DT: float = default_options()["physics_dt"]
+FIDELITY_STEPS = (1e-3, 2e-3, 5e-3, 1e-2)
+"""s, the physics steps of ``--fidelity``; the first, the env's default, is the reference."""
+FIDELITY_TASKS = ("nominal", "payload", "liquid", "full", "realistic", "real")
 
 
 def _calls(run: Callable[[int], None], seconds: float) -> int:
@@ -81,8 +89,8 @@ def single_env(env_id: str) -> Callable[[int], None]:
     return run
 
 
-def vector_env(num_envs: int, seconds: float, task: str = "full") -> float:
-    env = QuadSO3TrackVectorEnv(num_envs=num_envs, task=task, max_episode_steps=1000)
+def vector_env(num_envs: int, seconds: float, task: str = "full", physics_dt: float = PHYSICS_DT) -> float:
+    env = QuadSO3TrackVectorEnv(num_envs=num_envs, task=task, max_episode_steps=1000, physics_dt=physics_dt)
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-0.05, 0.05, size=(num_envs, 3)).astype(np.float32)
 
@@ -160,6 +168,50 @@ def controller_cost(entrant: str, suite: str, num_envs: int, seconds: float) -> 
     return _rate(run, num_envs, seconds), found.policy
 
 
+def fidelity(task: str, physics_dts: tuple[float, ...], entrant: str, suite: str, episodes: int = 16,
+             steps: int = 1000) -> list[dict[str, float]]:  # fmt: skip
+    """What a coarser physics step changes: the same ``episodes`` (seed 0) of ``task``, ``steps`` control steps
+    each, flown by a suite entrant at each of ``physics_dts`` (the first is the reference). Per step size: the
+    largest and the mean attitude difference from the reference run at the control steps (rad, the geodesic angle
+    between the two ``R``), and the mean of ``|IAE / IAE_reference - 1|`` over the episodes (IAE of the error
+    function, eq 69), counted while both runs' episodes last."""
+    from quad_env.benchmark import effective_kwargs, load_suite, prepare
+    from quad_env.metrics import geodesic_angle
+
+    s = load_suite(suite)
+    found = s.entrant(entrant)
+    runs = []
+    for dt in physics_dts:
+        env = QuadSO3TrackVectorEnv(num_envs=episodes, task=task, max_episode_steps=steps, physics_dt=dt)
+        try:
+            policy = prepare(found, effective_kwargs(found, s.directory)).make(env)
+            obs, _ = env.reset(seed=0)
+            R, e, alive = [], [], np.ones(episodes, bool)
+            start = np.ones(episodes, bool)
+            for _ in range(steps):
+                action, _ = policy.predict(obs, episode_start=start)
+                obs, _, terminated, truncated, info = env.step(action)
+                start = np.zeros(episodes, bool)
+                R.append(env.core.R.copy())
+                e.append(np.where(alive, info["error_function"], 0.0))
+                alive &= ~terminated  # (every episode is truncated at its last step)
+            runs.append((np.array(R), np.array(e), alive.copy(), float(env.core.control_dt)))
+        finally:
+            env.close()
+    R_ref, e_ref, alive_ref, control_dt = runs[0]
+    rows = []
+    for dt, (R, e, alive, _) in zip(physics_dts, runs, strict=True):
+        angle = geodesic_angle(R_ref, R)  # (steps, episodes)
+        iae, iae_ref = e.sum(axis=0) * control_dt, e_ref.sum(axis=0) * control_dt
+        both = alive & alive_ref
+        change = np.abs(iae[both] / iae_ref[both] - 1)
+        rows.append({"physics_dt": dt, "max_angle": float(angle[:, both].max(initial=0.0)),
+                     "mean_angle": float(angle[:, both].mean()) if both.any() else float("nan"),
+                     "iae_change": float(change.mean()) if both.any() else float("nan"),
+                     "terminated": int(episodes - alive.sum())})  # fmt: skip
+    return rows
+
+
 _COLD_START = """
 import time
 t0 = time.perf_counter()
@@ -198,10 +250,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--batch", type=int, default=32, help="envs per control step of --controllers (default: 32, a task's batch)"
     )
+    parser.add_argument("--physics-dt", type=float, default=PHYSICS_DT,
+                        help="the vector env's physics step, s (default: %(default)s)")  # fmt: skip
+    parser.add_argument("--fidelity", nargs="*", default=None, metavar="TASK",
+                        help="also the attitude error and IAE change against the 1 ms physics step, and the speed, for "
+                             f"physics steps of {', '.join(f'{1e3 * d:g}' for d in FIDELITY_STEPS)} ms, flown by "
+                             f"--fidelity-controller (tasks: default {' '.join(FIDELITY_TASKS)})")  # fmt: skip
+    parser.add_argument("--fidelity-controller", default="pd_paper", help="the entrant of --suite that flies them")
     args = parser.parse_args(argv)
     if args.seconds <= 0 or any(s < 1 for s in args.sizes) or args.batch < 1:
         parser.error("--seconds must be > 0 and every --sizes entry and --batch >= 1")
-    unknown = [t for t in args.tasks if t not in PRESETS]
+    fidelity_tasks = None if args.fidelity is None else (args.fidelity or list(FIDELITY_TASKS))
+    unknown = [t for t in [*args.tasks, *(fidelity_tasks or [])] if t not in PRESETS]
     if unknown:
         parser.error(f"unknown task {unknown[0]!r}; presets: {', '.join(PRESETS)}")
 
@@ -217,17 +277,31 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'single env, gymnasium.make':<44} {'steps/s':>12}")
     print(f"  {'Pendulum-v1':<42} {pendulum:12,.0f}")
     print(f"  {'QuadSO3Track-v0 (10 physics steps each)':<42} {ours:12,.0f}   ({ours / pendulum:.3f} x Pendulum)")
+    substeps = round(QuadSO3TrackVectorEnv(num_envs=1, physics_dt=args.physics_dt).core.n_substeps)
     for task in args.tasks:
-        print(f"{'vector env, task ' + task:<44} {'env steps/s':>12} {'physics steps/s':>16}")
+        what = f"vector env, task {task}" + (f", {1e3 * args.physics_dt:g} ms" if args.physics_dt != PHYSICS_DT else "")
+        print(f"{what:<44} {'env steps/s':>12} {'physics steps/s':>16}")
         for n in args.sizes:
-            rate = vector_env(n, args.seconds, task)
-            print(f"  {'N = ' + str(n):<42} {rate:12,.0f} {10 * rate:16,.0f}")
+            rate = vector_env(n, args.seconds, task, args.physics_dt)
+            print(f"  {'N = ' + str(n):<42} {rate:12,.0f} {substeps * rate:16,.0f}")
     print(f"{'physics core, dynamics.advance':<44} {'':>12} {'physics steps/s':>16}")
     for n in args.sizes:
         print(f"  {'N = ' + str(n):<42} {'':>12} {physics_core(n, args.seconds):16,.0f}")
     print(f"{'physics step alone, dynamics.step':<44} {'':>12} {'physics steps/s':>16}")
     for n in args.sizes:
         print(f"  {'N = ' + str(n):<42} {'':>12} {physics_step(n, args.seconds):16,.0f}")
+    if fidelity_tasks:
+        n = max(args.sizes)
+        print(f"fidelity: {args.fidelity_controller} on 16 episodes of 10 s (seed 0), against the 1 ms physics step; "
+              f"speed: vector env, N = {n}")  # fmt: skip
+        print(f"  {'task':<10} {'physics step':>12} {'max angle':>10} {'mean angle':>11} {'|IAE change|':>13} "
+              f"{'env steps/s':>12}")  # fmt: skip
+        for task in fidelity_tasks:
+            for row in fidelity(task, FIDELITY_STEPS, args.fidelity_controller, args.suite):
+                rate = vector_env(n, args.seconds, task, row["physics_dt"])
+                print(f"  {task:<10} {1e3 * row['physics_dt']:>9g} ms {np.degrees(row['max_angle']):>8.3g} deg "
+                      f"{np.degrees(row['mean_angle']):>7.3g} deg {100 * row['iae_change']:>11.3g} % {rate:12,.0f}"
+                      + (f"   ({row['terminated']} episodes ended early)" if row["terminated"] else ""))  # fmt: skip
     if args.controllers is None:
         from quad_env.benchmark import load_suite
 

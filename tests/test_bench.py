@@ -25,3 +25,23 @@ def test_bench_rejects_bad_arguments(argv, capsys):
     with pytest.raises(SystemExit):
         bench.main(argv)
     assert "error" in capsys.readouterr().err
+
+
+def test_fidelity_compares_the_same_episodes_against_the_1_ms_step():
+    """The reference row is exact; on the ideal plant RKMK4 at 5 ms stays within 1e-6 rad of the 1 ms run; with a
+    latency of 5 ms, which a 2 ms step rounds to 4 ms, the attitude and the IAE change."""
+    ideal = bench.fidelity("nominal", (1e-3, 5e-3), "pd_paper", "v3", episodes=2, steps=200)
+    assert [r["physics_dt"] for r in ideal] == [1e-3, 5e-3]
+    assert ideal[0]["max_angle"] == ideal[0]["mean_angle"] == ideal[0]["iae_change"] == 0.0
+    assert 0 < ideal[1]["max_angle"] < 1e-6 and ideal[1]["terminated"] == 0
+    lagged = bench.fidelity("realistic", (1e-3, 2e-3), "pd_paper", "v3", episodes=2, steps=200)
+    assert lagged[1]["max_angle"] > 1e-4 and lagged[1]["iae_change"] > 1e-3
+
+
+def test_bench_prints_the_fidelity_table(capsys):
+    bench.main(["--seconds", "0.01", "--sizes", "2", "--tasks", "nominal", "--controllers", "--physics-dt", "0.002",
+                "--fidelity", "nominal"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert "vector env, task nominal, 2 ms" in out
+    rows = [line.split() for line in out.splitlines() if line.strip().startswith("nominal ")]
+    assert [r[1] for r in rows] == ["1", "2", "5", "10"] and all(float(r[-1].replace(",", "")) > 0 for r in rows)
