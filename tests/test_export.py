@@ -61,8 +61,8 @@ def _every_op() -> Graph:
     a, b = obs[0:3], obs[3:6]
     M = g.concat([a, b, a * b]).reshape(3, 3)
     x = (M @ b) + (a @ M) * (a @ b) - g.op("max", a, b) / (g.op("abs", b) + 1.0)
-    x = x + g.op("min", g.unary("tanh", a), g.unary("sin", b)) - g.unary("cos", a) * g.unary("exp", -g.op("abs", b))
-    x = g.where(a < b, x, g.unary("sqrt", g.op("abs", x)))
+    x = x + g.op("min", g.op("tanh", a), g.op("sin", b)) - g.op("cos", a) * g.op("exp", -g.op("abs", b))
+    x = g.where(a < b, x, g.op("sqrt", g.op("abs", x)))
     x = g.clip(x, -0.8, 0.8) + state[0:1]
     g.output("torque", x)
     g.output("state_out", g.concat([state[1:4], x[0:1]]))

@@ -186,9 +186,6 @@ class Graph:
         """``min(max(x, lo), hi)``."""
         return self.op("min", self.op("max", x, x._other(lo)), x._other(hi))
 
-    def unary(self, kind: str, x: Value) -> Value:
-        return self.op(kind, x)
-
     def live(self) -> tuple[list[Node], list[int]]:
         """The nodes that the outputs need, in order, and the constants they read (what the emitters write)."""
         needed = {v.index for v in self.outputs.values()}

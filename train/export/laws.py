@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from baselines.integral import DEFAULT_BOUND_FRACTION
+from quad_env import so3
 from quad_env.core import OBS_LAYOUT
 from train.export.graph import Graph, Value
 
@@ -40,16 +42,7 @@ class ExportError(ValueError):
     """What cannot be exported, and why."""
 
 
-_HAT = np.zeros((9, 3), np.float32)  # vec(hat(v)) = _HAT @ v, row-major
-for (row, col), (k, sign) in {
-    (0, 1): (2, -1),
-    (0, 2): (1, 1),
-    (1, 0): (2, 1),
-    (1, 2): (0, -1),
-    (2, 0): (1, -1),
-    (2, 1): (0, 1),
-}.items():
-    _HAT[3 * row + col, k] = sign
+_HAT = np.stack([so3.hat(axis).ravel() for axis in np.eye(3)], axis=1)  # vec(hat(v)) = _HAT @ v, row-major
 
 
 def hat(v: Value) -> Value:
@@ -57,14 +50,10 @@ def hat(v: Value) -> Value:
     return (v.graph.const(_HAT) @ v).reshape(3, 3)
 
 
-def _mv(M: Value, v: Value) -> Value:
-    return M @ v
-
-
 def _sinc(g: Graph, x: Value) -> Value:
     """``sin(x) / x`` (1 at 0)."""
     small = x < 1e-4
-    return g.where(small, 1.0 - x * x * (1.0 / 6.0), g.unary("sin", x) / g.op("max", x, g.const(1e-30)))
+    return g.where(small, 1.0 - x * x * (1.0 / 6.0), g.op("sin", x) / g.op("max", x, g.const(1e-30)))
 
 
 def right_jacobian(z: Value) -> Value:
@@ -72,11 +61,11 @@ def right_jacobian(z: Value) -> Value:
     ``sinc(t / 2)^2 / 2`` (no cancellation), ``C = (t - sin t) / t^3`` by its series below ``t = 0.5``."""
     g = z.graph
     t2 = z @ z
-    t = g.unary("sqrt", t2)
+    t = g.op("sqrt", t2)
     half = _sinc(g, t * 0.5)
     B = half * half * 0.5
     series = (1.0 / 6.0) + t2 * (-1.0 / 120.0 + t2 * (1.0 / 5040.0 + t2 * (-1.0 / 362880.0 + t2 * (1.0 / 39916800.0))))
-    exact = (t - g.unary("sin", t)) / g.op("max", t2 * t, g.const(1e-30))
+    exact = (t - g.op("sin", t)) / g.op("max", t2 * t, g.const(1e-30))
     C = g.where(t < 0.5, series, exact)
     Z = hat(z)
     return g.const(np.eye(3)) - B * Z + C * (Z @ Z)
@@ -143,7 +132,6 @@ class BaseLaw:
     def of(cls, policy: str, kwargs: Mapping[str, Any], dt: float) -> BaseLaw:
         """The law of a controller ``policy`` (``"module:attr"``) built with ``kwargs``; an :class:`ExportError`
         for what the export does not write (the reason named)."""
-        from baselines.integral import DEFAULT_BOUND_FRACTION
         from baselines.pd_compensator import PDCompensator
 
         if policy != "baselines.pd_compensator:PDCompensator":
@@ -161,7 +149,6 @@ class BaseLaw:
                 return None
             return tuple(float(b) for b in part.bound)  # type: ignore[return-value]
 
-        assert DEFAULT_BOUND_FRACTION == 0.05  # (written below as the default bound)
         return cls(
             probe.eta,
             probe.xi,
@@ -198,7 +185,7 @@ class BaseLaw:
         def one(on: bool, value: tuple[float, ...] | None) -> Value | None:
             if not on:
                 return None
-            return limit * 0.05 if value is None else step.g.const(value)
+            return limit * DEFAULT_BOUND_FRACTION if value is None else step.g.const(value)
 
         return one(self.ki > 0, self.integral_bound), one(self.observer_bandwidth > 0, self.observer_bound)
 
@@ -218,7 +205,7 @@ class BaseLaw:
         limit = step.read("max_torque")
         J0 = step.read("nominal_inertia").reshape(3, 3)
         if inertia_scale is not None:
-            root = g.unary("sqrt", inertia_scale)
+            root = g.op("sqrt", inertia_scale)
             J0 = (root.reshape(3, 1) * root.reshape(1, 3)) * J0
         zeta_e = o["zeta"] - o["zeta_d"]
         Omega = o["Omega"]
@@ -228,16 +215,16 @@ class BaseLaw:
         if gain_scale is not None:
             Kp = gain_scale[0:3].reshape(3, 1) * Kp
             Kd = gain_scale[3:6].reshape(3, 1) * Kd
-        J0_Omega = _mv(J0, Omega)
-        feedback = _mv(Kp, zeta_e) + _mv(Kd, Omega_e)
-        tau = _mv(J0, o["Omega_d_dot"]) + _mv(hat(Omega), J0_Omega) - feedback
+        J0_Omega = J0 @ Omega
+        feedback = Kp @ zeta_e + Kd @ Omega_e
+        tau = J0 @ o["Omega_d_dot"] + hat(Omega) @ J0_Omega - feedback
         integral_bound, observer_bound = self.bounds(step)
         if integral_bound is not None:
             started = step.read("integral_started") > 0.5
             not_saturated = step.read("integral_prev_saturated") < 0.5
             s = step.read("integral")
             increment = self.ki * (
-                _mv(J0, Omega_e - step.read("integral_prev_rate_error")) + self.dt * step.read("integral_prev_feedback")
+                J0 @ (Omega_e - step.read("integral_prev_rate_error")) + self.dt * step.read("integral_prev_feedback")
             )
             clipped = g.clip(s + increment, -integral_bound, integral_bound)
             s = g.where(started, g.where(not_saturated, clipped, s), s)
@@ -249,12 +236,12 @@ class BaseLaw:
                 step.write("integral_started", g.const([1.0]))
         if observer_bound is not None:
             prev = step.read("observer_prev_Omega")
-            gyro = 0.5 * (_mv(hat(Omega), J0_Omega) + _mv(hat(prev), _mv(J0, prev)))
-            residual = _mv(J0, Omega - prev) / self.dt + gyro - step.read("observer_prev_torque")
+            gyro = 0.5 * (hat(Omega) @ J0_Omega + hat(prev) @ (J0 @ prev))
+            residual = J0 @ (Omega - prev) / self.dt + gyro - step.read("observer_prev_torque")
             if observer_scale is None:
                 a: Any = float(-np.expm1(-self.observer_bandwidth * self.dt))
             else:
-                a = 1.0 - g.unary("exp", observer_scale[0:1] * (-self.observer_bandwidth * self.dt))
+                a = 1.0 - g.op("exp", observer_scale[0:1] * (-self.observer_bandwidth * self.dt))
                 observer_bound = observer_bound * observer_scale[1:4]
             estimate = step.read("observer")
             d = g.clip(estimate + a * (residual - estimate), -observer_bound, observer_bound)
@@ -295,13 +282,13 @@ class Network:
     def __call__(self, x: Value) -> Value:
         g = x.graph
         for weight, bias, activation in self.layers:
-            x = g.const(np.asarray(weight, np.float32).T).__rmatmul__(x) + g.const(bias)
+            x = x @ g.const(np.asarray(weight, np.float32).T) + g.const(bias)
             if activation == "tanh":
-                x = g.unary("tanh", x)
+                x = g.op("tanh", x)
             elif activation == "relu":
                 x = g.op("max", x, g.const(0.0))
         if self.squash:  # SAC: tanh, then from [-1, 1] to the box
-            x = g.unary("tanh", x)
+            x = g.op("tanh", x)
             return g.const(self.low) + (x + 1.0) * g.const(0.5 * (self.high - self.low))
         return g.clip(x, g.const(self.low), g.const(self.high))
 
@@ -378,7 +365,7 @@ def _residual_action(step: _Step, base: BaseLaw, spec: ResidualSpec) -> Value:
             if name not in layout:
                 return None
             sl = layout[name]
-            return g.unary("exp", r[sl.start : sl.stop] * math.log(span))
+            return g.op("exp", r[sl.start : sl.stop] * math.log(span))
 
         action = base.action(
             step,
