@@ -181,7 +181,17 @@ def _formats(source, tmp: Path) -> list[Path]:
     return [tmp / fmt for fmt in formats]
 
 
-@pytest.mark.parametrize("name", ["pd_observer_tuned", "pd_integral_tuned", "pd_paper"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "pd_observer_tuned",
+        "pd_integral_tuned",
+        "pd_paper",
+        "geometric_observer_tuned",
+        "geometric_integral_tuned",
+        "geometric",
+    ],
+)
 def test_classical_export_equals_its_controller(name, tmp_path):
     entrant = SUITE.entrant(name)
     prepared = prepare(entrant, effective_kwargs(entrant, SUITE.directory))
@@ -382,9 +392,9 @@ def test_c_source_builds_with_a_strict_compiler_and_runs_standalone(tmp_path):
 @pytest.mark.parametrize(
     ("name", "match"),
     [
-        ("geometric_observer", "PD compensator's law"),
+        ("indi_tuned", "the PD compensator's and the geometric controller's laws"),
         ("pd_observer_filtered", "attitude_filter"),
-        ("mpc_tuned", "PD compensator's law"),
+        ("mpc_tuned", "the PD compensator's and the geometric controller's laws"),
     ],
 )
 def test_unexported_controllers_say_why(name, match):

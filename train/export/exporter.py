@@ -101,7 +101,7 @@ def from_run(path: str | Path, *, trust_pickle: bool = False) -> Source:
     if residual_config is None or residual_config.base is None:
         raise ExportError(
             f"{run_dir}: a run without a residual base (a direct policy): not exported (the export "
-            "writes residual policies on the PD compensator, and classical controllers)"
+            "writes residual policies on a classical base, and classical controllers)"
         )
     base = BaseLaw.of(residual_config.base, residual_config.base_kwargs, dt)
     origin = {

@@ -71,6 +71,31 @@ def right_jacobian(z: Value) -> Value:
     return g.const(np.eye(3)) - B * Z + C * (Z @ Z)
 
 
+def exponential(z: Value) -> Value:
+    """``exp(hat(z))`` (3, 3), Rodrigues' formula ``I + A Z + B Z^2`` with ``A = sinc(t)``, ``B = sinc(t / 2)^2 / 2``
+    (``quad_env.so3.exp``)."""
+    g = z.graph
+    t = g.op("sqrt", z @ z)
+    half = _sinc(g, t * 0.5)
+    Z = hat(z)
+    return g.const(np.eye(3)) + _sinc(g, t) * Z + (half * half * 0.5) * (Z @ Z)
+
+
+_TRANSPOSE = np.eye(9)[[3 * (k % 3) + k // 3 for k in range(9)]]  # vec(M^T) = _TRANSPOSE @ vec(M)
+_VEE = np.zeros((3, 9))
+_VEE[0, 7], _VEE[1, 2], _VEE[2, 3] = 1.0, 1.0, 1.0  # vee(M) = (M_21, M_02, M_10)
+
+
+def transpose(M: Value) -> Value:
+    """``M^T`` of a (3, 3) value."""
+    return (M.graph.const(_TRANSPOSE) @ M.reshape(9)).reshape(3, 3)
+
+
+def vee(M: Value) -> Value:
+    """``vee(M)`` (3,) of a skew (3, 3) value, the inverse of :func:`hat`."""
+    return M.graph.const(_VEE) @ M.reshape(9)
+
+
 class StateLayout:
     """Named entries of the state vector, in the order they are declared (module docstring)."""
 
@@ -117,47 +142,57 @@ class _Step:
 
 @dataclass(frozen=True)
 class BaseLaw:
-    """A :class:`baselines.pd_compensator.PDCompensator` as the export writes it: its gains, its options, and its
-    bounds (None: the default, ``max_torque / 20``, which then follows the vehicle's torque limit)."""
+    """A classical law as the export writes it: the PD compensator (:class:`baselines.pd_compensator.PDCompensator`:
+    ``eta``, ``xi``) or the geometric controller (:class:`baselines.geometric.GeometricLee`: ``k_R``, ``k_Omega``,
+    ``scale_with_inertia``), with the integral action and the disturbance observer of :mod:`baselines.integral` and
+    their bounds (None: the default, ``max_torque / 20``, which then follows the vehicle's torque limit)."""
 
-    eta: float
-    xi: float
+    law: str  # "pd_compensator" or "geometric"
+    gains: tuple[float, float]  # (eta, xi) or (k_R, k_Omega), the latter for Lee's inertia
     dt: float
     ki: float = 0.0
     integral_bound: tuple[float, float, float] | None = None
     observer_bandwidth: float = 0.0
     observer_bound: tuple[float, float, float] | None = None
+    scale_with_inertia: bool = False  # geometric: k_R, k_Omega times trace(J0) / trace(LEE_INERTIA)
 
     @classmethod
     def of(cls, policy: str, kwargs: Mapping[str, Any], dt: float) -> BaseLaw:
         """The law of a controller ``policy`` (``"module:attr"``) built with ``kwargs``; an :class:`ExportError`
         for what the export does not write (the reason named)."""
+        from baselines.geometric import GeometricLee
         from baselines.pd_compensator import PDCompensator
 
-        if policy != "baselines.pd_compensator:PDCompensator":
+        laws = {"baselines.pd_compensator:PDCompensator": ("pd_compensator", PDCompensator),
+                "baselines.geometric:GeometricLee": ("geometric", GeometricLee)}  # fmt: skip
+        if policy not in laws:
             raise ExportError(
-                f"{policy}: the export writes the PD compensator's law (baselines.pd_compensator:PDCompensator, "
-                "with its integral action and disturbance observer); other controllers' laws are not written"
+                f"{policy}: the export writes the PD compensator's and the geometric controller's laws ("
+                f"{', '.join(laws)}, with their integral action and disturbance observer); other controllers' laws "
+                "are not written"
             )
         for key in ("attitude_filter", "use_true_inertia"):
             if kwargs.get(key):
                 raise ExportError(f"{policy} with {key}: not exported (the export writes the law without it)")
-        probe = PDCompensator(np.eye(3) * 0.01, max_torque=1.0, dt=dt, **kwargs)  # validates every keyword
+        law, controller = laws[policy]
+        J = np.eye(3)
+        probe = controller(J, max_torque=1.0, dt=dt, **kwargs)  # validates every keyword
+        if law == "pd_compensator":
+            gains, scaled = (probe.eta, probe.xi), False
+        else:  # (the probe's gains are scaled for J = I: undo it, the export scales them for its J0)
+            scaled = bool(kwargs.get("scale_with_inertia", True))
+            from baselines.geometric import LEE_INERTIA
+
+            factor = float(np.trace(J) / np.trace(LEE_INERTIA)) if scaled else 1.0
+            gains = (probe.k_R / factor, probe.k_Omega / factor)
 
         def bound(part: Any, key: str) -> tuple[float, float, float] | None:
             if part is None or kwargs.get(key) is None:
                 return None
             return tuple(float(b) for b in part.bound)  # type: ignore[return-value]
 
-        return cls(
-            probe.eta,
-            probe.xi,
-            float(dt),
-            probe.ki,
-            bound(probe.integral, "integral_bound"),
-            probe.observer_bandwidth,
-            bound(probe.observer, "observer_bound"),
-        )
+        return cls(law, gains, float(dt), probe.ki, bound(probe.integral, "integral_bound"), probe.observer_bandwidth,
+                   bound(probe.observer, "observer_bound"), scaled)  # fmt: skip
 
     def declare(self, layout: StateLayout) -> None:
         if self.ki > 0:
@@ -207,31 +242,25 @@ class BaseLaw:
         if inertia_scale is not None:
             root = g.op("sqrt", inertia_scale)
             J0 = (root.reshape(3, 1) * root.reshape(1, 3)) * J0
-        zeta_e = o["zeta"] - o["zeta_d"]
         Omega = o["Omega"]
-        Omega_e = Omega - o["Omega_d"]
-        Kp = (self.eta**2) * (J0 @ right_jacobian(o["zeta_d"]))
-        Kd = (2.0 * self.xi * self.eta) * J0 - hat(o["Omega_d"]) @ J0
-        if gain_scale is not None:
-            Kp = gain_scale[0:3].reshape(3, 1) * Kp
-            Kd = gain_scale[3:6].reshape(3, 1) * Kd
+        if self.law == "pd_compensator":
+            tau, rate_error, feedback = self._pd(o, J0, gain_scale)
+        else:
+            tau, rate_error, feedback = self._geometric(step, o, J0, gain_scale)
         J0_Omega = J0 @ Omega
-        feedback = Kp @ zeta_e + Kd @ Omega_e
-        tau = J0 @ o["Omega_d_dot"] + hat(Omega) @ J0_Omega - feedback
         integral_bound, observer_bound = self.bounds(step)
         if integral_bound is not None:
             started = step.read("integral_started") > 0.5
             not_saturated = step.read("integral_prev_saturated") < 0.5
             s = step.read("integral")
-            increment = self.ki * (
-                J0 @ (Omega_e - step.read("integral_prev_rate_error")) + self.dt * step.read("integral_prev_feedback")
-            )
+            change = rate_error - step.read("integral_prev_rate_error")
+            increment = self.ki * (J0 @ change + self.dt * step.read("integral_prev_feedback"))
             clipped = g.clip(s + increment, -integral_bound, integral_bound)
             s = g.where(started, g.where(not_saturated, clipped, s), s)
             tau = tau - s
             if advance:
                 step.write("integral", s)
-                step.write("integral_prev_rate_error", Omega_e)
+                step.write("integral_prev_rate_error", rate_error)
                 step.write("integral_prev_feedback", feedback)
                 step.write("integral_started", g.const([1.0]))
         if observer_bound is not None:
@@ -257,6 +286,46 @@ class BaseLaw:
             worst = g.op("max", g.op("max", over[0:1], over[1:2]), over[2:3])
             step.write("integral_prev_saturated", g.where(worst > 0.0, 1.0, 0.0).reshape(1))
         return g.clip(tau / limit, -1.0, 1.0)
+
+    def _pd(self, o: dict[str, Value], J0: Value, gain_scale: Value | None) -> tuple[Value, Value, Value]:
+        """The PD compensator's torque (eq 56), its rate error and its feedback torque
+        (``baselines.pd_compensator.PDCompensator._control``)."""
+        eta, xi = self.gains
+        zeta_e, Omega = o["zeta"] - o["zeta_d"], o["Omega"]
+        Omega_e = Omega - o["Omega_d"]
+        Kp = (eta**2) * (J0 @ right_jacobian(o["zeta_d"]))
+        Kd = (2.0 * xi * eta) * J0 - hat(o["Omega_d"]) @ J0
+        if gain_scale is not None:
+            Kp = gain_scale[0:3].reshape(3, 1) * Kp
+            Kd = gain_scale[3:6].reshape(3, 1) * Kd
+        feedback = Kp @ zeta_e + Kd @ Omega_e
+        tau = J0 @ o["Omega_d_dot"] + hat(Omega) @ (J0 @ Omega) - feedback
+        return tau, Omega_e, feedback
+
+    def _geometric(
+        self, step: _Step, o: dict[str, Value], J0: Value, gain_scale: Value | None
+    ) -> tuple[Value, Value, Value]:
+        """Lee's geometric controller's torque, its rate error and its feedback torque
+        (``baselines.geometric.GeometricLee.torque``)."""
+        from baselines.geometric import LEE_INERTIA
+
+        g = step.g
+        k_R, k_Omega = (g.const(k) for k in self.gains)
+        if self.scale_with_inertia:  # by the nominal inertia's trace, as the controller is built
+            J = step.read("nominal_inertia")
+            factor = (J[0:1] + J[4:5] + J[8:9]) * (1.0 / float(np.trace(LEE_INERTIA)))
+            k_R, k_Omega = k_R * factor, k_Omega * factor
+        if gain_scale is not None:
+            k_R, k_Omega = k_R * gain_scale[0:3], k_Omega * gain_scale[3:6]
+        R, R_d, Omega = exponential(o["zeta"]), exponential(o["zeta_d"]), o["Omega"]
+        R_e = transpose(R) @ R_d  # R^T R_d
+        e_R = 0.5 * vee(transpose(R_e) - R_e)
+        Omega_d_body = R_e @ o["Omega_d"]
+        e_W = Omega - Omega_d_body
+        feedback = k_R * e_R + k_Omega * e_W
+        ff = hat(Omega) @ Omega_d_body - R_e @ o["Omega_d_dot"]
+        tau = -(k_R * e_R) - k_Omega * e_W + hat(Omega) @ (J0 @ Omega) - J0 @ ff
+        return tau, e_W, feedback
 
     def features(self, step: _Step) -> list[Value]:
         """``Controller.state_features``: the integral's and the observer's state over their bounds."""
