@@ -12,7 +12,9 @@ control step of a suite entrant (every entrant of ``--suite`` by default, ``--co
 ``--controllers`` alone for none) on a batch of ``--batch`` observations, the env not stepping. ``--physics-dt``
 sets the vector env's physics step (default 1 ms). ``--fidelity [TASK ...]`` adds what a coarser physics step
 changes (:func:`fidelity`): for steps of 1, 2, 5 and 10 ms, the attitude difference from the 1 ms run of the same
-episodes under a controller, the change of their IAE, and the vector env's speed.
+episodes under a controller, the change of their IAE, and the vector env's speed. ``--peers [PYTHON]`` times
+crazyflow's vector env at the same batch sizes in a subprocess of ``PYTHON`` (where crazyflow is installed), beside
+ours at the default 1 ms and at a 10 ms physics step.
 """
 
 from __future__ import annotations
@@ -212,6 +214,59 @@ def fidelity(task: str, physics_dts: tuple[float, ...], entrant: str, suite: str
     return rows
 
 
+_PEER = """
+import sys, time
+import numpy as np
+try:
+    import gymnasium as gym, jax, crazyflow  # noqa: F401
+except ImportError as err:
+    print("missing", err)
+    sys.exit(3)
+seconds = float(sys.argv[1])
+for n in [int(x) for x in sys.argv[2:]]:
+    env = gym.make_vec("DroneReachPos-v0", num_envs=n, device="cpu")
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape, np.float32)
+    out = env.step(action)
+    for _ in range(20):
+        out = env.step(action)
+    jax.block_until_ready(out[0])
+    rates = []
+    for _ in range(3):
+        steps, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            for _ in range(10):
+                out = env.step(action)
+            jax.block_until_ready(out[0])
+            steps += 10
+        rates.append(n * steps / (time.perf_counter() - start))
+    print("quad_env-peer", n, float(np.median(rates)), env.unwrapped.sim.freq, env.unwrapped.freq)
+    env.close()
+"""
+
+
+def peers(python: str, sizes: list[int], seconds: float) -> dict[int, tuple[float, str]]:
+    """crazyflow's vector env (``DroneReachPos-v0``, its defaults: zero attitude commands, autoreset included),
+    env steps/s per batch size (the median of three timed runs), run by the interpreter ``python`` (where crazyflow
+    is installed, e.g. its own venv), with what it integrates per step. A SystemExit if crazyflow is not there."""
+    out = subprocess.run([python, "-c", _PEER, str(seconds), *map(str, sizes)], capture_output=True, text=True,
+                         check=False)  # fmt: skip
+    if out.returncode != 0:
+        reason = out.stdout.strip().splitlines()[-1:] or out.stderr.strip().splitlines()[-1:]
+        raise SystemExit(
+            f"python -m quad_env.bench: error: --peers {python}: crazyflow did not run ({' '.join(reason)}); "
+            "install it there: pip install crazyflow"
+        )
+    rates = {}
+    for line in out.stdout.splitlines():
+        if not line.startswith("quad_env-peer "):  # (crazyflow prints warnings of its own)
+            continue
+        _, n, rate, sim_freq, env_freq = line.split()
+        what = f"{int(sim_freq) // int(env_freq)} step(s) of {1e3 / int(sim_freq):g} ms"
+        rates[int(n)] = (float(rate), what)
+    return rates
+
+
 _COLD_START = """
 import time
 t0 = time.perf_counter()
@@ -257,6 +312,9 @@ def main(argv: list[str] | None = None) -> None:
                              f"physics steps of {', '.join(f'{1e3 * d:g}' for d in FIDELITY_STEPS)} ms, flown by "
                              f"--fidelity-controller (tasks: default {' '.join(FIDELITY_TASKS)})")  # fmt: skip
     parser.add_argument("--fidelity-controller", default="pd_paper", help="the entrant of --suite that flies them")
+    parser.add_argument("--peers", metavar="PYTHON", nargs="?", const=sys.executable, default=None,
+                        help="also time crazyflow's vector env beside ours at the same batch sizes, run by PYTHON (an "
+                             "interpreter where crazyflow is installed; default this one)")  # fmt: skip
     args = parser.parse_args(argv)
     if args.seconds <= 0 or any(s < 1 for s in args.sizes) or args.batch < 1:
         parser.error("--seconds must be > 0 and every --sizes entry and --batch >= 1")
@@ -290,6 +348,16 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{'physics step alone, dynamics.step':<44} {'':>12} {'physics steps/s':>16}")
     for n in args.sizes:
         print(f"  {'N = ' + str(n):<42} {'':>12} {physics_step(n, args.seconds):16,.0f}")
+    if args.peers is not None:
+        theirs = peers(args.peers, args.sizes, args.seconds)
+        task = args.tasks[0]
+        print(f"side by side, env steps/s (quad_env: task {task}, random actions; crazyflow: DroneReachPos-v0)")
+        print(f"  {'':<10} {'quad_env 1 ms':>14} {'quad_env 10 ms':>15} {'crazyflow':>12}  {'ratios':>13}")
+        for n in args.sizes:
+            fine, coarse = vector_env(n, args.seconds, task), vector_env(n, args.seconds, task, 1e-2)
+            rate, what = theirs[n]
+            print(f"  {'N = ' + str(n):<10} {fine:14,.0f} {coarse:15,.0f} {rate:12,.0f}  "
+                  f"{fine / rate:5.2f}x {coarse / rate:5.2f}x   (crazyflow: {what})")  # fmt: skip
     if fidelity_tasks:
         n = max(args.sizes)
         print(f"fidelity: {args.fidelity_controller} on 16 episodes of 10 s (seed 0), against the 1 ms physics step; "

@@ -45,3 +45,22 @@ def test_bench_prints_the_fidelity_table(capsys):
     assert "vector env, task nominal, 2 ms" in out
     rows = [line.split() for line in out.splitlines() if line.strip().startswith("nominal ")]
     assert [r[1] for r in rows] == ["1", "2", "5", "10"] and all(float(r[-1].replace(",", "")) > 0 for r in rows)
+
+
+def test_peers_prints_crazyflow_beside_quad_env(tmp_path, capsys):
+    """--peers runs its timing in another interpreter and reads its lines (here a stand-in that prints them)."""
+    fake = tmp_path / "python"
+    fake.write_text("#!/bin/sh\necho 'a warning of its own'\necho 'quad_env-peer 3 1000.0 500 500'\n")
+    fake.chmod(0o755)
+    bench.main(["--seconds", "0.01", "--sizes", "3", "--tasks", "nominal", "--controllers", "--peers", str(fake)])
+    lines = capsys.readouterr().out.splitlines()
+    row = next(line for line in lines if line.strip().startswith("N = 3 ") and "crazyflow" in line)
+    assert "(crazyflow: 1 step(s) of 2 ms)" in row and "1,000" in row
+
+
+def test_peers_without_crazyflow_says_how_to_install_it(tmp_path):
+    fake = tmp_path / "python"  # (an interpreter without crazyflow: the timing script's own answer)
+    fake.write_text("#!/bin/sh\necho \"missing No module named 'crazyflow'\"\nexit 3\n")
+    fake.chmod(0o755)
+    with pytest.raises(SystemExit, match="crazyflow did not run .missing No module named 'crazyflow'.; install"):
+        bench.main(["--seconds", "0.01", "--sizes", "2", "--controllers", "--peers", str(fake)])
