@@ -249,8 +249,9 @@ def peers(python: str, sizes: list[int], seconds: float) -> dict[int, tuple[floa
     """crazyflow's vector env (``DroneReachPos-v0``, its defaults: zero attitude commands, autoreset included),
     env steps/s per batch size (the median of three timed runs), run by the interpreter ``python`` (where crazyflow
     is installed, e.g. its own venv), with what it integrates per step. A SystemExit if crazyflow is not there."""
-    out = subprocess.run([python, "-c", _PEER, str(seconds), *map(str, sizes)], capture_output=True, text=True,
-                         check=False)  # fmt: skip
+    with tempfile.TemporaryDirectory() as scratch:  # (crazyflow's MuJoCo writes a log into its working directory)
+        out = subprocess.run([python, "-c", _PEER, str(seconds), *map(str, sizes)], capture_output=True, text=True,
+                             check=False, cwd=scratch)  # fmt: skip
     if out.returncode != 0:
         reason = out.stdout.strip().splitlines()[-1:] or out.stderr.strip().splitlines()[-1:]
         raise SystemExit(
