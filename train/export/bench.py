@@ -43,7 +43,8 @@ def _per_step(policy, observations: np.ndarray, repeats: int) -> float:
 def _bare(policy, observations: np.ndarray, repeats: int) -> float:
     """Seconds per step of an export's runner alone (no ``predict`` around it)."""
     runner, state = policy.runner, np.zeros(policy.manifest.state_dim, np.float32)
-    runner.reset(state, policy.nominal_inertia, policy.max_torque)
+    inertia, limit = policy.parameters(1)
+    runner.reset(state, inertia[0], limit[0])
     times = []
     for _ in range(repeats):
         start = time.perf_counter()

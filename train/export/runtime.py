@@ -11,6 +11,7 @@ leaderboard's ``--trust-pickle``).
 from __future__ import annotations
 
 import ctypes
+import json
 import shutil
 import subprocess
 import tempfile
@@ -72,8 +73,6 @@ def read_manifest(directory: str | Path) -> Manifest:
     path = Path(directory) / MANIFEST
     if not path.is_file():
         raise FileNotFoundError(f"{path}: not found (is {directory} an export directory of python -m train.export?)")
-    import json
-
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
@@ -163,19 +162,18 @@ class ExportedPolicy(RawPolicy):
                 f"export {manifest.name!r} was built for a control step of {manifest.dt} s, the env's is {p['dt']} s"
             )
         self.runner, self.manifest, self.obs_dim = runner, manifest, manifest.obs_dim
-        self.nominal_inertia = np.asarray(p["nominal_inertia"], np.float32)
-        self.max_torque = np.asarray(p["max_torque"], np.float32)
+        self.nominal_inertia = np.asarray(p["nominal_inertia"], np.float32)  # (3, 3), or (N, 3, 3) for a task mix
+        self.max_torque = np.asarray(p["max_torque"], np.float32)  # (3,) or (N, 3): broadcasts against (N, 3)
         self.states = np.zeros((0, manifest.state_dim), np.float32)
-        self.step_seconds: list[float] = []
 
-    def _row(self, array: np.ndarray, i: int, shape: tuple[int, ...]) -> np.ndarray:
-        return array[i] if array.ndim == len(shape) + 1 else array
+    def parameters(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each row's nominal inertia ``(n, 3, 3)`` and torque limit ``(n, 3)``."""
+        return np.broadcast_to(self.nominal_inertia, (n, 3, 3)), np.broadcast_to(self.max_torque, (n, 3))
 
     def reset_rows(self, rows: np.ndarray) -> None:
+        inertia, limit = self.parameters(rows.shape[0])
         for i in np.flatnonzero(rows):
-            self.runner.reset(
-                self.states[i], self._row(self.nominal_inertia, i, (3, 3)), self._row(self.max_torque, i, (3,))
-            )
+            self.runner.reset(self.states[i], inertia[i], limit[i])
 
     def act(
         self, obs: np.ndarray, state: Any, episode_start: np.ndarray | None, deterministic: bool
@@ -186,8 +184,7 @@ class ExportedPolicy(RawPolicy):
             self.reset_rows(np.ones(n, bool))
         elif episode_start is not None and episode_start.any():
             self.reset_rows(episode_start)
-        actions = np.empty((n, 3), np.float32)
+        torques = np.empty((n, 3), np.float32)
         for i in range(n):
-            torque = self.runner.step(self.states[i], obs[i])
-            actions[i] = np.clip(torque / self._row(self.max_torque, i, (3,)), -1.0, 1.0)
-        return actions, state
+            torques[i] = self.runner.step(self.states[i], obs[i])
+        return np.clip(torques / self.max_torque, -1.0, 1.0), state
