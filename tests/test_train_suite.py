@@ -379,6 +379,22 @@ def test_a_suite_run_loads_as_the_leaderboard_would(suite_run):
     assert np.isfinite(r.error_function).all()
 
 
+def test_a_run_loads_where_the_critics_entries_have_changed_since(suite_run, monkeypatch):
+    # A run trained when the critic read other entries (fewer or more) still loads and acts as it did: the actor
+    # never reads them, so the loader pads with as many zeros as the model was trained with.
+    import train.critic
+
+    env = QuadSO3TrackVectorEnv(3, task="nominal", max_episode_steps=30)
+    trained = env_stack.critic_dim(load_config(suite_run / "config.yaml"))
+    before = rollout(env, load_policy(suite_run / "best_model.zip", env), seed=930_000)
+    for change in (4, -3):
+        monkeypatch.setattr(train.critic, "CRITIC_DIM", train.critic.CRITIC_DIM + change)
+        policy = load_policy(suite_run / "best_model.zip", env)
+        assert policy.critic_dim == trained != env_stack.critic_dim(load_config(suite_run / "config.yaml"))
+        np.testing.assert_array_equal(rollout(env, policy, seed=930_000).action, before.action)
+        monkeypatch.undo()
+
+
 def test_a_run_whose_model_selection_kept_the_base_ships_the_base(suite_run, tmp_path):
     evals = json.loads((suite_run / "evaluations.json").read_text())
     (tmp_path / "run").mkdir()

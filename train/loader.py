@@ -189,6 +189,11 @@ def load_policy(path: str | Path, env: Any, *, trust_pickle: bool = False) -> Re
         raise FileNotFoundError(f"{model_path}: no such model (training not finished?)")
     transform = make_residual_transform(config, env)
     raw_dim, extra = space.shape[0], critic_dim(config)
+    stored = stored_shape(model_path, "observation_space")
+    if config.privileged_critic and stored is not None and stored[0] > raw_dim + transform.extra_dim:
+        # the critic-only entries of the build the run was trained with, which may have had fewer or more: the
+        # actor never reads them (the actor's own width is checked by its weights' shapes as the model loads)
+        extra = stored[0] - raw_dim - transform.extra_dim
     obs_space, action_space = _model_spaces(transform, space, extra)
 
     def check_inputs(shape: tuple[int, ...] | None) -> None:
@@ -199,8 +204,9 @@ def load_policy(path: str | Path, env: Any, *, trust_pickle: bool = False) -> Re
                 "(privileged), or is the env already wrapped in a residual wrapper?"
             )
 
-    check_inputs(stored_shape(model_path, "observation_space"))  # (before loading: the clearer message)
-    model = load_run_model(config, model_path, obs_space, action_space, trust_pickle=trust_pickle, device="cpu")
+    check_inputs(stored)  # (before loading: the clearer message)
+    model = load_run_model(config, model_path, obs_space, action_space, trust_pickle=trust_pickle,
+                           critic_only=extra, device="cpu")  # fmt: skip
     check_inputs(tuple(model.observation_space.shape))
     normalizer = Normalizer.load(stats_path, trust_pickle) if stats_path.exists() else None
     if normalizer is None and (config.normalize.obs or config.normalize.reward):

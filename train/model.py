@@ -86,17 +86,25 @@ def actor_parameters(model: Any) -> list[Any]:
 
 
 def load_run_model(
-    config: Config, path: Path, obs_space: Any, action_space: Any, *, trust_pickle: bool, **kwargs: Any
+    config: Config,
+    path: Path,
+    obs_space: Any,
+    action_space: Any,
+    *,
+    trust_pickle: bool,
+    critic_only: int | None = None,
+    **kwargs: Any,
 ) -> Any:
     """The run's SB3 model in ``path``, its pickled entries rebuilt from ``config`` (:func:`train.artifacts.
-    load_model`)."""
+    load_model`). ``critic_only``: the entries at the end of ``obs_space`` that only the critic reads (default:
+    this build's, :func:`train.env_stack.critic_dim`)."""
     cls = algorithm_class(config.algo.name)
     policy_kwargs = sb3_policy_kwargs(config)
     if config.privileged_critic:
         from train.policies import AsymmetricActorCriticPolicy
 
         policy_class: Any = AsymmetricActorCriticPolicy
-        policy_kwargs["actor_dim"] = obs_space.shape[0] - critic_dim(config)
+        policy_kwargs["actor_dim"] = obs_space.shape[0] - (critic_dim(config) if critic_only is None else critic_only)
     else:
         policy_class = cls.policy_aliases.get(config.algo.policy, None)
         if policy_class is None:
