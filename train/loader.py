@@ -163,7 +163,8 @@ def load_policy(path: str | Path, env: Any, *, trust_pickle: bool = False) -> Re
     (``vecnormalize_<steps>.npz``). The statistics are for observation normalization only, never updated. ``env``
     is a single env (``gymnasium.make(id)``, possibly wrapped: ``predict`` takes one observation ``(d,)``) or a
     vector env (``gymnasium.make_vec(id, num_envs=N)``, :class:`quad_env.vector_env.QuadSO3TrackVectorEnv`:
-    observations ``(N, d)``); either way the policy takes single observations and batches. The env gives the raw
+    observations ``(N, d)``); either way the policy takes single observations and batches. A run whose critic
+    read more or fewer privileged entries than this build's loads too: the actor never reads them. The env gives the raw
     observations the model was trained on (not wrapped in a residual wrapper: the policy adds the base action and
     history itself). The residual base is built from the saved config for ``env`` (``Base.from_env(env,
     **base_kwargs)``: the nominal inertia of that env's task), so build one policy per env.
