@@ -99,6 +99,8 @@ __all__ = [
     "ResidualWrapper",
     "base_reset_hook",
     "make_base",
+    "tracking_error_bounds",
+    "tracking_errors",
 ]
 
 BasePolicy = Callable[[np.ndarray], np.ndarray]
@@ -244,9 +246,7 @@ class ResidualTransform:
             low.append(-np.ones(3, np.float32))
             high.append(np.ones(3, np.float32))
         if self.history:
-            z, zd, w, wd = (OBS_LAYOUT[k] for k in ("zeta", "zeta_d", "Omega", "Omega_d"))
-            err_low = np.concatenate([raw.low[z] - raw.high[zd], raw.low[w] - raw.high[wd]])
-            err_high = np.concatenate([raw.high[z] - raw.low[zd], raw.high[w] - raw.low[wd]])
+            err_low, err_high = tracking_error_bounds(raw)
             if self.options.history_actions:  # the applied action after each error: normalized, in [-1, 1]
                 err_low, err_high = np.append(err_low, -np.ones(3)), np.append(err_high, np.ones(3))
             low.append(np.tile(err_low, self.history).astype(np.float32))
@@ -373,7 +373,7 @@ class ResidualTransform:
         if self.mode == "structured":
             self._obs = np.array(obs)  # the base runs on it in combine()
         if self.history:
-            self._err = _errors(obs)
+            self._err = tracking_errors(obs)
         return self._extend(obs, self.base_action, self._hist)
 
     def _extend(self, obs: np.ndarray, base_action: np.ndarray, hist: np.ndarray) -> np.ndarray:
@@ -397,8 +397,17 @@ def _batch(obs: np.ndarray) -> np.ndarray:
     return obs
 
 
-def _errors(obs: np.ndarray) -> np.ndarray:
-    """``[zeta - zeta_d, Omega - Omega_d]`` per env, ``(N, 6)`` float32."""
+def tracking_error_bounds(raw: spaces.Box) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds ``(low, high)``, ``(6,)`` each, of :func:`tracking_errors` of observations in the raw space."""
+    z, zd, w, wd = (OBS_LAYOUT[k] for k in ("zeta", "zeta_d", "Omega", "Omega_d"))
+    low = np.concatenate([raw.low[z] - raw.high[zd], raw.low[w] - raw.high[wd]])
+    high = np.concatenate([raw.high[z] - raw.low[zd], raw.high[w] - raw.low[wd]])
+    return low, high
+
+
+def tracking_errors(obs: np.ndarray) -> np.ndarray:
+    """``[zeta - zeta_d, Omega - Omega_d]`` per env, ``(N, 6)`` float32, of raw observations ``(N, d)`` (the history's
+    entries)."""
     o = np.asarray(obs, dtype=np.float32)
     return np.concatenate(
         [

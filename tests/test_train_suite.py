@@ -24,6 +24,7 @@ from quad_env.vector_env import QuadSO3TrackVectorEnv  # noqa: E402
 from quad_env.wrappers import make_base  # noqa: E402
 from train import env_stack, training  # noqa: E402
 from train.config import load_config, parse_config  # noqa: E402
+from train.critic import CRITIC_DIM  # noqa: E402
 from train.loader import load_policy  # noqa: E402
 from train.monitor import time_to_beat, validation_objective  # noqa: E402
 from train.runs import POLICY_LOADER, summary  # noqa: E402
@@ -112,6 +113,10 @@ def test_options_that_need_another_are_refused():
         tiny(Path("runs"), "residual=null", "reward={effort: residual}")
     with pytest.raises(ConfigError, match=r"residual\.include_base_action: the structured residual calls the base"):
         tiny(Path("runs"), "residual.mode=structured", "residual.include_base_action=true")
+    with pytest.raises(ConfigError, match=r"critic_twin: needs privileged_critic and a paired reward \(reward\.pa"):
+        tiny(Path("runs"), "critic_twin=true", "reward={tracking: log}")
+    with pytest.raises(ConfigError, match=r"critic_twin: needs privileged_critic and a paired reward"):
+        tiny(Path("runs"), "critic_twin=true", "privileged_critic=false")
     with pytest.raises(ConfigError, match=r"env\.tasks: needs env\.suite"):
         tiny(Path("runs"), "env.suite=null", "env.tasks=[nominal]")
 
@@ -232,6 +237,43 @@ def test_a_paired_reward_is_zero_for_the_base_on_every_episode():
     assert np.all(info["train_reward_tracking"] != 0.0)
     e, e_base = info["error_function"], info["base_error_function"]
     np.testing.assert_allclose(info["train_reward_tracking"], -50.0 * (e - e_base) / np.repeat(top.error_level, 2))
+    env.close()
+
+
+def test_the_critic_sees_the_twins_error_against_the_envs():
+    # With critic_twin the critic's last 6 entries are the base twin's tracking errors minus the env's: 0 while the
+    # policy is the base (the two fly alike), else those of the twin's observation minus those of the env's, by
+    # hand, also in the final observations of episodes that end, and 0 in a new episode's first observation.
+    cfg = tiny(Path("runs"), "env.tasks=[rotor_fault, gust, slosh]", "env.n_envs=6", "algo.batch_size=32",
+               "privileged_critic=true", "critic_twin=true",
+               "reward={tracking: relative, effort: residual, paired: true}")  # fmt: skip
+    env = env_stack.make_training_env(cfg)
+    top = env.venv.venv.venv  # TrainingReward(CriticFeatures(ResidualActionWrapper(StaggeredStarts(BaseShadow))))
+    critic, shadow = top.env, top.env.env.env.env
+    assert critic.twin is shadow and critic.critic_dim == CRITIC_DIM + 6
+    assert top.observation_space.shape[1] == 15 + env_stack.critic_dim(cfg)
+
+    def errors(o):  # zeta - zeta_d, Omega - Omega_d of the actor's first 15 entries, the raw observation's
+        o = np.asarray(o, np.float32)
+        return np.concatenate([o[:, 0:3] - o[:, 6:9], o[:, 3:6] - o[:, 9:12]], axis=1)
+
+    obs, _ = top.reset(seed=5)
+    np.testing.assert_array_equal(obs[:, -6:], 0.0)
+    for _ in range(45):  # staggered cuts and 40-step episodes: every env ends one
+        obs, *_ = top.step(np.zeros((6, 9), np.float32))
+        np.testing.assert_array_equal(obs[:, -6:], 0.0)
+    ends = 0
+    for _ in range(45):
+        obs, _, terminated, truncated, info = top.step(np.full((6, 9), 0.8, np.float32))  # gains x 1.7
+        done = terminated | truncated
+        twin = shadow.stepped_observation
+        expected = np.where(done[:, None], 0.0, errors(twin) - errors(obs))
+        np.testing.assert_array_equal(obs[:, -6:], expected.astype(np.float32))
+        for i in np.flatnonzero(done):
+            final = info["final_obs"][i][None]
+            np.testing.assert_array_equal(final[:, -6:], (errors(twin[i : i + 1]) - errors(final)).astype(np.float32))
+        ends += int(done.sum())
+    assert ends >= 6 and np.any(obs[:, -6:] != 0.0)
     env.close()
 
 

@@ -127,6 +127,9 @@ class Config(StrictModel):
     # an asymmetric critic (PPO): the value net also sees privileged entries (true J and dJ/dt, rotor state, event
     # flags, the episode's elapsed fraction; train.envs.CriticFeatures), the actor does not (train.policies)
     privileged_critic: bool = False
+    # with a paired reward, the critic also sees the base twin's tracking errors against the env's (the paired
+    # return depends on both flights; train.critic.TWIN_FEATURES)
+    critic_twin: bool = False
 
     @pydantic.field_validator("algo")
     @classmethod
@@ -173,6 +176,8 @@ class Config(StrictModel):
             errors.append((("env", "kwargs", "privileged"), "the actor must not see the true inertia", True))
         if self.reward is not None and self.reward.effort == "residual" and self.residual is None:
             errors.append((("reward", "effort"), "'residual' needs a residual section", "residual"))
+        if self.critic_twin and not (self.privileged_critic and self.reward is not None and self.reward.paired):
+            errors.append((("critic_twin",), "needs privileged_critic and a paired reward (reward.paired)", True))
         if self.reward is not None and self.reward.paired and self.residual is None:
             errors.append((("reward", "paired"), "needs a residual section (the base to pair with)", True))
         if self.residual is not None and self.residual.mode == "structured":

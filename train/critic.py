@@ -14,10 +14,20 @@ from gymnasium.vector.utils import batch_space
 
 from quad_env.core import PRIVILEGED_LAYOUT
 from quad_env.events import EVENT_KEYS, EVENTS
+from quad_env.wrappers import tracking_error_bounds, tracking_errors
 from train.task_mix import cores_of
 from train.vector import autoreset_mode, reset_mask
 
-__all__ = ["CRITIC_DIM", "CRITIC_FEATURES", "CRITIC_LAYOUT", "DISTURBANCE_BOUND", "EVENT_HORIZON", "CriticFeatures"]
+__all__ = [
+    "CRITIC_DIM",
+    "CRITIC_FEATURES",
+    "CRITIC_LAYOUT",
+    "DISTURBANCE_BOUND",
+    "EVENT_HORIZON",
+    "TWIN_DIM",
+    "TWIN_FEATURES",
+    "CriticFeatures",
+]
 
 CRITIC_FEATURES: list[tuple[str, int]] = [
     ("rotor_speed", 4),  # rad/s / the task's hover speed (1 without the rotor model)
@@ -28,6 +38,14 @@ CRITIC_FEATURES: list[tuple[str, int]] = [
     ("elapsed", 1),  # steps / max_episode_steps (0 without a time limit)
 ]
 """The critic-only features :class:`CriticFeatures` appends, in order, as ``(name, size)``."""
+
+TWIN_FEATURES: list[tuple[str, int]] = [
+    ("twin_error", 6),  # the base twin's tracking errors minus the env's (train.shadow.BaseShadow; with a twin)
+]
+"""The features :class:`CriticFeatures` appends after :data:`CRITIC_FEATURES` when it is given a twin."""
+
+TWIN_DIM = sum(size for _, size in TWIN_FEATURES)
+"""Entries of :data:`TWIN_FEATURES`."""
 
 CRITIC_LAYOUT: dict[str, slice] = {}
 _start = 0
@@ -101,6 +119,9 @@ class CriticFeatures(VectorWrapper):
     :param move_privileged: move the privileged entries of the raw observation (``privileged=True``:
         ``quad_env.core.PRIVILEGED_LAYOUT``, the true ``J`` and ``dJ/dt``) from their place to the critic-only
         block, so that the actor's inputs are a prefix of the observation.
+    :param twin: the :class:`train.shadow.BaseShadow` under this wrapper, if any: then :data:`TWIN_FEATURES`
+        follow the others. With a paired reward, the return is the policy's error against the twin's, so the
+        state of the twin is as much the value's input as the env's own.
 
     Observation: ``[actor inputs (actor_dim) | moved privileged entries (privileged_dim) | features (critic_dim)]``
     where the actor's inputs are the env's observation without the moved entries (the raw observation and the
@@ -117,7 +138,11 @@ class CriticFeatures(VectorWrapper):
       a rotor fault, a payload change, a slosh: never without a liquid), from ``core.event_times()``;
     * ``time_since_event``: ``time`` minus the latest of those event times that has passed, clipped to ``[0, 2]``
       s; 2 before any;
-    * ``elapsed``: ``core.steps / core.max_episode_steps`` (0 without a time limit); ``[0, 1]``.
+    * ``elapsed``: ``core.steps / core.max_episode_steps`` (0 without a time limit); ``[0, 1]``;
+    * with ``twin``, ``twin_error``: ``quad_env.wrappers.tracking_errors`` of the twin's observation minus those of
+      the env's (``zeta - zeta_d``, ``Omega - Omega_d``), within the bounds of a difference of two such errors; 0 in
+      an episode's first observation (the twin starts where the env does) and where the twin is masked out
+      (``BaseShadow.valid``).
 
     SAME_STEP final observations (``info["final_obs"]``) are extended with the features of the finished episode's
     last state. The inner env has already reset those envs when the step returns, so they are built from the step's
@@ -127,7 +152,7 @@ class CriticFeatures(VectorWrapper):
     final speeds are overwritten by the reset and are not in the info).
     """
 
-    def __init__(self, env: VectorEnv, core: Any = None, move_privileged: bool = False):
+    def __init__(self, env: VectorEnv, core: Any = None, move_privileged: bool = False, twin: Any = None):
         super().__init__(env)
         cores = cores_of(env) if core is None else list(core) if isinstance(core, Sequence) else [core]
         if not cores or sum(c.num_envs for c in cores) != self.num_envs:
@@ -153,7 +178,10 @@ class CriticFeatures(VectorWrapper):
         self.move_privileged = move_privileged
         self.actor_dim = int(kept.size)
         self.privileged_dim = int(moved.size)
-        self.critic_dim = CRITIC_DIM
+        if twin is not None and not hasattr(twin, "stepped_observation"):
+            raise ValueError(f"twin must be the train.shadow.BaseShadow under this wrapper, got {type(twin).__name__}")
+        self.twin = twin
+        self.critic_dim = CRITIC_DIM + (TWIN_DIM if twin is not None else 0)
         self._order = np.concatenate([kept, moved]).astype(np.int64)
         low = np.zeros(CRITIC_DIM, np.float32)
         high = np.ones(CRITIC_DIM, np.float32)
@@ -161,6 +189,10 @@ class CriticFeatures(VectorWrapper):
         low[CRITIC_LAYOUT["disturbance_torque"]] = -DISTURBANCE_BOUND
         high[CRITIC_LAYOUT["disturbance_torque"]] = DISTURBANCE_BOUND
         high[CRITIC_LAYOUT["time_since_event"]] = EVENT_HORIZON
+        if twin is not None:  # a difference of two errors lies within +-(high - low) of one
+            err_low, err_high = tracking_error_bounds(spaces.Box(space.low[: rows.obs_dim], space.high[: rows.obs_dim]))
+            span = (err_high - err_low).astype(np.float32)
+            low, high = np.concatenate([low, -span]), np.concatenate([high, span])
         self.feature_low, self.feature_high = low, high
         self.single_observation_space = spaces.Box(
             np.concatenate([space.low[self._order], low]).astype(np.float32),
@@ -172,9 +204,12 @@ class CriticFeatures(VectorWrapper):
 
     # -- features ------------------------------------------------------------------------------------------------
 
-    def features(self, record: Mapping[str, np.ndarray], rows: np.ndarray | None = None) -> np.ndarray:
+    def features(
+        self, record: Mapping[str, np.ndarray], rows: np.ndarray | None = None, twin_error: np.ndarray | None = None
+    ) -> np.ndarray:
         """The features ``(n, critic_dim)`` float32 of a record of the cores' state (see the class docstring), for
-        every env or, with ``rows`` (indices), for those envs (the record then holds their rows only)."""
+        every env or, with ``rows`` (indices), for those envs (the record then holds their rows only); with a twin,
+        ``twin_error`` ``(n, 6)`` is its ``twin_error`` (:meth:`twin_error`)."""
         const = self._rows
         hover, max_torque, limit = const.hover_speed, const.max_torque, const.episode_steps
         if rows is not None:
@@ -194,7 +229,16 @@ class CriticFeatures(VectorWrapper):
         out[:, CRITIC_LAYOUT["time_since_event"]] = since[:, None]
         elapsed = np.divide(record["steps"], limit, out=np.zeros(n), where=limit > 0)
         out[:, CRITIC_LAYOUT["elapsed"]] = elapsed[:, None]
+        if self.twin is not None:
+            out = np.concatenate([out, twin_error], axis=1)
         return np.clip(out, self.feature_low, self.feature_high).astype(np.float32)
+
+    def twin_error(self, obs: np.ndarray, twin_obs: np.ndarray, paired: np.ndarray) -> np.ndarray:
+        """``twin_error`` ``(n, 6)``: the tracking errors of the twin's raw observations ``twin_obs`` minus those of
+        the env's ``obs`` (rows beginning with the raw observation), 0 where ``paired`` is False."""
+        d = self._rows.obs_dim
+        diff = tracking_errors(twin_obs[:, :d]) - tracking_errors(obs[:, :d])
+        return np.where(paired[:, None], diff, 0.0)
 
     def _extend(self, obs: np.ndarray, feats: np.ndarray) -> np.ndarray:
         return np.concatenate([np.asarray(obs, dtype=np.float32)[:, self._order], feats], axis=1)
@@ -208,7 +252,10 @@ class CriticFeatures(VectorWrapper):
         if self._record is not None:
             dist[~mask] = self._record["disturbance_torque"][~mask]
         self._record = self._rows.capture(dist)
-        return self._extend(obs, self.features(self._record)), info
+        twin = None
+        if self.twin is not None:  # (the twin's observation after its resets: its episodes' first ones)
+            twin = self.twin_error(obs, self.twin.twin_observation, self.twin.valid & ~mask)
+        return self._extend(obs, self.features(self._record, twin_error=twin)), info
 
     def step(self, actions: np.ndarray):
         if self._record is None:
@@ -221,15 +268,22 @@ class CriticFeatures(VectorWrapper):
             valid = valid & ~done  # a new episode's first observation
         dist = np.where(valid[:, None], np.asarray(info.get("disturbance_torque", np.zeros((n, 3)))), 0.0)
         previous, self._record = self._record, self._rows.capture(dist)
-        ext = self._extend(obs, self.features(self._record))
+        twin_obs = twin = None
+        if self.twin is not None:  # (after the step, before its queued resets: an ended episode's last observation)
+            twin_obs = self.twin.stepped_observation
+            twin = self.twin_error(obs, twin_obs, self.twin.valid & ~done)
+        ext = self._extend(obs, self.features(self._record, twin_error=twin))
         final_mask = np.asarray(info.get("_final_obs", np.zeros(n, dtype=bool)), dtype=bool)
         if "final_obs" in info and final_mask.any():
             info = dict(info)
-            info["final_obs"] = self._final_obs(info, previous, final_mask)
+            info["final_obs"] = self._final_obs(info, previous, final_mask, twin_obs)
         return ext, reward, terminated, truncated, info
 
-    def _final_obs(self, info: Mapping[str, Any], previous: Mapping[str, np.ndarray], mask: np.ndarray) -> np.ndarray:
-        """``info["final_obs"]`` with each masked row extended by the finished episode's last features."""
+    def _final_obs(
+        self, info: Mapping[str, Any], previous: Mapping[str, np.ndarray], mask: np.ndarray, twin_obs: Any
+    ) -> np.ndarray:
+        """``info["final_obs"]`` with each masked row extended by the finished episode's last features (with a
+        twin, ``twin_obs`` holds the twin's last observations of those episodes)."""
         idx = np.flatnonzero(mask)
         final_info = info.get("final_info", {})
 
@@ -241,9 +295,9 @@ class CriticFeatures(VectorWrapper):
         record["steps"] = record["steps"] + 1
         record["time"] = last("time", record["time"] + self._rows.control_dt)
         record["disturbance_torque"] = last("disturbance_torque", np.zeros((idx.size, 3)))
-        feats = self.features(record, idx)
         rows = np.stack([np.asarray(info["final_obs"][i], dtype=np.float32) for i in idx])
-        extended = self._extend(rows, feats)
+        twin = None if twin_obs is None else self.twin_error(rows, twin_obs[idx], self.twin.valid[idx])
+        extended = self._extend(rows, self.features(record, idx, twin_error=twin))
         out = np.full(self.num_envs, None, dtype=object)
         for j, i in enumerate(idx):
             out[i] = extended[j]

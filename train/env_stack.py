@@ -117,9 +117,10 @@ def critic_dim(config: Config) -> int:
     if not config.privileged_critic:
         return 0
     from quad_env.core import PRIVILEGED_LAYOUT
-    from train.critic import CRITIC_DIM
+    from train.critic import CRITIC_DIM, TWIN_DIM
 
-    return sum(s.stop - s.start for s in PRIVILEGED_LAYOUT.values()) + CRITIC_DIM  # (moved, then the features)
+    features = CRITIC_DIM + (TWIN_DIM if config.critic_twin else 0)
+    return sum(s.stop - s.start for s in PRIVILEGED_LAYOUT.values()) + features  # (moved, then the features)
 
 
 def _training_stack(config: Config, venv: Any, twin: Any = None) -> Any:
@@ -135,14 +136,15 @@ def _training_stack(config: Config, venv: Any, twin: Any = None) -> Any:
 
     mix = venv if isinstance(venv, TaskMixVectorEnv) else None
     cores = cores_of(venv)
+    shadow = None
     if twin is not None:
-        venv = BaseShadow(venv, twin, make_residual_base(config, twin))
+        venv = shadow = BaseShadow(venv, twin, make_residual_base(config, twin))
     if config.env.stagger:
         venv = StaggeredStarts(venv, max_steps=max(c.max_episode_steps or 0 for c in cores), seed=config.seed)
     if config.residual is not None:
         venv = ResidualActionWrapper(venv, **residual_args(config, venv))
     if config.privileged_critic:
-        venv = CriticFeatures(venv, cores, move_privileged=True)
+        venv = CriticFeatures(venv, cores, move_privileged=True, twin=shadow if config.critic_twin else None)
     if config.reward is not None:
         rw = config.reward  # (the residual penalty's scale is the residual wrapper's)
         venv = TrainingReward(venv, tracking=rw.tracking, e0=rw.e0, effort=rw.effort, effort_weight=rw.effort_weight,

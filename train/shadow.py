@@ -79,6 +79,12 @@ class BaseShadow(VectorWrapper):
         self._do_resets()
         return self._observation
 
+    @property
+    def stepped_observation(self) -> np.ndarray | None:
+        """The twin's observation after its last step, before the resets queued since: for a row whose episode
+        has just ended, the twin's last observation of that episode (None before the first reset is done)."""
+        return self._observation
+
     def reset(self, *, seed: Any = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         self._resets.append((seed, options, reset_mask(options, self.num_envs)))
