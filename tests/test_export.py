@@ -69,16 +69,42 @@ def _every_op() -> Graph:
     return g
 
 
-def test_every_operation_agrees_in_numpy_onnx_and_c(tmp_path):
-    g = _every_op()
+def _batch_cases() -> Graph:
+    """The operand layouts a batched ONNX model lines up behind its batch axis: a constant matrix times a row's
+    vector and a row's vector times one, a row's scalar against its vectors and matrices, a constant in a concat,
+    a reshape to a scalar, and an output computed from constants alone."""
+    g = Graph()
+    obs, state = g.input("obs", 6), g.input("state", 4)
+    A = g.const(np.arange(9.0).reshape(3, 3) / 7.0)
+    a, s = obs[0:3], obs[3:4].reshape()  # s: a scalar per row
+    M = g.concat([a, obs[3:6], a * 2.0]).reshape(3, 3)
+    x = A @ a + a @ A + (M @ A) @ a + (A @ M) @ (A @ a) + s * a + (M * s) @ g.const([1.0, -1.0, 0.5])
+    y = g.where(s < 0.0, s, s * s) + (a @ a) + (g.const([0.5, 2.0, 1.0]) @ a)
+    g.output("torque", x + y)
+    g.output("state_out", g.concat([g.const([3.0, 4.0]), state[0:1], y.reshape(1)]))
+    g.output("fixed", g.const([1.0, 2.0]) * 3.0)
+    return g
+
+
+@pytest.mark.parametrize("make", [_every_op, _batch_cases])
+def test_every_operation_agrees_in_numpy_and_batched_onnx(make, tmp_path):
+    g = make()
     rng = np.random.default_rng(0)
-    for _ in range(5):
-        feeds = {"obs": rng.normal(size=6).astype(np.float32), "state": rng.normal(size=4).astype(np.float32)}
-        ref = g.evaluate(**feeds)
-        onnx_out = _onnx_outputs(g, feeds, tmp_path)
+    rows = {"obs": rng.normal(size=(5, 6)).astype(np.float32), "state": rng.normal(size=(5, 4)).astype(np.float32)}
+    onnx_out = _onnx_outputs(g, rows, tmp_path)  # the 5 rows in one call
+    for i in range(5):
+        ref = g.evaluate(obs=rows["obs"][i], state=rows["state"][i])
         for name in ref:
-            np.testing.assert_allclose(onnx_out[name], ref[name], rtol=0, atol=2e-6)
-    assert {n.kind for n in g.nodes} >= {
+            assert onnx_out[name].shape == (5, *ref[name].shape)
+            np.testing.assert_allclose(onnx_out[name][i], ref[name], rtol=0, atol=2e-6)
+    one = _onnx_outputs(g, {k: v[:1] for k, v in rows.items()}, tmp_path)  # and a batch of one
+    ref = g.evaluate(obs=rows["obs"][0], state=rows["state"][0])
+    for name in ref:
+        np.testing.assert_allclose(one[name][0], ref[name], rtol=0, atol=2e-6)
+
+
+def test_the_graph_above_uses_every_operation():
+    assert {n.kind for n in _every_op().nodes} >= {
         "add",
         "sub",
         "mul",
@@ -423,8 +449,34 @@ def test_a_bad_manifest_names_the_field(tmp_path):
         (tmp_path / "controller.json").write_text(json.dumps(manifest))
         with pytest.raises(ValueError, match="control step of 0.02 s"):
             load_export(tmp_path, env)
+        manifest["dt"] = 0.01
+        (tmp_path / "controller.json").write_text(json.dumps(manifest))
+        (tmp_path / "controller.onnx").write_bytes(_unbatched_model(manifest).SerializeToString())
+        with pytest.raises(ValueError, match=r"inputs must be obs \[N, obs_dim\] and state .* without the batch axis"):
+            load_export(tmp_path, env)
+        (tmp_path / "controller.onnx").write_bytes(b"not a model")
+        with pytest.raises(ValueError, match=r"controller.onnx: not a loadable ONNX model"):
+            load_export(tmp_path, env)
     finally:
         env.close()
+
+
+def _unbatched_model(manifest):
+    """A model with the export's names but no batch axis (inputs [obs_dim] and [state_dim])."""
+    from onnx import TensorProto, helper
+
+    def info(name, size):
+        return helper.make_tensor_value_info(name, TensorProto.FLOAT, [size])
+
+    nodes = [helper.make_node("Identity", ["state"], ["state_out"]),
+             helper.make_node("Slice", ["obs", "zero", "three"], ["torque"])]  # fmt: skip
+    bounds = [helper.make_tensor("zero", TensorProto.INT64, [1], [0]),
+              helper.make_tensor("three", TensorProto.INT64, [1], [3])]  # fmt: skip
+    graph = helper.make_graph(nodes, "old", [info("obs", manifest["obs_dim"]), info("state", manifest["state_dim"])],
+                              [info("torque", 3), info("state_out", manifest["state_dim"])], bounds)  # fmt: skip
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    return model
 
 
 def test_loading_an_onnx_export_unpickles_nothing(tmp_path, monkeypatch):
@@ -435,12 +487,12 @@ def test_loading_an_onnx_export_unpickles_nothing(tmp_path, monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("unpickled")
 
+    env = task_env(SUITE, SUITE.tasks[0], False, 1)
+    obs, _ = env.reset(seed=0)  # (first: numba's cache of the env's kernels is read with pickle)
     monkeypatch.setattr(pickle, "loads", refuse)
     monkeypatch.setattr(pickle, "load", refuse)
-    env = task_env(SUITE, SUITE.tasks[0], False, 1)
     try:
         policy = load_export(tmp_path, env)
-        obs, _ = env.reset(seed=0)
         assert policy.predict(obs)[0].shape == (1, 3)
     finally:
         env.close()

@@ -42,14 +42,16 @@ def _per_step(policy, observations: np.ndarray, repeats: int) -> float:
 
 def _bare(policy, observations: np.ndarray, repeats: int) -> float:
     """Seconds per step of an export's runner alone (no ``predict`` around it)."""
-    runner, state = policy.runner, np.zeros(policy.manifest.state_dim, np.float32)
+    runner, states = policy.runner, np.zeros((1, policy.manifest.state_dim), np.float32)
     inertia, limit = policy.parameters(1)
-    runner.reset(state, inertia[0], limit[0])
+    runner.reset(states[0], inertia[0], limit[0])
+    batched = runner.batched  # (the ONNX step takes rows: here one)
+    state = states if batched else states[0]
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         for obs in observations:
-            runner.step(state, obs)
+            runner.step(state, obs[None] if batched else obs)
         times.append((time.perf_counter() - start) / len(observations))
     return float(np.median(times))
 

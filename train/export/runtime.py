@@ -81,7 +81,10 @@ def read_manifest(directory: str | Path) -> Manifest:
 
 
 class OnnxStep:
-    """An ONNX export's step on onnxruntime (one thread): :meth:`reset` and :meth:`step` on one state row."""
+    """An ONNX export's step on onnxruntime (one thread): :meth:`reset` of one state row, :meth:`step` of every row
+    at once (the model's batch axis, :mod:`train.export.onnx_model`)."""
+
+    batched = True
 
     def __init__(self, directory: Path, manifest: Manifest):
         import onnxruntime
@@ -89,8 +92,15 @@ class OnnxStep:
         options = onnxruntime.SessionOptions()
         options.intra_op_num_threads = options.inter_op_num_threads = 1
         path = directory / manifest.files["onnx"]
-        self.session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        try:
+            self.session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+        except Exception as err:  # (onnxruntime's own exception types: Fail, InvalidGraph, ...)
+            raise ValueError(f"{path}: not a loadable ONNX model ({type(err).__name__}: {err})") from None
         self.fields = {name: slice(*span) for name, span in manifest.state.items()}
+        ranks = {i.name: len(i.shape) for i in self.session.get_inputs()}
+        if ranks != {"obs": 2, "state": 2}:
+            raise ValueError(f"{path}: the inputs must be obs [N, obs_dim] and state [N, state_dim], got ranks "
+                             f"{ranks} (an export without the batch axis? export it again)")  # fmt: skip
 
     def reset(self, state: np.ndarray, nominal_inertia: np.ndarray, max_torque: np.ndarray) -> None:
         state[:] = 0.0
@@ -98,8 +108,10 @@ class OnnxStep:
         state[self.fields["max_torque"]] = np.asarray(max_torque, np.float32).reshape(3)
 
     def step(self, state: np.ndarray, obs: np.ndarray) -> np.ndarray:
-        torque, state_out = self.session.run(["torque", "state_out"], {"obs": obs, "state": state})
-        state[:] = state_out
+        """The torques ``(N, 3)`` of ``obs`` ``(N, obs_dim)``; ``state`` ``(N, state_dim)`` steps in place."""
+        feeds = {"obs": np.ascontiguousarray(obs, np.float32), "state": state}
+        torque, state_out = self.session.run(["torque", "state_out"], feeds)
+        state[...] = state_out
         return torque
 
 
@@ -117,7 +129,10 @@ def compile_c(source: Path, out: Path, compiler: str | None = None) -> Path:
 
 
 class CStep:
-    """A C export compiled into a temporary shared library and called through ctypes (runs the source's code)."""
+    """A C export compiled into a temporary shared library and called through ctypes (runs the source's code):
+    :meth:`reset` and :meth:`step` of one state row."""
+
+    batched = False
 
     def __init__(self, directory: Path, manifest: Manifest):
         self._tmp = tempfile.TemporaryDirectory(prefix="quad_controller_")
@@ -151,7 +166,8 @@ class CStep:
 class ExportedPolicy(RawPolicy):
     """An exported controller flying an env's rows (SB3's ``predict``, :class:`train.loader.RawPolicy`): one state
     row per env, reset with that env's nominal inertia and torque limit at its episode's start; the action is the
-    step's torque over the limit, clipped to [-1, 1]. ``runner`` is an :class:`OnnxStep` or a :class:`CStep`."""
+    step's torque over the limit, clipped to [-1, 1]. ``runner`` is an :class:`OnnxStep` (every row in one call) or
+    a :class:`CStep` (one row a call)."""
 
     def __init__(self, runner: Any, manifest: Manifest, env: Any):
         from baselines.base import nominal_parameters
@@ -184,7 +200,10 @@ class ExportedPolicy(RawPolicy):
             self.reset_rows(np.ones(n, bool))
         elif episode_start is not None and episode_start.any():
             self.reset_rows(episode_start)
-        torques = np.empty((n, 3), np.float32)
-        for i in range(n):
-            torques[i] = self.runner.step(self.states[i], obs[i])
+        if self.runner.batched:
+            torques = self.runner.step(self.states, obs)
+        else:
+            torques = np.empty((n, 3), np.float32)
+            for i in range(n):
+                torques[i] = self.runner.step(self.states[i], obs[i])
         return np.clip(torques / self.max_torque, -1.0, 1.0), state
