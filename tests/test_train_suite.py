@@ -58,6 +58,9 @@ TINY = [
     "residual.scale=0.5",
     "residual.history=0",
     "residual.include_base_action=false",
+    "residual.include_base_state=false",
+    "residual.observer_range=1.0",
+    "critic_twin=false",
     *SMOKE_SCHEDULE,
     "torch_threads=1",
 ]
