@@ -33,12 +33,11 @@ import numpy as np
 
 import quad_env  # noqa: F401  (registers the environments)
 from quad_env import dynamics, inertia, so3
-from quad_env.core import DEFAULT_MAX_TORQUE, default_options
+from quad_env.core import DEFAULT_MAX_TORQUE, DEFAULT_PHYSICS_DT
 from quad_env.sim import layout
 from quad_env.tasks import PRESETS
 from quad_env.vector_env import QuadSO3TrackVectorEnv
 
-PHYSICS_DT: float = default_options()["physics_dt"]
 FIDELITY_STEPS = (1e-3, 2e-3, 5e-3, 1e-2)
 """s, the physics steps of ``--fidelity``; the first, the env's default, is the reference."""
 FIDELITY_TASKS = ("nominal", "payload", "liquid", "full", "realistic", "real")
@@ -91,7 +90,7 @@ def single_env(env_id: str) -> Callable[[int], None]:
     return run
 
 
-def vector_env(num_envs: int, seconds: float, task: str = "full", physics_dt: float = PHYSICS_DT) -> float:
+def vector_env(num_envs: int, seconds: float, task: str = "full", physics_dt: float = DEFAULT_PHYSICS_DT) -> float:
     env = QuadSO3TrackVectorEnv(num_envs=num_envs, task=task, max_episode_steps=1000, physics_dt=physics_dt)
     env.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-0.05, 0.05, size=(num_envs, 3)).astype(np.float32)
@@ -306,7 +305,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--batch", type=int, default=32, help="envs per control step of --controllers (default: 32, a task's batch)"
     )
-    parser.add_argument("--physics-dt", type=float, default=PHYSICS_DT,
+    parser.add_argument("--physics-dt", type=float, default=DEFAULT_PHYSICS_DT,
                         help="the vector env's physics step, s (default: %(default)s)")  # fmt: skip
     parser.add_argument("--fidelity", nargs="*", default=None, metavar="TASK",
                         help="also the attitude error and IAE change against the 1 ms physics step, and the speed, for "
@@ -338,7 +337,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  {'QuadSO3Track-v0 (10 physics steps each)':<42} {ours:12,.0f}   ({ours / pendulum:.3f} x Pendulum)")
     substeps = round(QuadSO3TrackVectorEnv(num_envs=1, physics_dt=args.physics_dt).core.n_substeps)
     for task in args.tasks:
-        what = f"vector env, task {task}" + (f", {1e3 * args.physics_dt:g} ms" if args.physics_dt != PHYSICS_DT else "")
+        step_note = f", {1e3 * args.physics_dt:g} ms" if args.physics_dt != DEFAULT_PHYSICS_DT else ""
+        what = f"vector env, task {task}{step_note}"
         print(f"{what:<44} {'env steps/s':>12} {'physics steps/s':>16}")
         for n in args.sizes:
             rate = vector_env(n, args.seconds, task, args.physics_dt)

@@ -32,6 +32,7 @@ __all__ = [
     "TrackingCore",
     "RewardWeights",
     "DEFAULT_MAX_TORQUE",
+    "DEFAULT_PHYSICS_DT",
     "check_options",
     "check_task",
     "default_options",
@@ -73,6 +74,9 @@ NOISE_CHUNK = 128
 
 DEFAULT_MAX_TORQUE = 2.0
 """The torque limit (N m per axis) of an env that sets none, and of a controller that is told none."""
+
+DEFAULT_PHYSICS_DT = 1e-3
+"""The physics step (s) of an env that sets none: RKMK4 substeps of 1 ms (a suite's too, unless it declares one)."""
 
 MAX_TORQUE = 100.0
 """Largest torque limit (N m per axis) an env accepts: far above any quadrotor's (the default is 2 N m)."""
@@ -224,7 +228,7 @@ class TrackingCore:
         num_envs: int,
         task: Task,
         *,
-        physics_dt: float = 1e-3,
+        physics_dt: float = DEFAULT_PHYSICS_DT,
         control_dt: float = 1e-2,
         max_torque: float | tuple[float, float, float] = DEFAULT_MAX_TORQUE,
         max_rate: float = 30.0,

@@ -34,7 +34,7 @@ from typing import Annotated, Any, ClassVar
 import pydantic
 from pydantic_core import PydanticCustomError
 
-from quad_env.core import check_options, check_task, default_options
+from quad_env.core import DEFAULT_PHYSICS_DT, check_options, check_task, default_options
 from quad_env.schema import TARGET_FORMAT, ConfigError, StrictModel, load_yaml, split_target, unknown_names, validate
 from quad_env.seeds import HELDOUT_MIN, seed_problem
 from quad_env.tasks import get_task
@@ -77,8 +77,6 @@ LeaderboardError = ConfigError
 validation raises the same class (:func:`quad_env.schema.validate`), so one ``except`` catches every such error."""
 
 _RESERVED_ENV_KEYS = ("num_envs", "task", "privileged", "max_episode_steps", "physics_dt")  # set by the leaderboard
-DEFAULT_PHYSICS_DT: float = default_options()["physics_dt"]
-"""s, a suite's physics step unless it declares another (the env's default; not in the digest when it is this)."""
 
 
 def _problem(text: str) -> PydanticCustomError:
