@@ -72,16 +72,16 @@ def to_onnx(graph: Graph, name: str, doc: str = "") -> Any:
 
     rows = node("Shape", [first], "rows", start=0, end=1)  # [N]
 
-    def reshaped(index: int, shape: tuple[int, ...], label: str) -> str:
-        """A batched value as ``[N, *shape]`` (the same entries per row)."""
-        return node("Reshape", [tensor(index), const(np.array([0, *shape], np.int64), f"{label}_shape")], label)
+    def reshaped(source: str, shape: tuple[int, ...], label: str) -> str:
+        """A batched tensor as ``[N, *shape]`` (the same entries per row)."""
+        return node("Reshape", [source, const(np.array([0, *shape], np.int64), f"{label}_shape")], label)
 
     def lifted(index: int, rank: int, label: str) -> str:
         """A batched value with ones inserted after the batch axis up to a row rank of ``rank``."""
         shape = shapes[index]
         if index not in batched or len(shape) >= rank:
             return tensor(index)
-        return reshaped(index, (1,) * (rank - len(shape)) + shape, label)
+        return reshaped(tensor(index), (1,) * (rank - len(shape)) + shape, label)
 
     def expanded(index: int, label: str) -> str:
         """A constant repeated over the rows: ``[N, *shape]``."""
@@ -99,10 +99,9 @@ def to_onnx(graph: Graph, name: str, doc: str = "") -> Any:
             a, b = ops
             ra, rb = len(shapes[a]), len(shapes[b])
             if a in batched and b in batched and (ra, rb) != (2, 2):  # a vector as a (1, k) or (k, 1) matrix
-                left = reshaped(a, (1, *shapes[a]), f"{out}_a") if ra == 1 else tensor(a)
-                right = reshaped(b, (*shapes[b], 1), f"{out}_b") if rb == 1 else tensor(b)
-                product = node("MatMul", [left, right], f"{out}_mm")
-                node("Reshape", [product, const(np.array([0, *shapes[n.output]], np.int64), f"{out}_shape")], out)
+                left = reshaped(tensor(a), (1, *shapes[a]), f"{out}_a") if ra == 1 else tensor(a)
+                right = reshaped(tensor(b), (*shapes[b], 1), f"{out}_b") if rb == 1 else tensor(b)
+                reshaped(node("MatMul", [left, right], f"{out}_mm"), shapes[n.output], out)
             elif b in batched and rb == 1:  # A x = x A^T (or a . x = x . a) with x the rows
                 other = node("Transpose", [tensor(a)], f"{out}_aT", perm=[1, 0]) if ra == 2 else tensor(a)
                 node("MatMul", [tensor(b), other], out)
