@@ -366,8 +366,8 @@ def test_a_suite_run_records_scores_and_its_base(suite_run):
     assert first["score"] == pytest.approx(first["base_score"], rel=1e-12)
     assert evals["base"]["score"] == first["base_score"]
     assert evals["selected"] in ("model", "base")
-    best = min(e["score"] for e in evals["evaluations"])
-    assert evals["best"]["score"] == best
+    beat = [e for e in evals["evaluations"] if e["vs_base"]["ci"][1] < 1]  # the best is the lowest score of these
+    assert evals["best"]["score"] == min(e["score"] for e in beat or evals["evaluations"])
     best_record = next(e for e in evals["evaluations"] if e["steps"] == evals["best"]["steps"])
     assert evals["selected"] == ("model" if best_record["vs_base"]["ci"][1] < 1 else "base")
     # the paired comparison with the base on the same episodes: at step 0 the agent is the base, ratio 1 exactly
@@ -390,6 +390,35 @@ def test_a_run_ships_its_model_only_where_validation_tells_it_from_the_base():
     assert selected([0.98, 1.001]) == "base"  # a lower score, but the paired CI contains 1
     assert selected(None, paired=False) == "model"  # an older run's record: the score decides
     assert selected(None, score=0.63, paired=False) == "base"
+
+
+def test_the_best_model_is_the_lowest_score_among_the_evaluations_that_beat_the_base(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from train import monitor
+
+    def record(steps, score, upper):
+        return {"steps": steps, "score": score, "vs_base": {"ratio": 0.99, "ci": [0.9, upper]}}
+
+    evaluations = iter([record(0, 0.62, 1.0), record(10, 0.60, 1.01), record(20, 0.61, 0.99),
+                        record(30, 0.605, 1.02), record(40, 0.612, 0.995), record(50, 0.608, 0.998)])  # fmt: skip
+    saved = []
+    monkeypatch.setattr(monitor, "save_model", lambda model, path: saved.append(path))
+    monkeypatch.setattr(monitor, "save_normalizer", lambda *_: None)
+    model = SimpleNamespace(get_vec_normalize_env=lambda: None, logger=SimpleNamespace(record=lambda *_: None))
+    run = monitor.TrainingMonitor.__new__(monitor.TrainingMonitor)
+    run.__dict__.update(config=None, records=[], best=None, run_dir=tmp_path, on_evaluation=None, wall_start=0.0,
+                        base_score={"score": 0.62}, model=model)  # fmt: skip
+    monkeypatch.setattr(run, "_evaluate_suite", lambda: next(evaluations), raising=False)
+    monkeypatch.setattr(run, "write_curve", lambda: None, raising=False)
+    run.objective = object()
+    chosen = []
+    for _ in range(6):
+        run.evaluate()
+        chosen.append(run.best["steps"])
+    # 0.60 at step 10 does not beat the base (CI up to 1.01); from step 20 on only evaluations that beat it count
+    assert chosen == [0, 10, 20, 20, 20, 50]
+    assert len(saved) == 4 and run.selection() == "model"
 
 
 def test_time_to_beat_is_the_first_evaluation_whose_ci_lies_below_one():

@@ -101,7 +101,8 @@ class TrainingMonitor(BaseCallback):
         lockstep (:meth:`quad_env.benchmark.SuiteObjective.run_together`, one policy over a
         :class:`train.envs.TaskMixVectorEnv` of the tasks' envs), and is scored by the leaderboard's score
         (:class:`quad_env.benchmark.SuiteObjective`), and so is the residual's base once; the best model is the
-        lowest score. Without one, the lowest IQM of the IAE on the training task."""
+        lowest score among the evaluations that beat the base (:func:`beats_base`), or the lowest score if none did
+        (:func:`_selection_rank`). Without a suite, the lowest IQM of the IAE on the training task."""
         record = self._evaluate_suite() if self.objective is not None else self._evaluate_task()
         record["wall_time"] = time.time() - self.wall_start
         self.records.append(record)
@@ -112,7 +113,8 @@ class TrainingMonitor(BaseCallback):
                 self.logger.record(f"eval/{name}", value)
         if record.get("vs_base", {}).get("ratio") is not None:
             self.logger.record("eval/vs_base", record["vs_base"]["ratio"])
-        if self.best is None or record[key] < self.best[key]:
+        best = self._best_record()
+        if best is None or _selection_rank(record, key) < _selection_rank(best, key):
             self.best = {"steps": record["steps"], key: record[key]}
             save_model(self.model, self.run_dir / "best_model.zip")
             save_normalizer(self.model.get_vec_normalize_env(), self.run_dir / BEST_STATS)
@@ -120,6 +122,12 @@ class TrainingMonitor(BaseCallback):
         if self.on_evaluation is not None:
             self.on_evaluation(record, self.best)
         return record
+
+    def _best_record(self) -> dict[str, Any] | None:
+        """The evaluation record of :attr:`best` (None before the first)."""
+        if self.best is None:
+            return None
+        return next((r for r in reversed(self.records) if r.get("steps") == self.best["steps"]), self.best)
 
     def _policy_for(self, env: Any) -> ResidualPolicy:
         transform = make_residual_transform(self.config, env)
@@ -187,7 +195,7 @@ class TrainingMonitor(BaseCallback):
         if self.best is None or self.base_score is None or "score" not in self.best:
             return "model"
         best = [r for r in self.records if r.get("steps") == self.best["steps"] and "score" in r]
-        if best and (best[-1].get("vs_base") or {}).get("ci") is not None:
+        if best and _has_paired_ci(best[-1]):
             return "model" if beats_base(best[-1]) else "base"
         return "model" if self.best["score"] < self.base_score["score"] else "base"
 
@@ -234,6 +242,18 @@ def time_to_beat(records: list[dict[str, Any]]) -> dict[str, Any] | None:
             return {"steps": r["steps"], "wall_time": r["wall_time"], "ratio": r["vs_base"]["ratio"],
                     "ci": r["vs_base"]["ci"]}  # fmt: skip
     return None
+
+
+def _has_paired_ci(record: Mapping[str, Any]) -> bool:
+    return (record.get("vs_base") or {}).get("ci") is not None
+
+
+def _selection_rank(record: Mapping[str, Any], key: str) -> tuple[bool, float]:
+    """Model selection's order, lowest first: with a paired comparison to the base, an evaluation that beat it
+    (:func:`beats_base`) before one that did not; then the lower ``key`` (:func:`_selection_key`). So a residual run
+    keeps the best of the evaluations that validation can tell from the base, rather than a lower score that it
+    cannot."""
+    return (_has_paired_ci(record) and not beats_base(record), record[key])
 
 
 def _selection_key(record: Mapping[str, Any]) -> str:
