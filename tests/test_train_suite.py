@@ -366,9 +366,10 @@ def test_a_suite_run_records_scores_and_its_base(suite_run):
     assert first["score"] == pytest.approx(first["base_score"], rel=1e-12)
     assert evals["base"]["score"] == first["base_score"]
     assert evals["selected"] in ("model", "base")
-    beat = [e for e in evals["evaluations"] if e["vs_base"]["ci"][1] < 1]  # the best is the lowest score of these
-    assert evals["best"]["score"] == min(e["score"] for e in beat or evals["evaluations"])
-    best_record = next(e for e in evals["evaluations"] if e["steps"] == evals["best"]["steps"])
+    beat = [e for e in evals["evaluations"] if e["vs_base"]["ci"][1] < 1]  # the best has the lowest ratio of these
+    best_record = min(beat or evals["evaluations"], key=lambda e: e["vs_base"]["ratio"])
+    assert evals["best"] == {"steps": best_record["steps"], "score": best_record["score"],
+                             "vs_base": best_record["vs_base"]["ratio"]}  # fmt: skip
     assert evals["selected"] == ("model" if best_record["vs_base"]["ci"][1] < 1 else "base")
     # the paired comparison with the base on the same episodes: at step 0 the agent is the base, ratio 1 exactly
     assert first["vs_base"]["ratio"] == pytest.approx(1.0, abs=1e-12) and first["vs_base"]["ci"] is not None
@@ -392,16 +393,22 @@ def test_a_run_ships_its_model_only_where_validation_tells_it_from_the_base():
     assert selected(None, score=0.63, paired=False) == "base"
 
 
-def test_the_best_model_is_the_lowest_score_among_the_evaluations_that_beat_the_base(tmp_path, monkeypatch):
+def test_the_best_model_has_the_lowest_paired_ratio_among_the_evaluations_that_beat_the_base(tmp_path, monkeypatch):
     from types import SimpleNamespace
 
     from train import monitor
 
-    def record(steps, score, upper):
-        return {"steps": steps, "score": score, "vs_base": {"ratio": 0.99, "ci": [0.9, upper]}}
+    def record(steps, score, ratio, upper):
+        return {"steps": steps, "score": score, "vs_base": {"ratio": ratio, "ci": [0.9, upper]}}
 
-    evaluations = iter([record(0, 0.62, 1.0), record(10, 0.60, 1.01), record(20, 0.61, 0.99),
-                        record(30, 0.605, 1.02), record(40, 0.612, 0.995), record(50, 0.608, 0.998)])  # fmt: skip
+    evaluations = iter([
+        record(0, 0.62, 1.0, 1.0),
+        record(10, 0.60, 0.995, 1.01),  # the lowest score; it does not beat the base (its CI reaches 1.01)
+        record(20, 0.61, 0.99, 0.999),  # beats the base
+        record(30, 0.605, 0.98, 1.02),  # a lower ratio, but it does not beat the base
+        record(40, 0.607, 0.992, 0.995),  # a lower score than step 20's, a higher ratio
+        record(50, 0.615, 0.985, 0.998),  # the lowest ratio of those that beat the base, the highest score of them
+    ])  # fmt: skip
     saved = []
     monkeypatch.setattr(monitor, "save_model", lambda model, path: saved.append(path))
     monkeypatch.setattr(monitor, "save_normalizer", lambda *_: None)
@@ -416,9 +423,9 @@ def test_the_best_model_is_the_lowest_score_among_the_evaluations_that_beat_the_
     for _ in range(6):
         run.evaluate()
         chosen.append(run.best["steps"])
-    # 0.60 at step 10 does not beat the base (CI up to 1.01); from step 20 on only evaluations that beat it count
     assert chosen == [0, 10, 20, 20, 20, 50]
     assert len(saved) == 4 and run.selection() == "model"
+    assert run.best == {"steps": 50, "score": 0.615, "vs_base": 0.985}
 
 
 def test_time_to_beat_is_the_first_evaluation_whose_ci_lies_below_one():

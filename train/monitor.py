@@ -101,8 +101,9 @@ class TrainingMonitor(BaseCallback):
         lockstep (:meth:`quad_env.benchmark.SuiteObjective.run_together`, one policy over a
         :class:`train.envs.TaskMixVectorEnv` of the tasks' envs), and is scored by the leaderboard's score
         (:class:`quad_env.benchmark.SuiteObjective`), and so is the residual's base once; the best model is the
-        lowest score among the evaluations that beat the base (:func:`beats_base`), or the lowest score if none did
-        (:func:`_selection_rank`). Without a suite, the lowest IQM of the IAE on the training task."""
+        lowest paired ratio to the base among the evaluations that beat it (:func:`beats_base`), or the lowest ratio
+        if none did (:func:`_selection_rank`); without a base, the lowest score. Without a suite, the lowest IQM of
+        the IAE on the training task."""
         record = self._evaluate_suite() if self.objective is not None else self._evaluate_task()
         record["wall_time"] = time.time() - self.wall_start
         self.records.append(record)
@@ -116,6 +117,8 @@ class TrainingMonitor(BaseCallback):
         best = self._best_record()
         if best is None or _selection_rank(record, key) < _selection_rank(best, key):
             self.best = {"steps": record["steps"], key: record[key]}
+            if "vs_base" in record:
+                self.best["vs_base"] = record["vs_base"]["ratio"]
             save_model(self.model, self.run_dir / "best_model.zip")
             save_normalizer(self.model.get_vec_normalize_env(), self.run_dir / BEST_STATS)
         self.write_curve()
@@ -249,11 +252,14 @@ def _has_paired_ci(record: Mapping[str, Any]) -> bool:
 
 
 def _selection_rank(record: Mapping[str, Any], key: str) -> tuple[bool, float]:
-    """Model selection's order, lowest first: with a paired comparison to the base, an evaluation that beat it
-    (:func:`beats_base`) before one that did not; then the lower ``key`` (:func:`_selection_key`). So a residual run
-    keeps the best of the evaluations that validation can tell from the base, rather than a lower score that it
-    cannot."""
-    return (_has_paired_ci(record) and not beats_base(record), record[key])
+    """Model selection's order, lowest first. With a paired comparison to the base (a residual run on a suite): an
+    evaluation that beat the base (:func:`beats_base`) before one that did not, then the lower paired ratio to the
+    base, the statistic a learned entrant is judged by (the overall score, an IQM of log-ratios to the suite's
+    reference per task, may rank two evaluations the other way). Otherwise the lower ``key``
+    (:func:`_selection_key`)."""
+    if _has_paired_ci(record):
+        return not beats_base(record), record["vs_base"]["ratio"]
+    return False, record[key]
 
 
 def _selection_key(record: Mapping[str, Any]) -> str:
