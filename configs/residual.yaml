@@ -12,7 +12,7 @@
 # log-ratio where the errors are large, as the score's per-episode log-ratios of IAE.
 algo:
   name: ppo
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-3
   n_steps: 16               # 0.16 s of each of the 2295 envs per rollout (36720 transitions)
   batch_size: 12240         # 3 minibatches per epoch
   n_epochs: 2               # 6 gradient steps per rollout: updates are a third of the time
