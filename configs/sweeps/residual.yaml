@@ -8,8 +8,8 @@ algo: ppo
 seeds: [100000, 200000, 300000]   # (2295 envs each: env i of a run gets seed + i)
 search: grid
 space:
-  algo.learning_rate: {grid: [1.0e-4, 3.0e-4]}
+  algo.learning_rate: {grid: [3.0e-4, 1.0e-3]}
   residual.gain_range: {grid: [1.5, 2.0]}
 cpus_per_trial: 1
-metric: best_score             # the best validation score of each run (what it ships), mean over the seeds
+metric: best_score             # the validation score of each run's best model (what it ships), mean over the seeds
 # scheduler: {asha: {grace_period: 3672000, reduction_factor: 2}}   # stop weak trials after 100 rollouts
