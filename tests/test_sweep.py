@@ -410,6 +410,19 @@ def restore_threads():
     numba.set_num_threads(saved[1])
 
 
+def test_a_finished_runs_replay_reports_the_best_model_its_training_chose(tmp_path):
+    from train.sweep.runner import _replay
+
+    def record(steps, score, ratio, upper):
+        return {"steps": steps, "score": score, "vs_base": {"ratio": ratio, "ci": [0.9, upper]}}
+
+    records = [record(0, 0.62, 1.0, 1.0), record(10, 0.60, 0.995, 1.01), record(20, 0.61, 0.99, 0.999),
+               record(30, 0.605, 0.98, 1.02), record(40, 0.615, 0.985, 0.998)]  # fmt: skip
+    (tmp_path / "evaluations.json").write_text(json.dumps({"evaluations": records}))
+    # the lowest paired ratio until an evaluation beats the base (step 20), then the lowest ratio of those that do
+    assert [m["best_score"] for m in _replay(tmp_path)] == [0.62, 0.60, 0.61, 0.61, 0.615]
+
+
 def test_a_trial_trains_resumes_from_its_checkpoint_and_is_not_trained_twice(tmp_path):
     s = load(tmp_path, TINY, seeds=[100000, 100100], space={"algo.learning_rate": {"grid": [3e-4]}})
     point = s.points[0]

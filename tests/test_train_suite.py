@@ -369,7 +369,7 @@ def test_a_suite_run_records_scores_and_its_base(suite_run):
     beat = [e for e in evals["evaluations"] if e["vs_base"]["ci"][1] < 1]  # the best has the lowest ratio of these
     best_record = min(beat or evals["evaluations"], key=lambda e: e["vs_base"]["ratio"])
     assert evals["best"] == {"steps": best_record["steps"], "score": best_record["score"],
-                             "vs_base": best_record["vs_base"]["ratio"]}  # fmt: skip
+                             "paired_ratio": best_record["vs_base"]["ratio"]}  # fmt: skip
     assert evals["selected"] == ("model" if best_record["vs_base"]["ci"][1] < 1 else "base")
     # the paired comparison with the base on the same episodes: at step 0 the agent is the base, ratio 1 exactly
     assert first["vs_base"]["ratio"] == pytest.approx(1.0, abs=1e-12) and first["vs_base"]["ci"] is not None
@@ -425,7 +425,7 @@ def test_the_best_model_has_the_lowest_paired_ratio_among_the_evaluations_that_b
         chosen.append(run.best["steps"])
     assert chosen == [0, 10, 20, 20, 20, 50]
     assert len(saved) == 4 and run.selection() == "model"
-    assert run.best == {"steps": 50, "score": 0.615, "vs_base": 0.985}
+    assert run.best == {"steps": 50, "score": 0.615, "paired_ratio": 0.985}
 
 
 def test_time_to_beat_is_the_first_evaluation_whose_ci_lies_below_one():

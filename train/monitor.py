@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import io
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +27,7 @@ from train.env_stack import critic_dim, make_native_env, make_residual_transform
 from train.loader import ResidualPolicy
 from train.model import actor_parameters
 from train.runs import BEST_STATS, CHECKPOINTS, save_model, save_normalizer, write_json
+from train.selection import beats_base, has_paired_ci, selection_key, selection_rank, time_to_beat
 
 __all__ = ["TrainingMonitor", "beats_base", "time_to_beat", "validation_objective"]
 
@@ -101,24 +102,24 @@ class TrainingMonitor(BaseCallback):
         lockstep (:meth:`quad_env.benchmark.SuiteObjective.run_together`, one policy over a
         :class:`train.envs.TaskMixVectorEnv` of the tasks' envs), and is scored by the leaderboard's score
         (:class:`quad_env.benchmark.SuiteObjective`), and so is the residual's base once; the best model is the
-        lowest paired ratio to the base among the evaluations that beat it (:func:`beats_base`), or the lowest ratio
-        if none did (:func:`_selection_rank`); without a base, the lowest score. Without a suite, the lowest IQM of
-        the IAE on the training task."""
+        lowest paired ratio to the base among the evaluations that beat it, or the lowest ratio if none did; without
+        a base, the lowest score (:func:`train.selection.selection_rank`). Without a suite, the lowest IQM of the
+        IAE on the training task."""
         record = self._evaluate_suite() if self.objective is not None else self._evaluate_task()
         record["wall_time"] = time.time() - self.wall_start
         self.records.append(record)
         self.last_eval = record["steps"]
-        key = _selection_key(record)
+        key = selection_key(record)
         for name, value in record.items():
             if isinstance(value, float):
                 self.logger.record(f"eval/{name}", value)
         if record.get("vs_base", {}).get("ratio") is not None:
             self.logger.record("eval/vs_base", record["vs_base"]["ratio"])
         best = self._best_record()
-        if best is None or _selection_rank(record, key) < _selection_rank(best, key):
+        if best is None or selection_rank(record) < selection_rank(best):
             self.best = {"steps": record["steps"], key: record[key]}
             if "vs_base" in record:
-                self.best["vs_base"] = record["vs_base"]["ratio"]
+                self.best["paired_ratio"] = record["vs_base"]["ratio"]
             save_model(self.model, self.run_dir / "best_model.zip")
             save_normalizer(self.model.get_vec_normalize_env(), self.run_dir / BEST_STATS)
         self.write_curve()
@@ -198,7 +199,7 @@ class TrainingMonitor(BaseCallback):
         if self.best is None or self.base_score is None or "score" not in self.best:
             return "model"
         best = [r for r in self.records if r.get("steps") == self.best["steps"] and "score" in r]
-        if best and _has_paired_ci(best[-1]):
+        if best and has_paired_ci(best[-1]):
             return "model" if beats_base(best[-1]) else "base"
         return "model" if self.best["score"] < self.base_score["score"] else "base"
 
@@ -229,42 +230,6 @@ class TrainingMonitor(BaseCallback):
                 write_atomic(ckpt / name, (self.run_dir / name).read_bytes())
         self.last_checkpoint = steps
         write_json(ckpt / "latest.json", latest)
-
-
-def beats_base(record: Mapping[str, Any]) -> bool:
-    """Whether an evaluation ``record`` beat the run's base: its paired ratio's 95% CI (``vs_base``) lies below 1."""
-    ci = (record.get("vs_base") or {}).get("ci")
-    return ci is not None and ci[1] < 1.0
-
-
-def time_to_beat(records: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """The first of the evaluation ``records`` that beat the base (:func:`beats_base`): ``{"steps", "wall_time",
-    "ratio", "ci"}``, or None (none did, or no base)."""
-    for r in records:
-        if beats_base(r):
-            return {"steps": r["steps"], "wall_time": r["wall_time"], "ratio": r["vs_base"]["ratio"],
-                    "ci": r["vs_base"]["ci"]}  # fmt: skip
-    return None
-
-
-def _has_paired_ci(record: Mapping[str, Any]) -> bool:
-    return (record.get("vs_base") or {}).get("ci") is not None
-
-
-def _selection_rank(record: Mapping[str, Any], key: str) -> tuple[bool, float]:
-    """Model selection's order, lowest first. With a paired comparison to the base (a residual run on a suite): an
-    evaluation that beat the base (:func:`beats_base`) before one that did not, then the lower paired ratio to the
-    base, the statistic a learned entrant is judged by (the overall score, an IQM of log-ratios to the suite's
-    reference per task, may rank two evaluations the other way). Otherwise the lower ``key``
-    (:func:`_selection_key`)."""
-    if _has_paired_ci(record):
-        return not beats_base(record), record["vs_base"]["ratio"]
-    return False, record[key]
-
-
-def _selection_key(record: Mapping[str, Any]) -> str:
-    """What model selection minimizes: the suite score if the evaluation has one, else the IQM of the IAE."""
-    return "score" if "score" in record else "iae_iqm"
 
 
 def validation_objective(config: Config) -> Any:

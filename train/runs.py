@@ -260,8 +260,8 @@ def summary(run_dir: Path) -> str:
     if base is None:
         return line
     line += f" (base {base['score']:.4f})"
-    if best.get("vs_base") is not None:
-        line += f", paired ratio to the base {best['vs_base']:.4f}"
+    if best.get("paired_ratio") is not None:
+        line += f", paired ratio to the base {best['paired_ratio']:.4f}"
     beat = evaluations.get("time_to_beat_base")
     if beat is not None:
         line += (f"\nfirst beat the base (paired ratio {beat['ratio']:.4f}, 95% CI [{beat['ci'][0]:.4f}, "

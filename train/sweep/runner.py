@@ -14,12 +14,8 @@ from typing import Any
 
 from quad_env.files import write_atomic
 from train.artifacts import read_json
+from train.selection import selection_key, selection_rank
 from train.sweep.points import Trial, TrialSettings
-
-
-def selection_key(record: Mapping[str, Any]) -> str:
-    """What a run's model selection minimizes: the suite score if the evaluation has one, else the IQM IAE."""
-    return "score" if "score" in record else "iae_iqm"
 
 
 def _metrics(record: Mapping[str, Any], best: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -47,9 +43,8 @@ def _replay(run_dir: Path) -> list[dict[str, Any]]:
         raise ValueError(f"{path}: not an evaluations document (no list 'evaluations')")
     out, best = [], None
     for record in records:
-        key = selection_key(record)
-        if best is None or record[key] < best[key]:
-            best = {"steps": record["steps"], key: record[key]}
+        if best is None or selection_rank(record) < selection_rank(best):
+            best = record
         out.append(_metrics(record, best))
     return out
 

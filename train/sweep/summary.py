@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from train.artifacts import read_json
+from train.selection import selection_key
 from train.sweep.points import FORMAT, Sweep, Trial
-from train.sweep.runner import selection_key
 
 
 def _finite(x: Any) -> float | None:
