@@ -16,6 +16,7 @@ bench (:mod:`train.bench`) and their tests take from here. The trainer itself is
  :mod:`train.model`        the SB3 model: its arguments, building, loading a run's, the device
  :mod:`train.loader`       a run as a policy on the raw env (:func:`load_policy`)
  :mod:`train.monitor`      evaluation during training, the best model, checkpoints, the warm-up
+ :mod:`train.selection`    model selection: which evaluation is the best model, beating the base
  :mod:`train.runs`         a run directory: its files, claiming one, reading it back
  :mod:`train.training`     training and resuming a run
  :mod:`train.cli`          ``python -m train.ppo`` (``train.sac``, ``train.recurrent_ppo``)
