@@ -1,6 +1,6 @@
 # PPO structured residual on one of suite v3's two best classical entrants (pd_observer_tuned: the PD compensator
 # with a disturbance observer, tuned gains, bounds and bandwidth), trained on v3's task mix with training seeds and
-# selected on validation seeds by the leaderboard's own score.
+# selected on validation seeds by its paired ratio to the base (train.selection).
 #   python -m train.ppo configs/residual.yaml            # -> runs/residual-ppo-seed100000-<timestamp>/
 # The policy outputs per-axis multipliers of the base's Kp, Kd (in [1/2, 2]), of its inertia estimate (in
 # [1/1.5, 1.5]) and of its disturbance observer's bandwidth and per-axis bound (in [1/10, 10]: from nearly off to

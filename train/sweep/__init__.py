@@ -33,13 +33,14 @@ sweep file's directory, ``out`` from the working directory, like a training conf
     set: {eval.episodes: 8}             # fixed overrides of every trial (a mapping of dotted keys)
     scheduler: {asha: {grace_period: 3686400, reduction_factor: 3}}   # optional early stopping, in env steps
     cpus_per_trial: 1                   # Ray CPUs per trial; the trial's torch_threads and numba_threads
-    metric: best_score                  # best_score (default: the best validation score so far, what the run
-                                        # ships) or score (the latest evaluation's); lower is better
+    metric: best_score                  # best_score (default: the validation score of the run's best model so
+                                        # far, what it ships) or score (the latest evaluation's); lower is better
     out: runs/sweeps/residual           # default: runs/sweeps/<name>
 
-The validation score is the one the training run selects its model by (:class:`train.common.TrainingMonitor`):
-with ``env.suite``, the leaderboard's score on the suite's tasks with validation seeds (1 = the suite's reference);
-without, the IQM of the IAE. ``seed``, ``torch_threads``, ``numba_threads`` and ``output`` cannot be swept or set
+The validation score is the training run's (:class:`train.common.TrainingMonitor`): with ``env.suite``, the
+leaderboard's score on the suite's tasks with validation seeds (1 = the suite's reference); without, the IQM of the
+IAE. The best model is the run's own choice (:func:`train.selection.selection_rank`: with a base, by the paired
+ratio to it). ``seed``, ``torch_threads``, ``numba_threads`` and ``output`` cannot be swept or set
 (``seeds``, ``cpus_per_trial`` and ``out`` give them). Before Ray starts, every trial's config is built and
 validated (:func:`train.config.load_config` with the overrides; no side effects): each value of each ``space`` key
 (for random and optuna: each choice and both bounds), then every point with every seed (grid and random), so a bad
